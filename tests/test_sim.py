@@ -1,0 +1,241 @@
+"""Tests for the batched engine and its TorchRL environment."""
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from tmt_dmc import tasks
+from tmt_dmc.sim import BatchedPhysics, BatchedQuadrupedEnv, observations, rewards
+from tmt_dmc.sim import env as batched_env
+
+
+@pytest.fixture(scope="module")
+def env():
+  environment = BatchedQuadrupedEnv(num_worlds=4, motion="trot", num_threads=2, seed=0)
+  yield environment
+  environment.close()
+
+
+def _rollout(environment, seed, steps=10):
+  environment.set_seed(seed)
+  generator = torch.Generator().manual_seed(seed)
+  td = environment.reset()
+  observations_seen = [td["observation"].clone()]
+  for _ in range(steps):
+    td["action"] = torch.rand((environment.num_worlds, 12), generator=generator) * 2 - 1
+    td = environment.step(td)["next"]
+    observations_seen.append(td["observation"].clone())
+  return torch.stack(observations_seen)
+
+
+def test_check_env_specs(env):
+  check_env_specs(env)
+
+
+def test_rollout_shapes(env):
+  td = env.rollout(5, break_when_any_done=False)
+  assert td.batch_size == torch.Size([4, 5])
+  assert td["next", "observation"].shape == (4, 5, observations.SIZE)
+  assert td["next", "reward"].shape == (4, 5, 1)
+  assert torch.isfinite(td["next", "observation"]).all()
+
+
+def test_same_seed_same_rollout(env):
+  first, second = _rollout(env, seed=3), _rollout(env, seed=3)
+  torch.testing.assert_close(first, second, rtol=0, atol=0)
+  assert not torch.equal(first, _rollout(env, seed=4))
+
+
+def test_partial_reset_touches_only_masked_worlds(env):
+  env.reset()
+  td = env.rand_step(env.reset())
+  before = env.get_state()
+  mask = torch.tensor([True, False, True, False]).reshape(4, 1)
+  reset_td = td["next"].clone()
+  reset_td["_reset"] = mask
+  env.reset(reset_td)
+  after = env.get_state()
+  np.testing.assert_array_equal(after[[1, 3]], before[[1, 3]])
+  assert not np.allclose(after[[0, 2]], before[[0, 2]])
+  assert np.all(env.episode_steps[[0, 2]] == 0) and np.all(env.episode_steps[[1, 3]] == 1)
+
+
+def test_state_restore_is_exact(env):
+  env.reset()
+  actions = [torch.rand(4, 12) * 2 - 1 for _ in range(6)]
+  state, phase, directive = env.get_state(), env.phase.copy(), env.directive.copy()
+
+  def play():
+    td = env.reset()
+    env.set_state(state, phase=phase, directive=directive)
+    for action in actions:
+      td["action"] = action
+      td = env.step(td)["next"]
+    return env.get_state(), td["observation"]
+
+  (state_a, obs_a), (state_b, obs_b) = play(), play()
+  np.testing.assert_array_equal(state_a, state_b)
+  torch.testing.assert_close(obs_a, obs_b, rtol=0, atol=0)
+
+
+def test_state_keeps_actuator_activations():
+  import mujoco
+
+  xml = """<mujoco><worldbody><body><joint name="j" type="hinge"/><geom size="0.1" mass="1"/>
+  </body></worldbody><actuator><general joint="j" dyntype="filter" dynprm="0.1"/></actuator>
+  </mujoco>"""
+  model = mujoco.MjModel.from_xml_string(xml)
+  physics = BatchedPhysics(model, num_worlds=2, substeps=5)
+  physics.step(np.ones((2, 1)))
+  assert np.all(physics.state[:, -model.na :] != 0.0)  # act sits at the state's end
+  saved = physics.get_state()
+  physics.step(np.ones((2, 1)))
+  advanced = physics.get_state()
+  physics.set_state(saved)
+  physics.step(np.ones((2, 1)))
+  np.testing.assert_array_equal(physics.get_state(), advanced)
+  physics.close()
+
+
+def test_push_changes_torso_velocity_by_push_dv():
+  """In the air (nothing else acting horizontally) a push adds exactly push_dv."""
+  environment = BatchedQuadrupedEnv(
+    num_worlds=2, motion="stand", seed=0, push_dv=0.5, push_interval=0.25, push_duration=0.1
+  )
+  td = environment.reset()
+  state = environment.get_state()
+  state[:, 1 + environment.index.root_qpos.start + 2] = 20.0  # far above the floor
+  state[:, 1 + environment.model.nq : 1 + environment.model.nq + environment.model.nv] = 0.0
+  environment.set_state(state)
+  speeds = []
+  for _ in range(14):
+    td["action"] = torch.zeros(2, 12)
+    td = environment.step(td)["next"]
+    velocity = environment.physics.qvel[:, environment.index.root_qvel][:, :2]
+    speeds.append(np.linalg.norm(velocity, axis=-1))
+  environment.close()
+  speeds = np.stack(speeds)
+  # The first push starts after step 9 and lasts 4 steps (0.1 s). Limbs swinging under
+  # PD control move the torso a little relative to the centre of mass.
+  assert speeds[:9].max() < 0.02
+  np.testing.assert_allclose(speeds[13], 0.5, atol=0.05)
+
+
+def test_divergence_resets_only_that_world(env):
+  td = env.reset()
+  state = env.get_state()
+  exploded = state[1].copy()
+  qvel = slice(1 + env.model.nq, 1 + env.model.nq + env.model.nv)
+  exploded[qvel] = 1e6
+  env.physics.state[1] = exploded  # what a blow-up leaves behind, bypassing validation
+  count = env.divergence_count
+  td["action"] = torch.zeros(4, 12)
+  out = env.step(td)["next"]
+  assert env.divergence_count == count + 1
+  assert out["truncated"][1].item() and not out["truncated"][[0, 2, 3]].any()
+  assert np.all(np.isfinite(env.get_state()))
+  assert env.episode_steps[1] == 0
+
+
+def test_bad_input_is_a_clear_error():
+  with pytest.raises(ValueError, match="num_worlds"):
+    BatchedQuadrupedEnv(num_worlds=0)
+  with pytest.raises(ValueError, match="trot"):
+    BatchedQuadrupedEnv(num_worlds=1, motion="gallop")
+
+
+def test_wrong_state_size_is_a_clear_error(env):
+  with pytest.raises(ValueError, match="state"):
+    env.set_state(np.zeros(env.state_size - 1))
+
+
+def test_fall_terminates():
+  environment = BatchedQuadrupedEnv(num_worlds=2, motion="trot", seed=0)
+  td = environment.reset()
+  state = environment.get_state()
+  # Upside down, a little above the ground: the torso lands on its back.
+  qpos = slice(1, 1 + environment.model.nq)
+  flipped = state[:, qpos].copy()
+  flipped[:, environment.index.root_qpos.start + 2] = 0.2
+  flipped[:, environment.index.root_qpos.start + 3 : environment.index.root_qpos.stop] = [
+    0,
+    1,
+    0,
+    0,
+  ]
+  state[:, qpos] = flipped
+  environment.set_state(state)
+  terminated = False
+  for _ in range(20):
+    td["action"] = torch.zeros(2, 12)
+    td = environment.step(td)["next"]
+    terminated = terminated or bool(td["terminated"].all())
+  assert terminated
+  environment.close()
+
+
+def test_batched_and_composer_observe_the_same(env):
+  """One model, two runners: the same physics state gives the same observations."""
+  composer_env = tasks.load("imitation_trot", random_state=1)
+  time_step = composer_env.reset()
+  task, physics = composer_env.task, composer_env.physics
+  for _ in range(3):
+    time_step = composer_env.step(np.zeros(12) + 0.1)
+  env.reset()
+  # The Composer arena compiles to the same model; carry its state over to world 2.
+  state = np.concatenate(
+    [[physics.data.time], physics.data.qpos, physics.data.qvel, physics.data.act]
+  )
+  full = env.get_state()[2].copy()
+  full[: len(state)] = state
+  env.set_state(full, worlds=[2], phase=task.phase)
+  env.directive[2] = task.directive
+  env.previous_action[2] = task.walker.prev_action
+  physics.forward()
+  ours = env._observation()[2]
+  theirs = task._observation(physics)
+  np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-6)
+  # ... and the pieces equal dm_control's own walker observables.
+  walker = task.walker
+  obs = walker.observables
+  slices = observations.SLICES
+  np.testing.assert_allclose(ours[slices["joint_angles"]], obs.joints_pos(physics), atol=1e-6)
+  np.testing.assert_allclose(ours[slices["joint_velocities"]], obs.joints_vel(physics), atol=1e-5)
+  np.testing.assert_allclose(ours[slices["torso_height"]], [obs.body_height(physics)], atol=1e-6)
+  np.testing.assert_allclose(-ours[slices["gravity"]], obs.world_zaxis(physics), atol=1e-6)
+  np.testing.assert_allclose(
+    ours[slices["torso_velocity"]], obs.sensors_velocimeter(physics), atol=1e-5
+  )
+  np.testing.assert_allclose(
+    ours[slices["torso_angular_velocity"]], obs.sensors_gyro(physics), atol=1e-5
+  )
+  np.testing.assert_allclose(ours[slices["foot_contacts"]], obs.foot_contacts(physics), atol=0)
+  # The reward of the two runners agrees too.
+  np.testing.assert_allclose(rewards.imitation_reward(env)[2], task.get_reward(physics), rtol=1e-6)
+  composer_env.close()
+
+
+def test_runners_step_the_same_physics(env):
+  """A control period stepped by both runners from one state ends in the same state."""
+  composer_env = tasks.load("imitation_trot", random_state=2)
+  composer_env.reset()
+  task, physics = composer_env.task, composer_env.physics
+  td = env.reset()
+  start = np.concatenate([[physics.data.time], physics.data.qpos, physics.data.qvel])
+  full = env.get_state()[0].copy()
+  full[: len(start)] = start
+  env.set_state(full, worlds=[0], phase=task.phase)
+  composer_env.step(np.zeros(12))  # both runners act on the reference at the same phase
+  td["action"] = torch.zeros(4, 12)
+  env.step(td)
+  np.testing.assert_allclose(env.physics.qpos[0], physics.data.qpos, atol=1e-5)
+  np.testing.assert_allclose(env.physics.qvel[0], physics.data.qvel, atol=1e-3)
+  composer_env.close()
+
+
+def test_directive_range_is_zero_for_stationary_motions():
+  from tmt_dmc import motions
+
+  low, high = batched_env.directive_range(motions.get("stand"))
+  assert np.all(low == 0) and np.all(high == 0)

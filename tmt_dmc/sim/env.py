@@ -1,0 +1,282 @@
+"""A TorchRL environment of N quadrupeds imitating one motion, on the batched engine.
+
+`BatchedQuadrupedEnv` has `batch_size=[num_worlds]`. Every `step` advances all worlds
+by one control period in one threaded `mujoco.rollout` call; observations, rewards and
+terminations are computed with numpy over the whole batch. It supports TorchRL's
+partial resets (the `_reset` mask), exact state capture and restore (`get_state`,
+`set_state`, act included), external pushes, and per-world divergence detection: a
+world whose physics blows up is reset on its own and counted, never crashing a run.
+"""
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from tmt_dmc import motions
+from tmt_dmc.sim import observations, rewards
+from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
+
+PHYSICS_TIMESTEP = 0.005
+CONTROL_TIMESTEP = 0.025
+# The torso below this height counts as a fall even without a touching body part.
+MIN_TORSO_HEIGHT = 0.12
+
+
+def directive_range(motion):
+  """(low, high) of (forward speed m/s, turning rate rad/s) for a motion."""
+  if motion.speed <= 0.0:
+    return np.zeros(2), np.zeros(2)
+  return np.array([0.75 * motion.speed, -0.5]), np.array([1.25 * motion.speed, 0.5])
+
+
+class BatchedQuadrupedEnv(EnvBase):
+  """N worlds of the quadruped imitating `motion`, as one batched TorchRL env.
+
+  Actions are in [-1, 1]^12: residual joint targets over the motion's reference
+  angles at the current phase, `action_scale` radians at full scale (DeepMimic-style PD
+  targets), clipped to the actuators' ranges.
+  """
+
+  def __init__(
+    self,
+    num_worlds=64,
+    motion="trot",
+    num_threads=None,
+    seed=0,
+    max_episode_steps=400,
+    action_scale=0.4,
+    push_dv=0.0,
+    push_interval=2.0,
+    push_duration=0.1,
+    device="cpu",
+  ):
+    num_worlds = int(num_worlds)
+    if num_worlds < 1:
+      raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
+    super().__init__(device=device, batch_size=torch.Size([num_worlds]))
+    self.motion = motions.get(motion) if isinstance(motion, str) else motion
+    self.num_worlds = num_worlds
+    self.max_episode_steps = int(max_episode_steps)
+    self.action_scale = float(action_scale)
+    self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
+    self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
+    self.control_timestep = CONTROL_TIMESTEP
+
+    self._mjcf_physics, self._walker, self._arena = build_model()
+    self._mjcf_physics.model.opt.timestep = PHYSICS_TIMESTEP
+    self.model = self._mjcf_physics.model.ptr
+    self.index = ModelIndex.from_physics(self._mjcf_physics, self._walker)
+    self.total_mass = float(self.model.body_subtreemass[self.index.torso_body])
+    self.physics = BatchedPhysics(
+      self.model, num_worlds, self.physics_steps_per_frame, num_threads=num_threads
+    )
+
+    self.phase = np.zeros(num_worlds)
+    self.directive = np.zeros((num_worlds, 2))
+    self.previous_action = np.zeros((num_worlds, 12))
+    self.episode_steps = np.zeros(num_worlds, dtype=np.int64)
+    self._push_force = np.zeros((num_worlds, 3))
+    self._push_steps_left = np.zeros(num_worlds, dtype=np.int64)
+    self._xfrc = np.zeros((num_worlds, self.model.nbody, 6))
+    self.divergence_count = 0
+    self.fall_count = 0
+
+    self.observation_spec = Composite(
+      observation=Unbounded(shape=(num_worlds, observations.SIZE), dtype=torch.float32),
+      phase=Unbounded(shape=(num_worlds, 1), dtype=torch.float32),
+      shape=(num_worlds,),
+    )
+    self.action_spec = Bounded(low=-1.0, high=1.0, shape=(num_worlds, 12), dtype=torch.float32)
+    self.reward_spec = Unbounded(shape=(num_worlds, 1), dtype=torch.float32)
+    flag = Categorical(2, shape=(num_worlds, 1), dtype=torch.bool)
+    self.done_spec = Composite(
+      done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=(num_worlds,)
+    )
+    self._set_seed(seed)
+
+  # ---- state capture, for switching controllers mid-motion --------------------------
+
+  @property
+  def state_size(self):
+    return self.physics.state_size
+
+  def get_state(self, worlds=None):
+    return self.physics.get_state(worlds)
+
+  def set_state(self, states, worlds=None, phase=None, directive=None):
+    """Sets worlds' physics states exactly (and, optionally, their phase and directive)."""
+    self.physics.set_state(states, worlds)
+    index = np.arange(self.num_worlds) if worlds is None else worlds
+    if phase is not None:
+      self.phase[index] = motions.check_phase(phase)
+    if directive is not None:
+      self.directive[index] = directive
+
+  # ---- TorchRL plumbing ----------------------------------------------------------------
+
+  def _set_seed(self, seed):
+    self._rng = np.random.default_rng(seed)
+    return seed
+
+  def _reference_state(self, phase, yaw):
+    """Full physics states of the motion's reference at `phase`, facing `yaw`."""
+    qpos, qvel = reference_qpos_qvel(
+      self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
+    )
+    return np.stack([self.physics.state_from(p, v) for p, v in zip(qpos, qvel, strict=True)])
+
+  def reset_worlds(self, worlds, phase=None):
+    """Reference state initialization of `worlds` at `phase` (random by default)."""
+    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
+    if len(worlds) == 0:
+      return
+    count = len(worlds)
+    phase = self._rng.random(count) if phase is None else motions.check_phase(phase)
+    phase = np.broadcast_to(phase, (count,)).astype(np.float64)
+    yaw = self._rng.uniform(-np.pi, np.pi, count)
+    low, high = directive_range(self.motion)
+    self.directive[worlds] = self._rng.uniform(low, high, (count, 2))
+    self.phase[worlds] = phase
+    self.previous_action[worlds] = 0.0
+    self.episode_steps[worlds] = 0
+    self._push_steps_left[worlds] = 0
+    self.physics.set_state(self._reference_state(phase, yaw), worlds)
+
+  def _observation(self):
+    physics, index = self.physics, self.index
+    qpos, qvel = physics.qpos, physics.qvel
+    return observations.observe(
+      qpos[:, index.root_qpos],
+      qvel[:, index.root_qvel],
+      qpos[:, index.joint_qpos],
+      qvel[:, index.joint_qvel],
+      physics.sensordata[:, index.foot_touch],
+      self.previous_action,
+      self.phase,
+      self.directive,
+    )
+
+  def _output(self, reward, terminated, truncated):
+    n = self.num_worlds
+    done = terminated | truncated
+    return TensorDict(
+      {
+        "observation": torch.from_numpy(self._observation()),
+        "phase": torch.from_numpy(self.phase.astype(np.float32)).reshape(n, 1),
+        "reward": torch.from_numpy(reward.astype(np.float32)).reshape(n, 1),
+        "done": torch.from_numpy(done).reshape(n, 1),
+        "terminated": torch.from_numpy(terminated).reshape(n, 1),
+        "truncated": torch.from_numpy(truncated).reshape(n, 1),
+      },
+      batch_size=self.batch_size,
+      device=self.device,
+    )
+
+  def _reset(self, tensordict=None, **kwargs):
+    if tensordict is not None and "_reset" in tensordict.keys():
+      mask = tensordict.get("_reset").reshape(self.num_worlds).cpu().numpy()
+      worlds = np.flatnonzero(mask)
+    else:
+      worlds = np.arange(self.num_worlds)
+    self.reset_worlds(worlds)
+    out = self._output(
+      np.zeros(self.num_worlds), np.zeros(self.num_worlds, bool), np.zeros(self.num_worlds, bool)
+    )
+    out.exclude("reward", inplace=True)
+    return out
+
+  def _pushes(self):
+    """Every `push_interval` s, a horizontal push changing the torso speed by push_dv."""
+    if self.push_dv <= 0.0:
+      return None
+    steps_per_interval = max(1, round(self.push_interval / self.control_timestep))
+    start = (self.episode_steps % steps_per_interval == steps_per_interval - 1) & (
+      self._push_steps_left == 0
+    )
+    if np.any(start):
+      angle = self._rng.uniform(-np.pi, np.pi, int(start.sum()))
+      force = self.total_mass * self.push_dv / self.push_duration
+      self._push_force[start] = force * np.stack(
+        [np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=-1
+      )
+      self._push_steps_left[start] = max(1, round(self.push_duration / self.control_timestep))
+    active = self._push_steps_left > 0
+    self._xfrc[:, self.index.torso_body, :3] = self._push_force * active[:, None]
+    self._push_steps_left[active] -= 1
+    return self._xfrc
+
+  def _step(self, tensordict):
+    action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
+    action = np.clip(action, -1.0, 1.0)
+    reference = self.motion.joint_angles(self.phase)
+    ctrl = np.zeros((self.num_worlds, self.model.nu))
+    ctrl[:, self.index.actuators] = np.clip(
+      reference + self.action_scale * action, self.index.ctrl_low, self.index.ctrl_high
+    )
+    sensors, diverged = self.physics.step(ctrl, self._pushes())
+    self.previous_action = action
+    self.episode_steps += 1
+    self.phase = (self.phase + self.control_timestep / self.motion.period) % 1.0
+
+    fell = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=(1, 2))
+    fell |= self.physics.qpos[:, self.index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
+    fell &= ~diverged
+    reward = rewards.imitation_reward(self)
+    reward[diverged | fell] = 0.0
+    truncated = (self.episode_steps >= self.max_episode_steps) | diverged
+    self.divergence_count += int(diverged.sum())
+    self.fall_count += int(fell.sum())
+    if np.any(diverged):
+      # A diverged world restarts on its own; its `truncated` flag tells the learner.
+      self.reset_worlds(np.flatnonzero(diverged))
+    return self._output(reward, fell, truncated)
+
+  def close(self, *, raise_if_closed=True):
+    self.physics.close()
+    super().close(raise_if_closed=raise_if_closed)
+
+
+def reference_qpos_qvel(motion, phase, yaw, index, qpos0, nv):
+  """qpos and qvel (count, nq), (count, nv) of `motion`'s reference at `phase`, facing `yaw`.
+
+  The root stands at the origin of the ground plane; `qpos0` fills what is not the
+  walker's.
+  """
+  phase = np.atleast_1d(np.asarray(phase, dtype=np.float64))
+  yaw = np.broadcast_to(np.asarray(yaw, dtype=np.float64), phase.shape)
+  count = len(phase)
+  qpos = np.tile(qpos0, (count, 1))
+  qvel = np.zeros((count, nv))
+  pitch_quat = motion.root_orientation(phase)  # (count, 4), in the heading frame
+  zero = np.zeros_like(yaw)
+  yaw_quat = np.stack([np.cos(yaw / 2), zero, zero, np.sin(yaw / 2)], axis=-1)
+  quat = _quat_multiply(yaw_quat, pitch_quat)
+  root = index.root_qpos
+  qpos[:, root.start : root.start + 2] = 0.0
+  qpos[:, root.start + 2] = motion.root_height(phase)
+  qpos[:, root.start + 3 : root.stop] = quat
+  qpos[:, index.joint_qpos] = motion.joint_angles(phase)
+  velocity = observations.quat_rotate(yaw_quat, motion.root_velocity(phase))
+  vel = index.root_qvel
+  qvel[:, vel.start : vel.start + 3] = velocity
+  # The motion gives angular velocity in its heading frame; a free joint's is in the body frame.
+  angular_world = observations.quat_rotate(yaw_quat, motion.root_angular_velocity(phase))
+  qvel[:, vel.start + 3 : vel.stop] = observations.quat_rotate_inverse(quat, angular_world)
+  qvel[:, index.joint_qvel] = motion.joint_velocities(phase)
+  return qpos, qvel
+
+
+def _quat_multiply(a, b):
+  aw, ax, ay, az = np.moveaxis(a, -1, 0)
+  bw, bx, by, bz = np.moveaxis(b, -1, 0)
+  return np.stack(
+    [
+      aw * bw - ax * bx - ay * by - az * bz,
+      aw * bx + ax * bw + ay * bz - az * by,
+      aw * by - ax * bz + ay * bw + az * bx,
+      aw * bz + ax * by - ay * bx + az * bw,
+    ],
+    axis=-1,
+  )

@@ -1,0 +1,80 @@
+"""The DeepMimic-style imitation reward, vectorized over the batched worlds.
+
+r = 0.45 pose + 0.05 joint velocity + 0.15 end effectors + 0.15 root + 0.2 directive,
+each term exp(-k * squared error) in [0, 1] (Peng et al. 2018's form, with a control-
+directive term as in CARL). Computed from qpos and qvel alone, so it is exact at the
+state the world is in.
+"""
+
+import numpy as np
+
+from tmt_dmc.motions import kinematics
+from tmt_dmc.sim import observations
+from tmt_dmc.walkers import quadruped
+
+WEIGHTS = {"pose": 0.45, "velocity": 0.05, "end_effector": 0.15, "root": 0.15, "directive": 0.2}
+SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "directive": 2.0}
+
+
+def foot_positions_in_heading_frame(root_qpos, joint_qpos):
+  """Foot centres (N, 4, 3) relative to the root's ground point, in its heading frame."""
+  quat = root_qpos[:, 3:7]
+  yaw = observations.yaw_of(quat)
+  feet = []
+  for leg_index, leg in enumerate(quadruped.LEGS):
+    local = kinematics.leg_fk(leg, joint_qpos[:, 3 * leg_index : 3 * leg_index + 3])
+    feet.append(observations.quat_rotate(quat, local))
+  feet = np.stack(feet, axis=1)  # (N, 4, 3): world-aligned, relative to the torso origin
+  cos, sin = np.cos(-yaw)[:, None], np.sin(-yaw)[:, None]
+  x, y = feet[..., 0], feet[..., 1]
+  out = np.stack([cos * x - sin * y, sin * x + cos * y, feet[..., 2] + root_qpos[:, 2:3]], -1)
+  return out
+
+
+def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, joint_qvel):
+  """Each term of the reward, a dict of (N,) arrays in [0, 1]."""
+  quat = root_qpos[:, 3:7]
+  pose_error = np.sum((joint_qpos - motion.joint_angles(phase)) ** 2, axis=-1)
+  velocity_error = np.sum((joint_qvel - motion.joint_velocities(phase)) ** 2, axis=-1)
+  feet = foot_positions_in_heading_frame(root_qpos, joint_qpos)
+  feet_error = np.sum((feet - motion.foot_positions(phase)) ** 2, axis=(-1, -2))
+  # Root: height and the torso's tilt (gravity seen in the torso frame) against the
+  # reference's.
+  gravity = observations.quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
+  reference_gravity = observations.quat_rotate_inverse(
+    motion.root_orientation(phase), np.array([0.0, 0.0, -1.0])
+  )
+  root_error = (root_qpos[:, 2] - motion.root_height(phase)) ** 2 + np.sum(
+    (gravity - reference_gravity) ** 2, axis=-1
+  )
+  # Directive: forward speed along the heading and turning rate about world z.
+  yaw = observations.yaw_of(quat)
+  forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
+  yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
+  directive_error = (forward_speed - directive[:, 0]) ** 2 + 0.25 * (
+    yaw_rate - directive[:, 1]
+  ) ** 2
+  errors = {
+    "pose": pose_error,
+    "velocity": velocity_error,
+    "end_effector": feet_error,
+    "root": root_error,
+    "directive": directive_error,
+  }
+  return {name: np.exp(-SCALES[name] * error) for name, error in errors.items()}
+
+
+def imitation_reward(env):
+  """The weighted imitation reward of every world of a `BatchedQuadrupedEnv`."""
+  index, physics = env.index, env.physics
+  qpos, qvel = physics.qpos, physics.qvel
+  terms = imitation_terms(
+    env.motion,
+    env.phase,
+    env.directive,
+    qpos[:, index.root_qpos],
+    qvel[:, index.root_qvel],
+    qpos[:, index.joint_qpos],
+    qvel[:, index.joint_qvel],
+  )
+  return sum(WEIGHTS[name] * value for name, value in terms.items())

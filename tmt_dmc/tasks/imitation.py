@@ -1,0 +1,161 @@
+"""The imitation task in Composer form: the walker tracks one motion cycle on a floor.
+
+The same task as the batched training environment (`tmt_dmc.sim.BatchedQuadrupedEnv`):
+the same reference state initialization, residual action mapping, observation vector,
+reward and fall test, so a template can be watched and evaluated in Composer.
+"""
+
+import numpy as np
+from dm_control import composer
+from dm_control.composer.observation import observable
+from dm_control.locomotion.arenas import floors
+from dm_env import specs
+
+from tmt_dmc import motions
+from tmt_dmc.sim import env as batched_env
+from tmt_dmc.sim import observations, rewards
+from tmt_dmc.sim.physics import ModelIndex
+from tmt_dmc.walkers import quadruped
+
+
+class Imitation(composer.Task):
+  """Track `motion` from a random phase; the episode ends when the walker falls."""
+
+  def __init__(
+    self,
+    walker,
+    arena,
+    motion,
+    action_scale=0.4,
+    physics_timestep=batched_env.PHYSICS_TIMESTEP,
+    control_timestep=batched_env.CONTROL_TIMESTEP,
+    start_phase=None,
+  ):
+    self._walker = walker
+    self._arena = arena
+    self._motion = motions.get(motion) if isinstance(motion, str) else motion
+    self._action_scale = float(action_scale)
+    self._start_phase = start_phase
+    self._arena.add_free_entity(self._walker)
+    self.set_timesteps(physics_timestep=physics_timestep, control_timestep=control_timestep)
+    self.phase = 0.0
+    self.directive = np.zeros(2)
+    self.fallen = False
+    self._index = None
+
+    # Cameras need OpenGL; keep them off unless a user enables them.
+    self._walker.observables.egocentric_camera.enabled = False
+    for obs in self._walker.observables.proprioception + self._walker.observables.kinematic_sensors:
+      obs.enabled = True
+    self._task_observables = {
+      "observation": observable.Generic(self._observation),
+      "phase": observable.Generic(lambda physics: np.array([self.phase])),
+      "directive": observable.Generic(lambda physics: self.directive.copy()),
+    }
+    for obs in self._task_observables.values():
+      obs.enabled = True
+
+  @property
+  def root_entity(self):
+    return self._arena
+
+  @property
+  def walker(self):
+    return self._walker
+
+  @property
+  def motion(self):
+    return self._motion
+
+  @property
+  def task_observables(self):
+    return self._task_observables
+
+  def action_spec(self, physics):
+    return specs.BoundedArray((12,), np.float64, -np.ones(12), np.ones(12), name="residual")
+
+  def after_compile(self, physics, random_state):
+    self._index = ModelIndex.from_physics(physics, self._walker)
+
+  def _split_state(self, physics):
+    index, qpos, qvel = self._index, physics.data.qpos, physics.data.qvel
+    return (
+      qpos[index.root_qpos][None],
+      qvel[index.root_qvel][None],
+      qpos[index.joint_qpos][None],
+      qvel[index.joint_qvel][None],
+    )
+
+  def _observation(self, physics):
+    root_qpos, root_qvel, joint_qpos, joint_qvel = self._split_state(physics)
+    foot_touch = physics.data.sensordata[self._index.foot_touch][None]
+    return observations.observe(
+      root_qpos,
+      root_qvel,
+      joint_qpos,
+      joint_qvel,
+      foot_touch,
+      self._walker.prev_action[None],
+      np.array([self.phase]),
+      self.directive[None],
+    )[0]
+
+  def initialize_episode(self, physics, random_state):
+    self._walker.initialize_episode(physics, random_state)
+    if self._start_phase is None:
+      self.phase = float(random_state.uniform())
+    else:
+      self.phase = float(motions.check_phase(self._start_phase))
+    low, high = batched_env.directive_range(self._motion)
+    self.directive = random_state.uniform(low, high)
+    yaw = random_state.uniform(-np.pi, np.pi)
+    qpos, qvel = batched_env.reference_qpos_qvel(
+      self._motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
+    )
+    physics.data.qpos[:] = qpos[0]
+    physics.data.qvel[:] = qvel[0]
+    physics.forward()
+    self.fallen = False
+
+  def before_step(self, physics, action, random_state):
+    action = np.clip(action, -1.0, 1.0)
+    target = self._motion.joint_angles(self.phase) + self._action_scale * action
+    ctrl = np.clip(target, self._index.ctrl_low, self._index.ctrl_high)
+    # The walker's prev_action is what the policy sent, as in the batched env.
+    physics.bind(self._walker.actuators).ctrl = ctrl
+    self._walker.prev_action[:] = action
+
+  def after_substep(self, physics, random_state):
+    self._walker.after_substep(physics, random_state)
+    if self._walker.has_fallen(physics):
+      self.fallen = True
+
+  def after_step(self, physics, random_state):
+    control_period = self.control_timestep / self._motion.period
+    self.phase = (self.phase + control_period) % 1.0
+    torso_height = physics.data.qpos[self._index.root_qpos][2]
+    if torso_height < batched_env.MIN_TORSO_HEIGHT:
+      self.fallen = True
+
+  def get_reward(self, physics):
+    if self.fallen:
+      return 0.0
+    terms = rewards.imitation_terms(
+      self._motion, np.array([self.phase]), self.directive[None], *self._split_state(physics)
+    )
+    return float(sum(rewards.WEIGHTS[name] * value[0] for name, value in terms.items()))
+
+  def should_terminate_episode(self, physics):
+    return self.fallen
+
+  def get_discount(self, physics):
+    return 0.0 if self.fallen else 1.0
+
+
+def imitation(motion, random_state=None, environment_kwargs=None, **task_kwargs):
+  """A `composer.Environment` of the imitation task for `motion` on a flat floor."""
+  walker = quadruped.Quadruped()
+  task = Imitation(walker=walker, arena=floors.Floor(), motion=motion, **task_kwargs)
+  kwargs = {"time_limit": 20.0, "strip_singleton_obs_buffer_dim": True}
+  kwargs.update(environment_kwargs or {})
+  return composer.Environment(task, random_state=random_state, **kwargs)
