@@ -178,10 +178,10 @@ def test_fall_terminates():
 def test_batched_and_composer_observe_the_same(env):
   """One model, two runners: the same physics state gives the same observations."""
   composer_env = tasks.load("imitation_trot", random_state=1)
-  time_step = composer_env.reset()
+  composer_env.reset()
   task, physics = composer_env.task, composer_env.physics
   for _ in range(3):
-    time_step = composer_env.step(np.zeros(12) + 0.1)
+    composer_env.step(np.zeros(12) + 0.1)
   env.reset()
   # The Composer arena compiles to the same model; carry its state over to world 2.
   state = np.concatenate(
