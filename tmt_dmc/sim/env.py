@@ -123,9 +123,9 @@ class BatchedQuadrupedEnv(EnvBase):
   def _reference_state(self, phase, yaw):
     """Full physics states of the motion's reference at `phase`, facing `yaw`."""
     qpos, qvel = reference_qpos_qvel(
-      self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
+        self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
     )
-    return np.stack([self.physics.state_from(p, v) for p, v in zip(qpos, qvel, strict=True)])
+    return self.physics.states_from(qpos, qvel)
 
   def reset_worlds(self, worlds, phase=None):
     """Reference state initialization of `worlds` at `phase` (random by default)."""

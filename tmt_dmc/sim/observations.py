@@ -27,20 +27,30 @@ for _name, _size in LAYOUT:
   _start += _size
 
 
-def quat_rotate_inverse(quat, vec):
-  """Rotates world vectors `vec` (..., 3) into the frames of unit quaternions (w, x, y, z)."""
-  w = quat[..., :1]
-  u = -quat[..., 1:]  # the conjugate rotates world -> body
-  t = 2.0 * np.cross(u, vec)
-  return vec + w * t + np.cross(u, t)
+def _rotate(w, x, y, z, vec):
+  # v + 2w (u x v) + 2 u x (u x v), written out: np.cross costs more than the math here.
+  vx, vy, vz = vec[..., 0], vec[..., 1], vec[..., 2]
+  tx = 2.0 * (y * vz - z * vy)
+  ty = 2.0 * (z * vx - x * vz)
+  tz = 2.0 * (x * vy - y * vx)
+  return np.stack(
+      [
+          vx + w * tx + (y * tz - z * ty),
+          vy + w * ty + (z * tx - x * tz),
+          vz + w * tz + (x * ty - y * tx),
+      ],
+      axis=-1,
+  )
 
 
 def quat_rotate(quat, vec):
   """Rotates body-frame vectors `vec` (..., 3) into the world by quaternions (w, x, y, z)."""
-  w = quat[..., :1]
-  u = quat[..., 1:]
-  t = 2.0 * np.cross(u, vec)
-  return vec + w * t + np.cross(u, t)
+  return _rotate(quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3], vec)
+
+
+def quat_rotate_inverse(quat, vec):
+  """Rotates world vectors `vec` (..., 3) into the frames of unit quaternions (w, x, y, z)."""
+  return _rotate(quat[..., 0], -quat[..., 1], -quat[..., 2], -quat[..., 3], vec)
 
 
 def yaw_of(quat):

@@ -109,9 +109,10 @@ class BatchedPhysics:
     self._control = np.zeros((self.num_worlds, self.substeps, self._nu + 6 * model.nbody))
     self._state_out = np.zeros((self.num_worlds, self.substeps, self.state_size))
     self._sensor_out = np.zeros((self.num_worlds, self.substeps, model.nsensordata))
-    default = self.state_from(model.qpos0, np.zeros(self._nv))
-    self.state[:] = default
-    self._time_slice = slice(0, 1)
+    # The state's layout (mjSTATE_FULLPHYSICS) starts with time, qpos, qvel; the rest
+    # (act, history, plugin state) comes from a freshly reset MjData.
+    self._template_state = self.state_from(model.qpos0, np.zeros(self._nv))
+    self.state[:] = self._template_state
     self._qpos_slice = slice(1, 1 + self._nq)
     self._qvel_slice = slice(1 + self._nq, 1 + self._nq + self._nv)
 
@@ -149,6 +150,13 @@ class BatchedPhysics:
     state = np.empty(self.state_size)
     mujoco.mj_getState(self.model, data, state, STATE_SPEC)
     return state
+
+  def states_from(self, qpos, qvel):
+    """Full physics states (k, state_size) from qpos (k, nq) and qvel (k, nv), at time 0."""
+    states = np.repeat(self._template_state[None], len(qpos), axis=0)
+    states[:, self._qpos_slice] = qpos
+    states[:, self._qvel_slice] = qvel
+    return states
 
   def get_state(self, worlds=None):
     """Copies of the states of `worlds` (all by default), shape (k, state_size)."""

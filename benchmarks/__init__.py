@@ -1,0 +1,1 @@
+"""Benchmarks: throughput of the batched engine against raw MuJoCo and the naive path."""

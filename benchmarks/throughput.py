@@ -1,0 +1,477 @@
+r"""Throughput of the batched engine, side by side with its limit and the naive path.
+
+All figures are physics steps per second (one control frame is 5 physics steps of 5 ms):
+  (a) limit:   raw `mujoco.rollout` of our walker on a Floor, N worlds on all threads,
+               no observations, rewards or policy: the most the batched engine can reach.
+  (b) batched: `tmt_dmc.sim.BatchedQuadrupedEnv` with a 2x256 MLP policy in the loop.
+  (c) naive:   one Composer env (Floor + GoToTarget) through `ComposerEnvWrapper` and
+               TorchRL's `Collector`, with the same MLP policy.
+It also compares our walker's raw physics cost with dm_control suite's `quadruped`.
+
+Usage:
+  python -m benchmarks.throughput --seconds=3 --json_out=/tmp/throughput.json
+"""
+
+import os
+
+# Before torch and numpy start their thread pools: one OpenMP thread unless the caller
+# chose otherwise (the physics threads are the ones under test).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import datetime
+import json
+import platform
+import time
+
+import mujoco
+import numpy as np
+import torch
+import torchrl
+from absl import app, flags
+from dm_control import composer, mjcf, suite
+from dm_control.locomotion.arenas import floors
+from dm_control.locomotion.tasks import go_to_target
+from mujoco import rollout
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.modules import MLP
+
+from tmt_dmc.sim.composer_wrapper import ComposerEnvWrapper
+from tmt_dmc.walkers import quadruped
+
+flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
+flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
+flags.DEFINE_integer("threads", None, "Physics threads. Defaults to os.cpu_count().")
+flags.DEFINE_integer("num_worlds", 64, "Worlds stepped together (limit and batched).")
+flags.DEFINE_enum("workload", "env", ["env", "tensor"], "What the batched path runs.")
+flags.DEFINE_bool("include_naive", True, "Also measure the naive Composer + Collector path.")
+
+FLAGS = flags.FLAGS
+
+PHYSICS_TIMESTEP = 0.005
+CONTROL_TIMESTEP = 0.025
+PHYSICS_STEPS_PER_FRAME = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
+HIDDEN_SIZES = (256, 256)
+STAND_ACTION = np.tile(quadruped.STAND_JOINTS, len(quadruped.LEGS))
+# Simulated seconds before timing: lets the suite quadruped land after its reset drop,
+# so both models are timed in steady contact with the ground.
+SETTLE_SECONDS = 1.0
+MJ_STEP_CHUNK = 200  # physics steps between clock reads in the single-thread loop
+NAIVE_FRAMES_PER_BATCH = 64
+NAIVE_TIMED_RESETS = 5
+BATCHED_FRAMES_PER_WORLD = 8
+FULL_PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+# name: (comparison, bound). The issue's acceptance targets.
+TARGETS = {
+  "ratio_batched_to_limit": (">=", 0.75),
+  "ratio_batched_to_naive": (">=", 15.0),
+  "ratio_suite_to_walker": ("<=", 1.5),
+}
+
+
+# ---- timing ---------------------------------------------------------------------------
+
+
+def _rate(call, work_per_call, seconds):
+  """Work per second of `call()`, timed for about `seconds` after one warm-up call."""
+  call()
+  calls = 0
+  start = time.perf_counter()
+  while True:
+    call()
+    calls += 1
+    elapsed = time.perf_counter() - start
+    if elapsed >= seconds:
+      return calls * work_per_call / elapsed
+
+
+def _get_state(model, data):
+  state = np.empty(mujoco.mj_stateSize(model, FULL_PHYSICS))
+  mujoco.mj_getState(model, data, state, FULL_PHYSICS)
+  return state
+
+
+def _settle(model, data, seconds=SETTLE_SECONDS):
+  for _ in range(round(seconds / model.opt.timestep)):
+    mujoco.mj_step(model, data)
+
+
+# ---- the two models -------------------------------------------------------------------
+
+
+def walker_model():
+  """Our walker standing on a Floor: (MjModel, settled MjData) with ctrl = standing pose."""
+  arena = floors.Floor()
+  walker = quadruped.Quadruped()
+  frame = arena.add_free_entity(walker)
+  physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
+  physics.model.opt.timestep = PHYSICS_TIMESTEP  # the control stack's timestep
+  physics.bind(frame.freejoint).qpos = (0, 0, quadruped.STAND_HEIGHT, 1, 0, 0, 0)
+  physics.bind(walker.observable_joints).qpos = STAND_ACTION
+  physics.bind(walker.actuators).ctrl = STAND_ACTION
+  model = physics.model.ptr
+  data = mujoco.MjData(model)
+  mujoco.mj_setState(model, data, _get_state(model, physics.data.ptr), FULL_PHYSICS)
+  data.ctrl[:] = physics.data.ctrl
+  mujoco.mj_forward(model, data)
+  _settle(model, data)
+  return model, data
+
+
+def suite_quadruped_model():
+  """dm_control suite's quadruped (walk) after a reset: (MjModel, settled MjData), ctrl 0."""
+  physics = suite.load("quadruped", "walk", task_kwargs={"random": 0}).physics
+  model = physics.model.ptr
+  data = mujoco.MjData(model)
+  mujoco.mj_setState(model, data, _get_state(model, physics.data.ptr), FULL_PHYSICS)
+  data.ctrl[:] = 0.0
+  mujoco.mj_forward(model, data)
+  _settle(model, data)
+  return model, data
+
+
+# ---- raw physics ----------------------------------------------------------------------
+
+
+def measure_mj_step(model, data, seconds):
+  """Single-thread `mj_step` loop, physics steps/s."""
+
+  def step_chunk():
+    for _ in range(MJ_STEP_CHUNK):
+      mujoco.mj_step(model, data)
+
+  return _rate(step_chunk, MJ_STEP_CHUNK, seconds)
+
+
+def measure_rollout(model, data, num_worlds, threads, seconds, nstep=PHYSICS_STEPS_PER_FRAME):
+  """`mujoco.rollout` of `num_worlds` copies of `data`'s state on `threads` threads.
+
+  Each call advances every world `nstep` steps (one control frame) and the next call
+  starts from where the last one ended, as a batched env would. Physics steps/s.
+  """
+  nstate = mujoco.mj_stateSize(model, FULL_PHYSICS)
+  initial_state = np.tile(_get_state(model, data), (num_worlds, 1))
+  control = np.ascontiguousarray(np.broadcast_to(data.ctrl, (num_worlds, nstep, model.nu)))
+  state = np.empty((num_worlds, nstep, nstate))
+  sensordata = np.empty((num_worlds, nstep, model.nsensordata))
+  models = [model] * num_worlds
+  # One MjData per pool thread; 0 threads runs on the calling thread, without a pool.
+  nthread = threads if threads > 1 else 0
+  datas = [mujoco.MjData(model) for _ in range(max(nthread, 1))]
+  with rollout.Rollout(nthread=nthread) as pool:
+
+    def step_frame():
+      # skip_checks: arrays are preallocated at their exact shapes, as an engine would.
+      pool.rollout(
+        models,
+        datas,
+        initial_state,
+        control,
+        nstep=nstep,
+        state=state,
+        sensordata=sensordata,
+        skip_checks=True,
+      )
+      np.copyto(initial_state, state[:, -1])
+
+    return _rate(step_frame, num_worlds * nstep, seconds)
+
+
+# ---- policy and collectors ------------------------------------------------------------
+
+
+class MlpPolicyNet(nn.Module):
+  """A 2x256 MLP over the concatenated observations, tanh output scaled into [low, high]."""
+
+  def __init__(self, in_features, low, high, batch_dims, hidden_sizes=HIDDEN_SIZES):
+    super().__init__()
+    self.batch_dims = batch_dims
+    self.mlp = MLP(
+      in_features=in_features,
+      out_features=low.numel(),
+      num_cells=list(hidden_sizes),
+      activation_class=nn.ELU,
+    )
+    self.register_buffer("offset", (high + low) / 2)
+    self.register_buffer("scale", (high - low) / 2)
+
+  def forward(self, *observations):
+    features = torch.cat(
+      [obs.flatten(self.batch_dims).to(self.offset.dtype) for obs in observations], dim=-1
+    )
+    return self.offset + self.scale * torch.tanh(self.mlp(features))
+
+
+def make_mlp_policy(env, seed=0):
+  """The benchmark's policy for `env`: reads every floating observation, writes "action"."""
+  torch.manual_seed(seed)
+  batch_dims = len(env.batch_size)
+  specs = env.observation_spec
+  keys = [key for key, spec in specs.items(True, True) if spec.dtype.is_floating_point]
+  in_features = sum(int(np.prod(specs[key].shape[batch_dims:])) for key in keys)
+  action_dim = env.action_spec.shape[-1]
+  # The bounds are per-world copies in a batched env: keep one row.
+  low = env.action_spec.space.low.reshape(-1, action_dim)[0].float()
+  high = env.action_spec.space.high.reshape(-1, action_dim)[0].float()
+  net = MlpPolicyNet(in_features, low, high, batch_dims).requires_grad_(False)
+  return TensorDictModule(net, in_keys=keys, out_keys=["action"])
+
+
+def measure_collector(env, policy, frames_per_batch, seconds):
+  """Frames/s and finished episodes of a TorchRL `Collector` over `env` with `policy`."""
+  collector = Collector(
+    env,
+    policy,
+    frames_per_batch=frames_per_batch,
+    total_frames=-1,
+    # A feed-forward policy needs no InitTracker; torchrl 0.15 warns about it otherwise.
+    auto_register_policy_transforms=False,
+  )
+  try:
+    batches = iter(collector)
+    next(batches)  # warm-up
+    frames = episodes = 0
+    start = time.perf_counter()
+    for batch in batches:
+      frames += batch.numel()
+      episodes += int(batch["next", "done"].sum())
+      elapsed = time.perf_counter() - start
+      if elapsed >= seconds:
+        return frames / elapsed, episodes, frames
+  finally:
+    collector.shutdown()
+
+
+def make_naive_env(seed=0):
+  """The naive path's env: our walker on a Floor with GoToTarget, one Composer world."""
+  walker = quadruped.Quadruped()
+  task = go_to_target.GoToTarget(
+    walker=walker,
+    arena=floors.Floor(),
+    physics_timestep=PHYSICS_TIMESTEP,
+    control_timestep=CONTROL_TIMESTEP,
+  )
+  env = composer.Environment(task, random_state=seed, strip_singleton_obs_buffer_dim=True)
+  return ComposerEnvWrapper(env, dtype=torch.float32)
+
+
+def measure_naive(seconds):
+  """(c): ComposerEnvWrapper + Collector + MLP policy, in physics steps/s."""
+  env = make_naive_env()
+  frames_per_s, episodes, frames = measure_collector(
+    env, make_mlp_policy(env), NAIVE_FRAMES_PER_BATCH, seconds
+  )
+  # Composer recompiles the MJCF at every reset (GoToTarget moves its target in the MJCF),
+  # and an untrained policy falls within a few frames: record what a reset costs.
+  composer_env = env._env
+  start = time.perf_counter()
+  for _ in range(NAIVE_TIMED_RESETS):
+    composer_env.reset()
+  reset_seconds = (time.perf_counter() - start) / NAIVE_TIMED_RESETS
+  env.close()
+  return {
+    "naive_frames_per_s": frames_per_s,
+    "naive_steps_per_s": frames_per_s * PHYSICS_STEPS_PER_FRAME,
+    "naive_mean_episode_frames": frames / max(episodes, 1),
+    "naive_composer_reset_ms": 1e3 * reset_seconds,
+  }
+
+
+# ---------------------------------------------------------------------------------------
+# (b) BATCHED ENGINE: the lead fills this in once `tmt_dmc.sim.BatchedQuadrupedEnv` lands.
+# ---------------------------------------------------------------------------------------
+def measure_batched(num_worlds, threads, seconds):
+  """(b): `BatchedQuadrupedEnv` + Collector + the same MLP policy, in physics steps/s.
+
+  While the batched env is missing or broken, records `batched_steps_per_s: None` and the
+  error, so the rest of the benchmark still runs.
+  """
+  try:
+    from tmt_dmc.sim import BatchedQuadrupedEnv
+
+    env = BatchedQuadrupedEnv(num_worlds=num_worlds, motion="trot", num_threads=threads, seed=0)
+    frames_per_s, episodes, frames = measure_collector(
+      env, make_mlp_policy(env), num_worlds * BATCHED_FRAMES_PER_WORLD, seconds
+    )
+    steps_per_frame = env.physics_steps_per_frame
+    env.close()
+  except Exception as error:  # reported in the results and the table, not hidden
+    return {"batched_steps_per_s": None, "batched_error": f"{type(error).__name__}: {error}"}
+  return {
+    "batched_frames_per_s": frames_per_s,
+    "batched_steps_per_s": frames_per_s * steps_per_frame,
+    "batched_mean_episode_frames": frames / max(episodes, 1),
+  }
+
+
+# ---- report ---------------------------------------------------------------------------
+
+
+def _ratio(numerator, denominator):
+  if numerator is None or denominator is None or denominator <= 0:
+    return None
+  return numerator / denominator
+
+
+def _cpu_model():
+  try:
+    with open("/proc/cpuinfo") as cpuinfo:
+      for line in cpuinfo:
+        if line.startswith("model name"):
+          return line.split(":", 1)[1].strip()
+  except OSError:
+    pass
+  return platform.processor() or platform.machine()
+
+
+def machine_info():
+  return {
+    "cpu_count": os.cpu_count(),
+    "cpu_affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+    "cpu_model": _cpu_model(),
+    "platform": platform.platform(),
+    "python": platform.python_version(),
+    "torch": torch.__version__,
+    "torchrl": torchrl.__version__,
+    "mujoco": mujoco.__version__,
+    "torch_num_threads": torch.get_num_threads(),
+    "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+    "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+  }
+
+
+def run_benchmark(seconds=5.0, threads=None, num_worlds=64, workload="env", include_naive=True):
+  """Runs every measurement and returns the results as a JSON-ready dict."""
+  if workload == "tensor":
+    raise app.UsageError(
+      "--workload=tensor is not implemented yet (reserved for a later issue); use --workload=env."
+    )
+  if workload != "env":
+    raise app.UsageError(f"Unknown --workload={workload!r}.")
+  threads = threads or os.cpu_count() or 1
+  if seconds <= 0 or num_worlds < 1 or threads < 1:
+    raise app.UsageError("--seconds, --num_worlds and --threads must be positive.")
+  torch.set_num_threads(1)  # the policy's matmuls must not compete with physics threads
+
+  walker = walker_model()
+  suite_quadruped = suite_quadruped_model()
+  results = {
+    "limit_steps_per_s": measure_rollout(*walker, num_worlds, threads, seconds),
+    "walker_raw_steps_per_s": measure_mj_step(*walker, seconds),
+    "suite_quadruped_raw_steps_per_s": measure_mj_step(*suite_quadruped, seconds),
+    "suite_quadruped_rollout_steps_per_s": measure_rollout(
+      *suite_quadruped, num_worlds, threads, seconds
+    ),
+  }
+  results["walker_rollout_steps_per_s"] = results["limit_steps_per_s"]
+  results.update(measure_batched(num_worlds, threads, seconds))
+  if include_naive:
+    results.update(measure_naive(seconds))
+  else:
+    results["naive_steps_per_s"] = None
+
+  results["ratio_batched_to_limit"] = _ratio(
+    results["batched_steps_per_s"], results["limit_steps_per_s"]
+  )
+  results["ratio_batched_to_naive"] = _ratio(
+    results["batched_steps_per_s"], results["naive_steps_per_s"]
+  )
+  # > 1 means our walker's physics is slower than the suite quadruped's.
+  results["ratio_suite_to_walker"] = _ratio(
+    results["suite_quadruped_raw_steps_per_s"], results["walker_raw_steps_per_s"]
+  )
+  results["ratio_suite_to_walker_rollout"] = _ratio(
+    results["suite_quadruped_rollout_steps_per_s"], results["walker_rollout_steps_per_s"]
+  )
+  results["targets"] = {name: f"{op} {bound}" for name, (op, bound) in TARGETS.items()}
+  results["config"] = {
+    "seconds": seconds,
+    "threads": threads,
+    "num_worlds": num_worlds,
+    "workload": workload,
+    "include_naive": include_naive,
+    "physics_timestep": PHYSICS_TIMESTEP,
+    "physics_steps_per_frame": PHYSICS_STEPS_PER_FRAME,
+    "policy": f"MLP {'x'.join(map(str, HIDDEN_SIZES))}, tanh output",
+  }
+  results["machine"] = machine_info()
+  return results
+
+
+def _verdict(name, value):
+  if value is None:
+    return "n/a"
+  op, bound = TARGETS[name]
+  passed = value >= bound if op == ">=" else value <= bound
+  return "PASS" if passed else "FAIL"
+
+
+def format_table(results):
+  """The results as a readable table."""
+  config = results["config"]
+
+  def steps(key):
+    value = results.get(key)
+    return "n/a" if value is None else f"{value:,.0f}"
+
+  worlds, threads = config["num_worlds"], config["threads"]
+  rows = [
+    (f"(a) limit: mujoco.rollout, {worlds} worlds, {threads} threads", "limit_steps_per_s"),
+    ("(b) batched: BatchedQuadrupedEnv + MLP (Collector)", "batched_steps_per_s"),
+    ("(c) naive: ComposerEnvWrapper + MLP (Collector)", "naive_steps_per_s"),
+    ("raw mj_step, 1 thread: our walker", "walker_raw_steps_per_s"),
+    ("raw mj_step, 1 thread: suite quadruped", "suite_quadruped_raw_steps_per_s"),
+    (f"mujoco.rollout, {threads} threads: suite quadruped", "suite_quadruped_rollout_steps_per_s"),
+  ]
+  lines = [
+    f"Throughput in physics steps/s (1 frame = {config['physics_steps_per_frame']} steps), "
+    f"{config['seconds']:g} s per measurement",
+    f"machine: {results['machine']['cpu_model']}, {results['machine']['cpu_count']} CPUs",
+    "",
+  ]
+  lines += [f"  {label:<58} {steps(key):>14}" for label, key in rows]
+  if results.get("batched_error"):
+    lines.append(f"  (b) unavailable: {results['batched_error']}")
+  if results.get("naive_mean_episode_frames") is not None:
+    lines.append(
+      f"  (c) mean episode: {results['naive_mean_episode_frames']:.1f} frames; "
+      f"Composer reset: {results['naive_composer_reset_ms']:.1f} ms"
+    )
+  if results.get("batched_mean_episode_frames") is not None:
+    lines.append(f"  (b) mean episode: {results['batched_mean_episode_frames']:.1f} frames")
+  lines += ["", "  ratio                        value    target"]
+  for name, label in (
+    ("ratio_batched_to_limit", "b/a"),
+    ("ratio_batched_to_naive", "b/c"),
+    ("ratio_suite_to_walker", "suite/walker, 1 thread"),
+  ):
+    value = results[name]
+    shown = "n/a" if value is None else f"{value:.3g}"
+    op, bound = TARGETS[name]
+    lines.append(f"  {name:<26} {shown:>7}    {op} {bound:<6} {_verdict(name, value):<5} ({label})")
+  rollout_ratio = results["ratio_suite_to_walker_rollout"]
+  lines.append(f"  ratio_suite_to_walker_rollout {rollout_ratio:.3g}    (suite/walker, rollout)")
+  return "\n".join(lines)
+
+
+def main(argv):
+  if len(argv) > 1:
+    raise app.UsageError(f"Unexpected arguments: {argv[1:]}")
+  results = run_benchmark(
+    seconds=FLAGS.seconds,
+    threads=FLAGS.threads,
+    num_worlds=FLAGS.num_worlds,
+    workload=FLAGS.workload,
+    include_naive=FLAGS.include_naive,
+  )
+  print(format_table(results))
+  if FLAGS.json_out:
+    with open(FLAGS.json_out, "w") as json_file:
+      json.dump(results, json_file, indent=2)
+    print(f"\nwrote {FLAGS.json_out}")
+
+
+if __name__ == "__main__":
+  app.run(main)

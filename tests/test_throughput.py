@@ -1,0 +1,80 @@
+"""Smoke test of the throughput benchmark: its main path, with tiny settings."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+STEP_RATE_KEYS = (
+  "limit_steps_per_s",
+  "naive_steps_per_s",
+  "walker_raw_steps_per_s",
+  "suite_quadruped_raw_steps_per_s",
+  "suite_quadruped_rollout_steps_per_s",
+  "ratio_suite_to_walker",
+)
+
+
+def _run_benchmark(*args, timeout=120):
+  env = dict(os.environ, OMP_NUM_THREADS="1")
+  return subprocess.run(
+    [sys.executable, "-m", "benchmarks.throughput", *args],
+    cwd=REPO_ROOT,
+    env=env,
+    capture_output=True,
+    text=True,
+    timeout=timeout,
+  )
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+  json_out = tmp_path_factory.mktemp("throughput") / "throughput.json"
+  completed = _run_benchmark(
+    "--seconds=0.2", "--num_worlds=4", "--threads=2", f"--json_out={json_out}"
+  )
+  assert completed.returncode == 0, completed.stderr[-3000:]
+  assert "ratio_batched_to_limit" in completed.stdout  # the printed table
+  with open(json_out) as json_file:
+    return json.load(json_file)
+
+
+def test_json_has_positive_rates(results):
+  for key in STEP_RATE_KEYS:
+    assert isinstance(results[key], float), key
+    assert results[key] > 0, key
+
+
+def test_batched_is_measured_or_explained(results):
+  batched = results["batched_steps_per_s"]
+  if batched is None:
+    assert results["batched_error"]
+    assert results["ratio_batched_to_limit"] is None
+    assert results["ratio_batched_to_naive"] is None
+  else:
+    assert batched > 0
+    assert results["ratio_batched_to_limit"] == pytest.approx(
+      batched / results["limit_steps_per_s"]
+    )
+    assert results["ratio_batched_to_naive"] == pytest.approx(
+      batched / results["naive_steps_per_s"]
+    )
+
+
+def test_json_records_machine_and_config(results):
+  machine = results["machine"]
+  for key in ("cpu_count", "platform", "torch", "mujoco", "date"):
+    assert machine[key], key
+  assert machine["torch_num_threads"] == 1
+  assert results["config"]["num_worlds"] == 4
+  assert results["config"]["threads"] == 2
+
+
+def test_tensor_workload_is_not_implemented_yet():
+  completed = _run_benchmark("--workload=tensor", "--seconds=0.2")
+  assert completed.returncode != 0
+  assert "not implemented yet" in completed.stderr
