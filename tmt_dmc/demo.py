@@ -20,7 +20,7 @@ from tmt_dmc.sim.physics import ModelIndex, build_model
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
-flags.DEFINE_list("motions", list(motions.MOTIONS), "Motions to play.")
+flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
 flags.DEFINE_integer("width", 320, "Frame width.")
@@ -57,7 +57,7 @@ class MotionPlayer:
 
 def main(argv):
   del argv
-  chosen = [motions.get(name) for name in FLAGS.motions]
+  chosen = [motions.get(name) for name in FLAGS.play]
   os.makedirs(FLAGS.out, exist_ok=True)
   player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
   try:
@@ -85,7 +85,7 @@ def main(argv):
   summary = {
     "contact_sheet": sheet_path,
     "video": video_path,
-    "motions": FLAGS.motions,
+    "motions": FLAGS.play,
     "frames": len(frames),
   }
   print(json.dumps(summary, indent=2))

@@ -5,9 +5,9 @@ from tmt_dmc.sim.env import BatchedQuadrupedEnv
 from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
 
 __all__ = [
-    "BatchedPhysics",
-    "BatchedQuadrupedEnv",
-    "ComposerEnvWrapper",
-    "ModelIndex",
-    "build_model",
+  "BatchedPhysics",
+  "BatchedQuadrupedEnv",
+  "ComposerEnvWrapper",
+  "ModelIndex",
+  "build_model",
 ]

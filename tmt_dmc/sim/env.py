@@ -123,7 +123,7 @@ class BatchedQuadrupedEnv(EnvBase):
   def _reference_state(self, phase, yaw):
     """Full physics states of the motion's reference at `phase`, facing `yaw`."""
     qpos, qvel = reference_qpos_qvel(
-        self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
+      self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
     )
     return self.physics.states_from(qpos, qvel)
 

@@ -34,12 +34,12 @@ def _rotate(w, x, y, z, vec):
   ty = 2.0 * (z * vx - x * vz)
   tz = 2.0 * (x * vy - y * vx)
   return np.stack(
-      [
-          vx + w * tx + (y * tz - z * ty),
-          vy + w * ty + (z * tx - x * tz),
-          vz + w * tz + (x * ty - y * tx),
-      ],
-      axis=-1,
+    [
+      vx + w * tx + (y * tz - z * ty),
+      vy + w * ty + (z * tx - x * tz),
+      vz + w * tz + (x * ty - y * tx),
+    ],
+    axis=-1,
   )
 
 

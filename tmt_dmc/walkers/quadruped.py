@@ -22,10 +22,10 @@ JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in LEG_JOINTS)
 # Leg geometry, in metres, read by the motions' inverse kinematics. These must equal
 # the MJCF above; tests/test_walker.py checks them against the compiled model.
 HIP_OFFSETS = {
-    "front_left": (0.1881, 0.04675, 0.0),
-    "front_right": (0.1881, -0.04675, 0.0),
-    "hind_left": (-0.1881, 0.04675, 0.0),
-    "hind_right": (-0.1881, -0.04675, 0.0),
+  "front_left": (0.1881, 0.04675, 0.0),
+  "front_right": (0.1881, -0.04675, 0.0),
+  "hind_left": (-0.1881, 0.04675, 0.0),
+  "hind_right": (-0.1881, -0.04675, 0.0),
 }
 ABDUCTION_OFFSET = 0.08  # lateral distance from the abduction axis to the leg's plane
 THIGH_LENGTH = 0.213
@@ -34,12 +34,12 @@ FOOT_RADIUS = 0.023
 # Standing pose per leg (abduction, hip, knee), Go1's home pose; torso height above
 # flat ground when standing in it.
 STAND_JOINTS = (0.0, 0.9, -1.8)
-STAND_HEIGHT = 0.275
+STAND_HEIGHT = 0.288
 BODY_LENGTH = 0.645  # nose to tail tip, Go1 datasheet; tasks size holes by it.
 
 # Sensors whose touch means the walker has fallen (a non-foot body on the ground).
 FALL_TOUCH_SENSORS = ("torso_touch", "head_touch") + tuple(
-    f"{leg}_{part}_touch" for leg in LEGS for part in ("thigh", "calf")
+  f"{leg}_{part}_touch" for leg in LEGS for part in ("thigh", "calf")
 )
 FOOT_TOUCH_SENSORS = tuple(f"{leg}_foot_touch" for leg in LEGS)
 
@@ -86,8 +86,8 @@ class Quadruped(legacy_base.Walker):
   @property
   def marker_geoms(self):
     return [
-        self._mjcf_root.find("geom", "front_left_thigh"),
-        self._mjcf_root.find("geom", "front_right_thigh"),
+      self._mjcf_root.find("geom", "front_left_thigh"),
+      self._mjcf_root.find("geom", "front_right_thigh"),
     ]
 
   @composer.cached_property
@@ -176,9 +176,7 @@ class QuadrupedObservables(legacy_base.WalkerObservables):
 
   @composer.observable
   def sensors_velocimeter(self):
-    return observable.MJCFFeature(
-        "sensordata", self._entity.mjcf_model.sensor.velocimeter
-    )
+    return observable.MJCFFeature("sensordata", self._entity.mjcf_model.sensor.velocimeter)
 
   @composer.observable
   def prev_action(self):
@@ -187,19 +185,19 @@ class QuadrupedObservables(legacy_base.WalkerObservables):
   @property
   def proprioception(self):
     return [
-        self.joints_pos,
-        self.joints_vel,
-        self.body_height,
-        self.end_effectors_pos,
-        self.world_zaxis,
-        self.foot_contacts,
+      self.joints_pos,
+      self.joints_vel,
+      self.body_height,
+      self.end_effectors_pos,
+      self.world_zaxis,
+      self.foot_contacts,
     ] + self._collect_from_attachments("proprioception")
 
   @property
   def kinematic_sensors(self):
     return [
-        self.sensors_gyro,
-        self.sensors_accelerometer,
-        self.sensors_velocimeter,
-        self.sensors_framequat,
+      self.sensors_gyro,
+      self.sensors_accelerometer,
+      self.sensors_velocimeter,
+      self.sensors_framequat,
     ] + self._collect_from_attachments("kinematic_sensors")

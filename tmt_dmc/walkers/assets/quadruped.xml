@@ -68,7 +68,7 @@
   <worldbody>
     <body name="torso" childclass="quadruped">
       <camera name="egocentric" pos="0.33 0 0.07" xyaxes="0 -1 0 0 0 1" fovy="80"/>
-      <camera name="side" mode="trackcom" pos="0 -1.6 0.25" xyaxes="1 0 0 0 0.15 1" fovy="45"/>
+      <camera name="side" mode="trackcom" pos="0 -1.25 0.45" xyaxes="1 0 0 0 0.35 1" fovy="45"/>
       <camera name="back" mode="trackcom" pos="-1.6 0 0.6" xyaxes="0 -1 0 0.35 0 1" fovy="45"/>
       <inertial pos="0 0 0" mass="5.204" diaginertia="0.016948 0.065719 0.074389"/>
       <geom name="torso" type="box" size="0.19 0.075 0.055"/>

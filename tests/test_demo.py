@@ -1,0 +1,41 @@
+"""The README's main job, at a tiny size: it writes a contact sheet and a video."""
+
+import os
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+from absl.testing import flagsaver
+
+from tmt_dmc import demo
+
+needs_gl = pytest.mark.skipif(
+  not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY"),
+  reason="rendering needs MUJOCO_GL=osmesa (Debian's libosmesa6) or a display",
+)
+
+
+@needs_gl
+def test_demo_writes_contact_sheet_and_video(tmp_path):
+  from absl import flags
+
+  flags.FLAGS.mark_as_parsed()
+  with flagsaver.flagsaver(
+    out=str(tmp_path), play=["trot", "sit"], key_poses=3, cycles=1, width=96, height=64
+  ):
+    demo.main([])
+  sheet = imageio.imread(tmp_path / "motions.png")
+  assert sheet.shape[:2] == (2 * 64, 3 * 96)
+  # Not a blank picture: the walker and floor make the pixels vary.
+  assert np.std(sheet[..., :3]) > 10
+  frames = imageio.mimread(tmp_path / "motions.mp4", memtest=False)
+  expected = round(0.48 * 30) + round(2.0 * 30)
+  assert len(frames) == expected
+  assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_demo_fails_clearly_without_gl(monkeypatch):
+  monkeypatch.delenv("MUJOCO_GL", raising=False)
+  monkeypatch.delenv("DISPLAY", raising=False)
+  with pytest.raises(RuntimeError, match="MUJOCO_GL=osmesa"):
+    demo.MotionPlayer(32, 32, "walker/side")

@@ -1,0 +1,135 @@
+"""The `.npz` clip format: one motion cycle, tabulated over phase, for your own motions.
+
+A clip is a NumPy `.npz` archive (`np.load(path)` reads it) holding one cycle of a motion
+sampled at K phases. Bring your own cycles (retargeted motion capture, another
+generator) by writing these arrays; `load_clip` turns the file into a `Motion`.
+
+Arrays (K samples; float64 unless noted; lengths in metres, angles in radians):
+
+  phase                  (K,)      strictly increasing, phase[0] == 0, phase[-1] < 1; the
+                                   cycle closes from the last sample back to the first.
+  joint_angles           (K, 12)   in `tmt_dmc.walkers.quadruped.JOINT_NAMES` order.
+  joint_velocities       (K, 12)   rad/s, same order.
+  root_height            (K,)      torso origin above the ground.
+  root_orientation       (K, 4)    unit wxyz quaternion of the torso in the heading frame.
+  root_velocity          (K, 3)    m/s, in the heading frame (x forward, z up).
+  root_angular_velocity  (K, 3)    rad/s, in the heading frame.
+  foot_positions         (K, 4, 3) foot-sphere centres in the heading frame, legs in
+                                   `LEGS` order; z is the height above the ground.
+  foot_contacts          (K, 4)    bool (or 0/1): the foot is in stance.
+
+Scalars (0-d arrays):
+
+  name            str     the motion's name.
+  period          float   seconds per cycle, positive.
+  format_version  int     `FORMAT_VERSION` (1).
+
+The heading frame is the world translated with the root's ground point and turned with
+its yaw. Every array must be finite. Other keys are ignored. The root's travel is not
+stored: `Motion.root_position` integrates `root_velocity`.
+
+`save_clip` writes atomically: it writes a temporary file in the target's directory and
+renames it over the target, so a failed save leaves no half-written clip behind.
+"""
+
+import os
+import tempfile
+import zipfile
+import zlib
+
+import numpy as np
+
+from tmt_dmc.motions.motion import FIELDS, Motion
+
+FORMAT_VERSION = 1
+CLIPS_DIR = os.path.join(os.path.dirname(__file__), "clips")
+ARRAY_KEYS = ("phase",) + tuple(FIELDS)
+SCALAR_KEYS = ("name", "period", "format_version")
+
+
+def clip_path(name):
+  """Path of the shipped clip of the named motion."""
+  return os.path.join(CLIPS_DIR, f"{name}.npz")
+
+
+def save_clip(motion, path):
+  """Writes `motion` to `path` as an `.npz` clip, atomically.
+
+  Args:
+    motion: a `Motion`.
+    path: the file to write (used as given: no ".npz" is appended).
+  """
+  if not isinstance(motion, Motion):
+    raise TypeError(f"save_clip needs a Motion; got {type(motion).__name__}")
+  path = os.fspath(path)
+  directory = os.path.dirname(os.path.abspath(path))
+  arrays = {key: motion.samples[key] for key in ARRAY_KEYS}
+  arrays["name"] = np.array(motion.name)
+  arrays["period"] = np.array(motion.period, dtype=np.float64)
+  arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+  handle, temporary = tempfile.mkstemp(
+    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+  )
+  try:
+    with os.fdopen(handle, "wb") as file:
+      np.savez_compressed(file, **arrays)
+      file.flush()
+      os.fsync(file.fileno())
+    os.replace(temporary, path)
+  except BaseException:
+    # Whatever went wrong (including an interrupt), remove the partial file.
+    if os.path.exists(temporary):
+      os.remove(temporary)
+    raise
+
+
+def _scalar(arrays, key, path):
+  value = arrays[key]
+  if value.shape != ():
+    raise ValueError(f"{path}: {key!r} must be a scalar (a 0-d array); got shape {value.shape}")
+  return value[()]
+
+
+def load_clip(path):
+  """The `Motion` stored in the `.npz` clip at `path`, validated.
+
+  Raises:
+    FileNotFoundError: if there is no such file.
+    ValueError: naming the file and what was expected, if it is not a readable `.npz`
+      archive (truncated, corrupt) or does not hold a valid clip (a missing key, a wrong
+      shape, a non-increasing phase, non-finite values, another format version).
+  """
+  path = os.fspath(path)
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"no clip at {path}")
+  unreadable = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, KeyError)
+  try:
+    archive = np.load(path, allow_pickle=False)
+  except unreadable as error:
+    raise ValueError(f"{path}: not a readable .npz clip archive ({error})") from error
+  if not isinstance(archive, np.lib.npyio.NpzFile):
+    raise ValueError(f"{path}: a single .npy array, not an .npz clip archive")
+  try:
+    with archive:
+      # Read every member now: a truncated or corrupt member only fails when read.
+      arrays = {key: archive[key] for key in archive.files}
+  except unreadable as error:
+    raise ValueError(f"{path}: not a readable .npz clip archive ({error})") from error
+  missing = [key for key in ARRAY_KEYS + SCALAR_KEYS if key not in arrays]
+  if missing:
+    raise ValueError(
+      f"{path}: missing {missing}; a clip needs arrays {list(ARRAY_KEYS)} and scalars "
+      f"{list(SCALAR_KEYS)} (see tmt_dmc.motions.clip)"
+    )
+  version = _scalar(arrays, "format_version", path)
+  if not np.issubdtype(np.asarray(version).dtype, np.integer) or int(version) != FORMAT_VERSION:
+    raise ValueError(f"{path}: format_version must be {FORMAT_VERSION}; got {version!r}")
+  name = _scalar(arrays, "name", path)
+  if not isinstance(name, str) or not name:
+    raise ValueError(f"{path}: 'name' must be a non-empty string; got {name!r}")
+  period = _scalar(arrays, "period", path)
+  if not np.issubdtype(np.asarray(period).dtype, np.floating) and not np.issubdtype(
+    np.asarray(period).dtype, np.integer
+  ):
+    raise ValueError(f"{path}: 'period' must be a number of seconds; got {period!r}")
+  return Motion(name, float(period), {key: arrays[key] for key in ARRAY_KEYS}, where=path)

@@ -1,0 +1,45 @@
+"""Regenerates the shipped motion clips: `python -m tmt_dmc.motions.export --out_dir=DIR`.
+
+Writes `<name>.npz` (see `tmt_dmc.motions.clip`) for every motion of `MOTIONS`, from the
+procedural generator. The default directory is the package's own `clips/`.
+"""
+
+import os
+
+from absl import app, flags
+
+from tmt_dmc.motions import clip, gait, library
+
+FLAGS = flags.FLAGS
+flags.DEFINE_string("out_dir", clip.CLIPS_DIR, "Directory to write the clips into.")
+flags.DEFINE_list("motions", list(library.MOTIONS), "Motions to export.")
+flags.DEFINE_integer("num_samples", None, "Samples per cycle (default: each motion's own).")
+
+
+def export(out_dir, names=library.MOTIONS, num_samples=None):
+  """Writes the named motions' clips into `out_dir`; returns the paths written.
+
+  Args:
+    out_dir: directory to write into (created if needed).
+    names: motions of `MOTIONS` to export.
+    num_samples: samples per cycle; None for each motion's own (`library.num_samples`).
+  """
+  os.makedirs(out_dir, exist_ok=True)
+  paths = []
+  for name in names:
+    samples = num_samples or library.num_samples(name)
+    motion = gait.Gait(library.parameters(name)).motion(samples)
+    path = os.path.join(out_dir, f"{name}.npz")
+    clip.save_clip(motion, path)
+    paths.append(path)
+  return paths
+
+
+def main(argv):
+  del argv
+  for path in export(FLAGS.out_dir, FLAGS.motions, FLAGS.num_samples):
+    print(f"wrote {path} ({os.path.getsize(path) / 1024:.1f} KiB)")
+
+
+if __name__ == "__main__":
+  app.run(main)

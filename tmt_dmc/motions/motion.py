@@ -1,0 +1,228 @@
+"""`Motion`: one cycle of a reference motion, tabulated over phase and interpolated.
+
+A motion is a cycle indexed by phase in [0, 1). It stores K samples (the `.npz` clip
+format's arrays, see `tmt_dmc.motions.clip`) and answers queries at any phases, vectorized,
+by periodic linear interpolation: cheap enough for training code that asks for thousands
+of phases per step.
+
+Frames: the *heading frame* is the world translated with the root's ground point (its x
+and y) and turned with its yaw; z stays the height above the ground. Foot positions,
+root linear and angular velocities are in it. Root orientations are wxyz quaternions of
+the torso relative to the heading frame.
+"""
+
+import numpy as np
+
+from tmt_dmc.walkers.quadruped import JOINT_NAMES, LEGS
+
+# Per-sample trailing shapes of the tabulated arrays; K samples lead each.
+FIELDS = {
+  "joint_angles": (len(JOINT_NAMES),),
+  "joint_velocities": (len(JOINT_NAMES),),
+  "root_height": (),
+  "root_orientation": (4,),
+  "root_velocity": (3,),
+  "root_angular_velocity": (3,),
+  "foot_positions": (len(LEGS), 3),
+  "foot_contacts": (len(LEGS),),
+}
+
+
+def check_phase(phase):
+  """`phase` as a float64 array, or ValueError unless every value is finite and in [0, 1)."""
+  try:
+    values = np.asarray(phase, dtype=np.float64)
+  except (TypeError, ValueError) as error:
+    raise ValueError(
+      f"phase must be a number or an array of numbers in [0, 1); got {phase!r}"
+    ) from error
+  bad = ~np.isfinite(values) | (values < 0.0) | (values >= 1.0)
+  if np.any(bad):
+    examples = np.unique(values[bad])[:5]
+    raise ValueError(
+      f"phase must be finite and in [0, 1) (0 inclusive, 1 exclusive); got {examples}"
+    )
+  return values
+
+
+def validate_samples(samples, where):
+  """Checks a dict of tabulated arrays; returns clean read-only float64/bool copies.
+
+  Args:
+    samples: a mapping with "phase" and every key of `FIELDS`.
+    where: what the samples came from (a file name), for the error messages.
+
+  Raises:
+    ValueError: naming `where` and what was expected.
+  """
+  expected = ("phase",) + tuple(FIELDS)
+  missing = [key for key in expected if key not in samples]
+  if missing:
+    raise ValueError(f"{where}: missing arrays {missing}; a motion needs {list(expected)}")
+  clean = {}
+  try:
+    phase = np.asarray(samples["phase"], dtype=np.float64)
+  except (TypeError, ValueError) as error:
+    raise ValueError(f"{where}: 'phase' must be numeric ({error})") from error
+  if phase.ndim != 1 or len(phase) < 2:
+    raise ValueError(f"{where}: 'phase' must have shape (K,) with K >= 2; got {phase.shape}")
+  if not np.all(np.isfinite(phase)):
+    raise ValueError(f"{where}: 'phase' must be finite")
+  if phase[0] != 0.0 or phase[-1] >= 1.0 or np.any(np.diff(phase) <= 0.0):
+    raise ValueError(
+      f"{where}: 'phase' must start at 0, increase strictly and stay below 1; "
+      f"got {phase[0]} .. {phase[-1]}"
+    )
+  count = len(phase)
+  clean["phase"] = phase
+  for key, trailing in FIELDS.items():
+    shape = (count,) + trailing
+    raw = np.asarray(samples[key])
+    if raw.shape != shape:
+      raise ValueError(f"{where}: {key!r} must have shape {shape} (K={count}); got {raw.shape}")
+    if key == "foot_contacts":
+      if raw.dtype != np.bool_ and not np.all((raw == 0) | (raw == 1)):
+        raise ValueError(f"{where}: 'foot_contacts' must be booleans (or 0/1)")
+      clean[key] = raw.astype(np.bool_)
+      continue
+    try:
+      value = raw.astype(np.float64)
+    except (TypeError, ValueError) as error:
+      raise ValueError(f"{where}: {key!r} must be numeric ({error})") from error
+    if not np.all(np.isfinite(value)):
+      raise ValueError(f"{where}: {key!r} has non-finite values")
+    clean[key] = value
+  norms = np.linalg.norm(clean["root_orientation"], axis=-1)
+  if np.any(np.abs(norms - 1.0) > 1e-6):
+    raise ValueError(f"{where}: 'root_orientation' must hold unit quaternions (wxyz)")
+  for value in clean.values():
+    value.setflags(write=False)
+  return clean
+
+
+class Motion:
+  """One cycle of a reference motion; every query takes phases of any shape.
+
+  Attributes:
+    name: the motion's name.
+    period: duration of one cycle, seconds.
+    speed: mean forward speed, m/s (the root's x advances `speed * period` per cycle).
+    samples: the read-only tabulated arrays (the clip format's), keyed by field name.
+  """
+
+  def __init__(self, name, period, samples, where=None):
+    """A motion from tabulated samples (see `tmt_dmc.motions.clip` for the layout).
+
+    Args:
+      name: the motion's name.
+      period: seconds per cycle, positive.
+      samples: a mapping with "phase" (K,) and every array of `FIELDS`.
+      where: where the samples came from, for error messages (default: the name).
+    """
+    where = where or f"motion {name!r}"
+    period = float(period)
+    if not (np.isfinite(period) and period > 0.0):
+      raise ValueError(f"{where}: period must be a positive number of seconds; got {period}")
+    self.name = str(name)
+    self.period = period
+    self.samples = validate_samples(samples, where)
+    phase = self.samples["phase"]
+    # Extended by one wrapped sample, so that the last interval closes the cycle.
+    self._knots = np.append(phase, 1.0)
+    self._tables = {
+      key: np.concatenate([value, value[:1]], axis=0)
+      for key, value in self.samples.items()
+      if key != "phase"
+    }
+    # Quaternions q and -q are one rotation: align each with its predecessor so that
+    # interpolation takes the short way round.
+    quats = self._tables["root_orientation"].copy()
+    for k in range(1, len(quats)):
+      if np.dot(quats[k], quats[k - 1]) < 0.0:
+        quats[k] = -quats[k]
+    self._tables["root_orientation"] = quats
+    # Root x and y: the exact integral of the linearly interpolated velocity.
+    velocity = self._tables["root_velocity"][:, :2]
+    widths = np.diff(self._knots)[:, None] * self.period
+    steps = 0.5 * (velocity[:-1] + velocity[1:]) * widths
+    self._travel = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+    self.speed = float(self._travel[-1, 0] / self.period)
+
+  def __repr__(self):
+    return f"Motion({self.name!r}, period={self.period:.3f} s, speed={self.speed:.3f} m/s)"
+
+  @property
+  def num_samples(self):
+    return len(self.samples["phase"])
+
+  # ---- interpolation ---------------------------------------------------------------
+
+  def _locate(self, phase):
+    phase = check_phase(phase)
+    index = np.clip(np.searchsorted(self._knots, phase, side="right") - 1, 0, self.num_samples - 1)
+    fraction = (phase - self._knots[index]) / (self._knots[index + 1] - self._knots[index])
+    return index, fraction
+
+  def _interpolate(self, key, phase):
+    index, fraction = self._locate(phase)
+    table = self._tables[key]
+    weight = fraction.reshape(fraction.shape + (1,) * (table.ndim - 1))
+    return (1.0 - weight) * table[index] + weight * table[index + 1]
+
+  def joint_angles(self, phase):
+    """(..., 12) joint angles, radians, in `JOINT_NAMES` order."""
+    return self._interpolate("joint_angles", phase)
+
+  def joint_velocities(self, phase):
+    """(..., 12) joint velocities, rad/s, in `JOINT_NAMES` order."""
+    return self._interpolate("joint_velocities", phase)
+
+  def root_height(self, phase):
+    """(...) height of the root (torso origin) above the ground, metres."""
+    return self._interpolate("root_height", phase)
+
+  def root_orientation(self, phase):
+    """(..., 4) unit wxyz quaternion of the torso in the heading frame."""
+    quat = self._interpolate("root_orientation", phase)
+    return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+
+  def root_velocity(self, phase):
+    """(..., 3) linear velocity of the root in the heading frame, m/s."""
+    return self._interpolate("root_velocity", phase)
+
+  def root_angular_velocity(self, phase):
+    """(..., 3) angular velocity of the root in the heading frame, rad/s."""
+    return self._interpolate("root_angular_velocity", phase)
+
+  def foot_positions(self, phase):
+    """(..., 4, 3) foot-sphere centres in the heading frame (z: height above ground)."""
+    return self._interpolate("foot_positions", phase)
+
+  def foot_contacts(self, phase):
+    """(..., 4) booleans in `LEGS` order: the nearest sample's contact flags."""
+    index, fraction = self._locate(phase)
+    nearest = np.where(fraction < 0.5, index, index + 1)
+    return self._tables["foot_contacts"][nearest]
+
+  def root_position(self, phase):
+    """(..., 3) root position: x, y travelled since phase 0 (heading frame), z the height."""
+    index, fraction = self._locate(phase)
+    velocity = self._tables["root_velocity"][:, :2]
+    width = (self._knots[index + 1] - self._knots[index]) * self.period
+    t = fraction[..., None]
+    start, end = velocity[index], velocity[index + 1]
+    travelled = self._travel[index] + width[..., None] * (start * t + 0.5 * (end - start) * t * t)
+    return np.concatenate([travelled, self.root_height(phase)[..., None]], axis=-1)
+
+  def state(self, phase):
+    """Every interpolated quantity at `phase`, as a dict (one lookup for all of them)."""
+    index, fraction = self._locate(phase)
+    out = {}
+    for key, table in self._tables.items():
+      if key == "foot_contacts":
+        out[key] = table[np.where(fraction < 0.5, index, index + 1)]
+        continue
+      weight = fraction.reshape(fraction.shape + (1,) * (table.ndim - 1))
+      out[key] = (1.0 - weight) * table[index] + weight * table[index + 1]
+    out["root_orientation"] /= np.linalg.norm(out["root_orientation"], axis=-1, keepdims=True)
+    return out

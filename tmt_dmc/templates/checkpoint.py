@@ -1,0 +1,64 @@
+"""Template checkpoints: one self-describing `.pt` file per motion.
+
+A checkpoint holds the networks' weights (the observation normalizer included), the
+configuration that rebuilds them, the motion's content hash, and metadata: samples
+used, wall-clock hours, samples per hour, code version. Training checkpoints add the
+optimizer and counters so that `--resume` continues where a killed run stopped; the
+shipped ones in `checkpoints/` drop them to stay small. Writes are atomic.
+"""
+
+import hashlib
+import os
+import tempfile
+
+import numpy as np
+import torch
+
+FORMAT = "tmt_dmc.template/1"
+SHIPPED_DIR = os.path.join(os.path.dirname(__file__), "checkpoints")
+
+
+def motion_hash(motion):
+  """A content hash of a motion's reference (its densely sampled joint angles and root)."""
+  phases = np.linspace(0.0, 1.0, 97, endpoint=False)
+  digest = hashlib.sha256()
+  for array in (
+    motion.joint_angles(phases),
+    motion.root_height(phases),
+    motion.root_velocity(phases),
+    np.asarray([motion.period]),
+  ):
+    digest.update(np.ascontiguousarray(np.round(array, 6), dtype=np.float64).tobytes())
+  return digest.hexdigest()[:16]
+
+
+def save(path, payload):
+  """Writes `payload` to `path` atomically (a temporary file, then a rename)."""
+  directory = os.path.dirname(os.path.abspath(path))
+  os.makedirs(directory, exist_ok=True)
+  handle, tmp = tempfile.mkstemp(dir=directory, suffix=".pt.tmp")
+  os.close(handle)
+  try:
+    torch.save({"format": FORMAT, **payload}, tmp)
+    os.replace(tmp, path)
+  finally:
+    if os.path.exists(tmp):
+      os.remove(tmp)
+
+
+def load(path):
+  """Reads a checkpoint, checking that it is one."""
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"no template checkpoint at {path}")
+  try:
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+  except Exception as error:  # noqa: BLE001 - any unreadable file is the same problem
+    raise ValueError(f"{path} is not a readable template checkpoint: {error}") from error
+  if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+    found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+    raise ValueError(f"{path}: expected a checkpoint of format {FORMAT!r}, found {found!r}")
+  return payload
+
+
+def shipped_path(motion_name):
+  return os.path.join(SHIPPED_DIR, f"{motion_name}.pt")
