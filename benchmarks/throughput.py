@@ -61,6 +61,7 @@ MJ_STEP_CHUNK = 200  # physics steps between clock reads in the single-thread lo
 NAIVE_FRAMES_PER_BATCH = 64
 NAIVE_TIMED_RESETS = 5
 BATCHED_FRAMES_PER_WORLD = 8
+REPLAY_FRAMES = 40  # control steps of (b) recorded for the workload replay
 FULL_PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 # name: (comparison, bound). The issue's acceptance targets.
@@ -282,20 +283,78 @@ def measure_naive(seconds):
 # ---------------------------------------------------------------------------------------
 # (b) BATCHED ENGINE: the lead fills this in once `tmt_dmc.sim.BatchedQuadrupedEnv` lands.
 # ---------------------------------------------------------------------------------------
+def record_workload(env, policy, frames):
+  """(state, ctrl) before each of `frames` control steps of `env` under `policy`."""
+  recorded = []
+  step = env.physics.step
+
+  def recording_step(ctrl, xfrc_applied=None):
+    recorded.append((env.physics.state.copy(), ctrl.copy()))
+    return step(ctrl, xfrc_applied)
+
+  env.physics.step = recording_step
+  try:
+    td = env.reset()
+    with torch.no_grad():
+      for _ in range(frames):
+        _, td = env.step_and_maybe_reset(policy(td))
+  finally:
+    env.physics.step = step
+  return recorded
+
+
+def measure_replay(model, recorded, threads, seconds, nstep=PHYSICS_STEPS_PER_FRAME):
+  """`mujoco.rollout` alone over the batched env's own recorded states and controls.
+
+  The same physics work as (b) (the same gaits, contacts and falls), with nothing else:
+  the limit for this workload, beside (a)'s standing-still limit.
+  """
+  num_worlds = recorded[0][0].shape[0]
+  nstate = recorded[0][0].shape[1]
+  controls = [np.ascontiguousarray(np.repeat(c[:, None], nstep, axis=1)) for _, c in recorded]
+  state = np.empty((num_worlds, nstep, nstate))
+  sensordata = np.empty((num_worlds, nstep, model.nsensordata))
+  models = [model] * num_worlds
+  nthread = threads if threads > 1 else 0
+  datas = [mujoco.MjData(model) for _ in range(max(nthread, 1))]
+  position = [0]
+  with rollout.Rollout(nthread=nthread) as pool:
+
+    def step_frame():
+      i = position[0] % len(recorded)
+      position[0] += 1
+      pool.rollout(
+        models,
+        datas,
+        recorded[i][0],
+        controls[i],
+        nstep=nstep,
+        state=state,
+        sensordata=sensordata,
+        skip_checks=True,
+      )
+
+    return _rate(step_frame, num_worlds * nstep, seconds)
+
+
 def measure_batched(num_worlds, threads, seconds):
   """(b): `BatchedQuadrupedEnv` + Collector + the same MLP policy, in physics steps/s.
 
-  While the batched env is missing or broken, records `batched_steps_per_s: None` and the
-  error, so the rest of the benchmark still runs.
+  Also replays the physics work it did, alone (`workload_limit_steps_per_s`). While the
+  batched env is missing or broken, records `batched_steps_per_s: None` and the error,
+  so the rest of the benchmark still runs.
   """
   try:
     from tmt_dmc.sim import BatchedQuadrupedEnv
 
     env = BatchedQuadrupedEnv(num_worlds=num_worlds, motion="trot", num_threads=threads, seed=0)
+    policy = make_mlp_policy(env)
     frames_per_s, episodes, frames = measure_collector(
-      env, make_mlp_policy(env), num_worlds * BATCHED_FRAMES_PER_WORLD, seconds
+      env, policy, num_worlds * BATCHED_FRAMES_PER_WORLD, seconds
     )
     steps_per_frame = env.physics_steps_per_frame
+    recorded = record_workload(env, policy, REPLAY_FRAMES)
+    workload_limit = measure_replay(env.model, recorded, threads, seconds)
     env.close()
   except Exception as error:  # reported in the results and the table, not hidden
     return {"batched_steps_per_s": None, "batched_error": f"{type(error).__name__}: {error}"}
@@ -303,6 +362,7 @@ def measure_batched(num_worlds, threads, seconds):
     "batched_frames_per_s": frames_per_s,
     "batched_steps_per_s": frames_per_s * steps_per_frame,
     "batched_mean_episode_frames": frames / max(episodes, 1),
+    "workload_limit_steps_per_s": workload_limit,
   }
 
 
@@ -375,6 +435,9 @@ def run_benchmark(seconds=5.0, threads=None, num_worlds=64, workload="env", incl
   results["ratio_batched_to_limit"] = _ratio(
     results["batched_steps_per_s"], results["limit_steps_per_s"]
   )
+  results["ratio_batched_to_workload_limit"] = _ratio(
+    results["batched_steps_per_s"], results.get("workload_limit_steps_per_s")
+  )
   results["ratio_batched_to_naive"] = _ratio(
     results["batched_steps_per_s"], results["naive_steps_per_s"]
   )
@@ -420,6 +483,7 @@ def format_table(results):
   rows = [
     (f"(a) limit: mujoco.rollout, {worlds} worlds, {threads} threads", "limit_steps_per_s"),
     ("(b) batched: BatchedQuadrupedEnv + MLP (Collector)", "batched_steps_per_s"),
+    ("(a') limit of (b)'s own workload: its physics replayed alone", "workload_limit_steps_per_s"),
     ("(c) naive: ComposerEnvWrapper + MLP (Collector)", "naive_steps_per_s"),
     ("raw mj_step, 1 thread: our walker", "walker_raw_steps_per_s"),
     ("raw mj_step, 1 thread: suite quadruped", "suite_quadruped_raw_steps_per_s"),
@@ -451,6 +515,9 @@ def format_table(results):
     shown = "n/a" if value is None else f"{value:.3g}"
     op, bound = TARGETS[name]
     lines.append(f"  {name:<26} {shown:>7}    {op} {bound:<6} {_verdict(name, value):<5} ({label})")
+  workload_ratio = results.get("ratio_batched_to_workload_limit")
+  if workload_ratio is not None:
+    lines.append(f"  ratio_batched_to_workload_limit {workload_ratio:.3g}  (b/a': overhead alone)")
   rollout_ratio = results["ratio_suite_to_walker_rollout"]
   lines.append(f"  ratio_suite_to_walker_rollout {rollout_ratio:.3g}    (suite/walker, rollout)")
   return "\n".join(lines)

@@ -50,6 +50,8 @@ class BatchedQuadrupedEnv(EnvBase):
     push_dv=0.0,
     push_interval=2.0,
     push_duration=0.1,
+    init_other_motions=0.0,
+    init_noise=0.0,
     device="cpu",
   ):
     num_worlds = int(num_worlds)
@@ -60,6 +62,13 @@ class BatchedQuadrupedEnv(EnvBase):
     self.num_worlds = num_worlds
     self.max_episode_steps = int(max_episode_steps)
     self.action_scale = float(action_scale)
+    if not 0.0 <= init_other_motions <= 1.0:
+      raise ValueError(f"init_other_motions is a fraction in [0, 1], got {init_other_motions}")
+    # Starting some episodes from other motions' cycles teaches the template to pull
+    # into its own cycle from states it would meet after a switch.
+    self.init_other_motions = float(init_other_motions)
+    self.init_noise = float(init_noise)
+    self._other_motions = [motions.get(n) for n in motions.MOTIONS if n != self.motion.name]
     self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.control_timestep = CONTROL_TIMESTEP
@@ -120,15 +129,24 @@ class BatchedQuadrupedEnv(EnvBase):
     self._rng = np.random.default_rng(seed)
     return seed
 
-  def _reference_state(self, phase, yaw):
-    """Full physics states of the motion's reference at `phase`, facing `yaw`."""
+  def _reference_state(self, phase, yaw, motion=None):
+    """Full physics states of `motion`'s reference (this env's by default) at `phase`."""
     qpos, qvel = reference_qpos_qvel(
-      self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
+      motion or self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
     )
+    if self.init_noise > 0.0:
+      count = len(qpos)
+      qpos[:, self.index.joint_qpos] += self._rng.normal(0.0, self.init_noise, (count, 12))
+      qvel[:, self.index.joint_qvel] += self._rng.normal(0.0, 10 * self.init_noise, (count, 12))
+      qvel[:, self.index.root_qvel] += self._rng.normal(0.0, 2 * self.init_noise, (count, 6))
     return self.physics.states_from(qpos, qvel)
 
   def reset_worlds(self, worlds, phase=None):
-    """Reference state initialization of `worlds` at `phase` (random by default)."""
+    """Reference state initialization of `worlds` at `phase` (random by default).
+
+    A fraction `init_other_motions` of the worlds start instead in another motion's
+    reference state at a random phase, while this template's clock starts at `phase`.
+    """
     worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
     if len(worlds) == 0:
       return
@@ -142,7 +160,15 @@ class BatchedQuadrupedEnv(EnvBase):
     self.previous_action[worlds] = 0.0
     self.episode_steps[worlds] = 0
     self._push_steps_left[worlds] = 0
-    self.physics.set_state(self._reference_state(phase, yaw), worlds)
+    states = self._reference_state(phase, yaw)
+    if self.init_other_motions > 0.0:
+      other = np.flatnonzero(self._rng.random(count) < self.init_other_motions)
+      choice = self._rng.integers(len(self._other_motions), size=len(other))
+      for k, motion in enumerate(self._other_motions):
+        chosen = other[choice == k]
+        if len(chosen):
+          states[chosen] = self._reference_state(self._rng.random(len(chosen)), yaw[chosen], motion)
+    self.physics.set_state(states, worlds)
 
   def _observation(self):
     physics, index = self.physics, self.index

@@ -33,7 +33,7 @@ from tmt_dmc.templates import checkpoint, networks
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Motion to imitate.")
 flags.DEFINE_string("run_dir", None, "Folder for logs and checkpoints (default runs/<motion>).")
-flags.DEFINE_integer("num_worlds", 128, "Batched worlds.")
+flags.DEFINE_integer("num_worlds", 256, "Batched worlds.")
 flags.DEFINE_integer("steps_per_batch", 32, "Control steps per world per iteration.")
 flags.DEFINE_integer("total_frames", 20_000_000, "Frames (samples) to train for.")
 flags.DEFINE_float("max_hours", 0.75, "Stop after this much wall-clock time.")
@@ -47,6 +47,8 @@ flags.DEFINE_float("entropy_coef", 0.0, "Entropy bonus.")
 flags.DEFINE_float("push_dv", 0.5, "Training pushes: torso speed change in m/s.")
 flags.DEFINE_float("push_interval", 2.0, "Seconds between pushes.")
 flags.DEFINE_integer("max_episode_steps", 400, "Episode length in control steps (10 s).")
+flags.DEFINE_float("init_other_motions", 0.2, "Fraction of episodes started in other motions.")
+flags.DEFINE_float("init_noise", 0.03, "Initial joint angle noise (rad); velocities scale with it.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -82,6 +84,8 @@ def config_from_flags():
     "push_dv": FLAGS.push_dv,
     "push_interval": FLAGS.push_interval,
     "max_episode_steps": FLAGS.max_episode_steps,
+    "init_other_motions": FLAGS.init_other_motions,
+    "init_noise": FLAGS.init_noise,
     "seed": FLAGS.seed,
     "hidden": [256, 256],
     "action_scale": 0.4,
@@ -112,6 +116,8 @@ def train(
     action_scale=config["action_scale"],
     push_dv=config["push_dv"],
     push_interval=config["push_interval"],
+    init_other_motions=config["init_other_motions"],
+    init_noise=config["init_noise"],
   )
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]
