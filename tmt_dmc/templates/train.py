@@ -12,23 +12,15 @@ weights to `tmt_dmc/templates/checkpoints/<motion>.pt`.
 """
 
 import os
-import subprocess
-import time
 
-import numpy as np
 import torch
-from absl import app, flags, logging
+from absl import app, flags
 from tensordict import TensorDict
-from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
-from torchrl.objectives import ClipPPOLoss
-from torchrl.objectives.value import GAE
-from torchrl.record.loggers import CSVLogger, TensorboardLogger
-from tqdm import tqdm
 
 from tmt_dmc import motions
-from tmt_dmc.sim import BatchedQuadrupedEnv, observations
-from tmt_dmc.templates import checkpoint, networks
+from tmt_dmc.sim import observations
+from tmt_dmc.templates import checkpoint
+from tmt_dmc.templates.ppo import train
 
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Motion to imitate.")
@@ -56,19 +48,6 @@ flags.DEFINE_bool("resume", False, "Continue from <run_dir>/checkpoint.pt.")
 flags.DEFINE_bool("ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/.")
 
 
-def code_version():
-  try:
-    return subprocess.run(
-      ["git", "rev-parse", "--short", "HEAD"],
-      capture_output=True,
-      text=True,
-      check=True,
-      cwd=os.path.dirname(__file__),
-    ).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
-
-
 def config_from_flags():
   return {
     "motion": FLAGS.motion,
@@ -91,165 +70,6 @@ def config_from_flags():
     "action_scale": 0.4,
     "observation_size": observations.SIZE,
   }
-
-
-def train(
-  config,
-  run_dir,
-  total_frames,
-  max_hours,
-  resume=False,
-  threads=None,
-  checkpoint_every=10,
-  progress=True,
-):
-  """Runs PPO; returns the final checkpoint payload (also written to run_dir)."""
-  torch.manual_seed(config["seed"])
-  np.random.seed(config["seed"])
-  motion = motions.get(config["motion"])
-  env = BatchedQuadrupedEnv(
-    num_worlds=config["num_worlds"],
-    motion=motion,
-    num_threads=threads or os.cpu_count(),
-    seed=config["seed"],
-    max_episode_steps=config["max_episode_steps"],
-    action_scale=config["action_scale"],
-    push_dv=config["push_dv"],
-    push_interval=config["push_interval"],
-    init_other_motions=config["init_other_motions"],
-    init_noise=config["init_noise"],
-  )
-  actor, critic, normalizer = networks.make_networks(
-    config["observation_size"], hidden=config["hidden"]
-  )
-  loss_module = ClipPPOLoss(
-    actor_network=actor,
-    critic_network=critic,
-    clip_epsilon=config["clip_epsilon"],
-    loss_critic_type="l2",
-    entropy_coeff=config["entropy_coef"],
-    critic_coeff=0.5,
-    normalize_advantage=True,
-  )
-  advantage = GAE(
-    gamma=config["gamma"], lmbda=config["lmbda"], value_network=critic, average_gae=False
-  )
-  optimizer = torch.optim.Adam(loss_module.parameters(), lr=config["learning_rate"], eps=1e-5)
-
-  frames, iteration, wall_seconds = 0, 0, 0.0
-  checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
-  if resume:
-    if not os.path.exists(checkpoint_path):
-      raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint_path}")
-    state = checkpoint.load(checkpoint_path)
-    if state["config"] != config:
-      differing = sorted(k for k in config if state["config"].get(k) != config[k])
-      raise ValueError(f"--resume: {checkpoint_path} was trained with other settings: {differing}")
-    actor.load_state_dict(state["actor"])
-    critic.load_state_dict(state["critic"])
-    optimizer.load_state_dict(state["optimizer"])
-    frames, iteration = state["metadata"]["samples"], state["iteration"]
-    wall_seconds = state["metadata"]["wall_hours"] * 3600.0
-    torch.set_rng_state(state["torch_rng"])
-    env.set_seed(config["seed"] + iteration)
-
-  frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
-  remaining = max(frames_per_batch, total_frames - frames)
-  collector = Collector(
-    env, actor, frames_per_batch=frames_per_batch, total_frames=remaining, trust_policy=True
-  )
-  buffer = ReplayBuffer(
-    storage=LazyTensorStorage(frames_per_batch),
-    sampler=SamplerWithoutReplacement(),
-    batch_size=config["minibatch"],
-  )
-  os.makedirs(run_dir, exist_ok=True)
-  loggers = [
-    CSVLogger(exp_name=config["motion"], log_dir=run_dir),
-    TensorboardLogger(exp_name=config["motion"], log_dir=run_dir),
-  ]
-
-  def payload(with_optimizer):
-    metadata = {
-      "samples": frames,
-      "wall_hours": wall_seconds / 3600.0,
-      "samples_per_hour": frames / max(wall_seconds, 1e-9) * 3600.0,
-      "code_version": code_version(),
-      "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-      "motion_hash": checkpoint.motion_hash(motion),
-    }
-    out = {
-      "config": config,
-      "actor": actor.state_dict(),
-      "critic": critic.state_dict(),
-      "metadata": metadata,
-      "iteration": iteration,
-    }
-    if with_optimizer:
-      out.update(optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state())
-    return out
-
-  bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not progress)
-  started = time.time() - wall_seconds
-  timings = {}
-  tick = time.time()
-  for batch in collector:
-    timings["collect"] = time.time() - tick
-    tick = time.time()
-    normalizer.update(batch["observation"])
-    with torch.no_grad():
-      batch = advantage(batch)
-    buffer.extend(batch.reshape(-1))
-    fraction = min(1.0, frames / max(total_frames, 1))
-    for group in optimizer.param_groups:
-      group["lr"] = config["learning_rate"] * (1.0 - 0.9 * fraction)
-    losses = []
-    for _ in range(config["epochs"]):
-      for minibatch in buffer:
-        loss = loss_module(minibatch)
-        total = loss["loss_objective"] + loss["loss_critic"] + loss.get("loss_entropy", 0.0)
-        optimizer.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(loss_module.parameters(), 1.0)
-        optimizer.step()
-        losses.append(loss.detach().select("loss_objective", "loss_critic"))
-    collector.update_policy_weights_()
-    timings["update"] = time.time() - tick
-
-    frames += batch.numel()
-    iteration += 1
-    wall_seconds = time.time() - started
-    episode_reward = batch["next", "reward"].mean().item()
-    done = batch["next", "done"]
-    metrics = {
-      "reward_per_step": episode_reward,
-      "fall_rate": batch["next", "terminated"].float().mean().item(),
-      "episode_end_rate": done.float().mean().item(),
-      "loss_objective": torch.stack([x["loss_objective"] for x in losses]).mean().item(),
-      "loss_critic": torch.stack([x["loss_critic"] for x in losses]).mean().item(),
-      "action_scale": actor.module[0].module[1].state_independent_scale.exp().mean().item()
-      if hasattr(actor.module[0].module[1], "state_independent_scale")
-      else float("nan"),
-      "samples_per_hour": frames / wall_seconds * 3600.0,
-      "time_collect_s": timings["collect"],
-      "time_update_s": timings["update"],
-    }
-    for logger in loggers:
-      for key, value in metrics.items():
-        logger.log_scalar(key, value, step=frames)
-    bar.update(batch.numel())
-    bar.set_postfix(reward=f"{episode_reward:.3f}", falls=f"{metrics['fall_rate']:.4f}")
-    if iteration % checkpoint_every == 0:
-      checkpoint.save(checkpoint_path, payload(with_optimizer=True))
-    if frames >= total_frames or wall_seconds > max_hours * 3600.0:
-      break
-    tick = time.time()
-  bar.close()
-  collector.shutdown()
-  final = payload(with_optimizer=True)
-  checkpoint.save(checkpoint_path, final)
-  logging.info("trained %s: %d samples in %.2f h", config["motion"], frames, wall_seconds / 3600)
-  return final
 
 
 def main(argv):

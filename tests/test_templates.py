@@ -1,0 +1,252 @@
+"""Tests for the template controllers: networks, training loop, checkpoints, evaluation."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from tmt_dmc import motions
+from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.templates import PhaseClock, TemplateController, checkpoint, networks
+from tmt_dmc.templates import evaluation as evaluate
+from tmt_dmc.templates import ppo as train
+
+
+def tiny_config(motion="trot", **overrides):
+  config = {
+    "motion": motion,
+    "num_worlds": 16,
+    "steps_per_batch": 16,
+    "epochs": 2,
+    "minibatch": 128,
+    "learning_rate": 3e-4,
+    "gamma": 0.97,
+    "lmbda": 0.95,
+    "clip_epsilon": 0.2,
+    "entropy_coef": 0.0,
+    "push_dv": 0.0,
+    "push_interval": 2.0,
+    "max_episode_steps": 100,
+    "init_other_motions": 0.2,
+    "init_noise": 0.03,
+    "seed": 0,
+    "hidden": [32, 32],
+    "action_scale": 0.4,
+    "observation_size": observations.SIZE,
+  }
+  config.update(overrides)
+  return config
+
+
+def test_networks_shapes():
+  actor, critic, normalizer = networks.make_networks(observations.SIZE, hidden=(32, 32))
+  td = TensorDict({"observation": torch.randn(5, observations.SIZE)}, batch_size=[5])
+  out = actor(td)
+  assert out["action"].shape == (5, 12)
+  assert out["action"].abs().max() <= 1.0
+  assert critic(td)["state_value"].shape == (5, 1)
+
+
+def test_normalizer_tracks_mean_and_variance():
+  normalizer = networks.ObservationNormalizer(3)
+  data = torch.randn(4000, 3) * torch.tensor([1.0, 2.0, 5.0]) + torch.tensor([1.0, -2.0, 3.0])
+  for chunk in data.split(1000):
+    normalizer.update(chunk)
+  torch.testing.assert_close(normalizer.mean.float(), data.mean(0), atol=1e-3, rtol=0)
+  torch.testing.assert_close(normalizer.var.float(), data.var(0), rtol=1e-2, atol=1e-3)
+
+
+def test_phase_clock():
+  clock = PhaseClock(period=0.5, control_timestep=0.025, num_worlds=2)
+  clock.start(0.95)
+  clock.advance()
+  np.testing.assert_allclose(clock.phase, [0.0, 0.0], atol=1e-12)
+  with pytest.raises(ValueError, match=r"\[0, 1\)"):
+    clock.start(1.0)
+
+
+def test_training_is_deterministic_under_a_seed(tmp_path):
+  config = tiny_config()
+  first = train.train(config, str(tmp_path / "a"), total_frames=512, max_hours=1, progress=False)
+  second = train.train(config, str(tmp_path / "b"), total_frames=512, max_hours=1, progress=False)
+  for key, value in first["actor"].items():
+    torch.testing.assert_close(value, second["actor"][key], rtol=0, atol=0, msg=key)
+  assert first["metadata"]["samples"] == 512 == second["metadata"]["samples"]
+
+
+def test_training_improves_the_reward(tmp_path):
+  """A small learning smoke test: PPO raises the trot imitation reward within 40k frames."""
+  config = tiny_config(
+    num_worlds=64,
+    steps_per_batch=32,
+    hidden=[64, 64],
+    minibatch=512,
+    epochs=4,
+    learning_rate=1e-3,
+    init_other_motions=0.0,
+  )
+  train.train(
+    config, str(tmp_path), total_frames=40960, max_hours=1, progress=False, checkpoint_every=100
+  )
+  import csv
+  import glob
+
+  (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
+  with open(path) as handle:
+    rewards = [float(row[1]) for row in csv.reader(handle)]
+  assert len(rewards) == 20
+  assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.01, rewards
+
+
+def test_checkpoint_round_trip_and_controller(tmp_path):
+  config = tiny_config()
+  payload = train.train(config, str(tmp_path), total_frames=256, max_hours=1, progress=False)
+  template = TemplateController(payload)
+  obs = np.zeros((3, observations.SIZE), dtype=np.float32)
+  assert template.act(obs).shape == (3, 12)
+  assert template.act(obs[0]).shape == (12,)
+  assert template.value(obs).shape == (3,)
+  assert np.isfinite(template.value(obs[0]))
+  # Deterministic acting is repeatable.
+  np.testing.assert_array_equal(template.act(obs), template.act(obs))
+  path = tmp_path / "trot.pt"
+  checkpoint.save(str(path), payload)
+  loaded = checkpoint.load(str(path))
+  assert loaded["metadata"]["samples"] == payload["metadata"]["samples"]
+  assert loaded["metadata"]["wall_hours"] > 0
+
+
+def test_bad_checkpoints_are_clear_errors(tmp_path):
+  bad = tmp_path / "bad.pt"
+  bad.write_bytes(b"not a checkpoint")
+  with pytest.raises(ValueError, match="not a readable template checkpoint"):
+    checkpoint.load(str(bad))
+  torch.save({"format": "something/else"}, bad)
+  with pytest.raises(ValueError, match="expected a checkpoint of format"):
+    checkpoint.load(str(bad))
+  with pytest.raises(FileNotFoundError):
+    checkpoint.load(str(tmp_path / "missing.pt"))
+  from tmt_dmc.templates import load
+
+  with pytest.raises(ValueError, match="trot"):
+    load("gallop")
+  payload = train.train(
+    tiny_config(), str(tmp_path / "run"), total_frames=256, max_hours=1, progress=False
+  )
+  payload["metadata"]["motion_hash"] = "0" * 16
+  with pytest.raises(ValueError, match="different 'trot' reference motion"):
+    TemplateController(payload)
+
+
+def test_resume_after_kill(tmp_path):
+  """A run killed mid-way resumes from its last checkpoint, losing at most one interval."""
+  run_dir = tmp_path / "run"
+  command = [
+    sys.executable,
+    "-m",
+    "tmt_dmc.templates.train",
+    "--motion=stand",
+    f"--run_dir={run_dir}",
+    "--num_worlds=16",
+    "--steps_per_batch=16",
+    "--total_frames=100000000",
+    "--checkpoint_every=1",
+    "--minibatch=128",
+    "--epochs=1",
+    "--push_dv=0",
+  ]
+  env = dict(os.environ, OMP_NUM_THREADS="1")
+  process = subprocess.Popen(
+    command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+  )
+  checkpoint_path = run_dir / "checkpoint.pt"
+  deadline = time.time() + 120
+  while time.time() < deadline:
+    if checkpoint_path.exists():
+      state = checkpoint.load(str(checkpoint_path))
+      if state["iteration"] >= 3:
+        break
+    time.sleep(0.5)
+  os.killpg(process.pid, signal.SIGKILL)
+  process.wait()
+  killed_at = checkpoint.load(str(checkpoint_path))
+  assert killed_at["iteration"] >= 3
+  resumed_frames = killed_at["metadata"]["samples"] + 2 * 256
+  result = subprocess.run(
+    [
+      *command[:-5],
+      f"--total_frames={resumed_frames}",
+      "--checkpoint_every=1",
+      "--minibatch=128",
+      "--epochs=1",
+      "--push_dv=0",
+      "--resume",
+    ],
+    env=env,
+    capture_output=True,
+    text=True,
+    timeout=300,
+  )
+  assert result.returncode == 0, result.stderr[-2000:]
+  final = checkpoint.load(str(checkpoint_path))
+  assert final["metadata"]["samples"] == resumed_frames
+  assert final["iteration"] == killed_at["iteration"] + 2
+  assert final["metadata"]["wall_hours"] >= killed_at["metadata"]["wall_hours"]
+
+
+def test_resume_with_other_settings_is_refused(tmp_path):
+  train.train(tiny_config(), str(tmp_path), total_frames=256, max_hours=1, progress=False)
+  with pytest.raises(ValueError, match="other settings"):
+    train.train(
+      tiny_config(epochs=3),
+      str(tmp_path),
+      total_frames=512,
+      max_hours=1,
+      resume=True,
+      progress=False,
+    )
+
+
+def test_evaluate_reports_the_figures(tmp_path):
+  payload = train.train(
+    tiny_config(motion="stand"), str(tmp_path), total_frames=256, max_hours=1, progress=False
+  )
+  result = evaluate.evaluate(
+    TemplateController(payload),
+    episodes=4,
+    seconds=3.0,
+    push_dv=0.5,
+    push_interval=1.0,
+    progress=False,
+  )
+  for key in ("alive_rate", "recovery_rate", "pose_error", "footfalls"):
+    assert key in result
+  assert 0.0 <= result["alive_rate"] <= 1.0 and 0.0 <= result["recovery_rate"] <= 1.0
+  assert result["pushes"] == 4 * 2
+  assert result["reference_footfalls"]["flight"] == 0.0
+
+
+def test_footfall_summary_recognizes_gaits():
+  trot = evaluate.reference_footfalls(motions.get("trot"))
+  pace = evaluate.reference_footfalls(motions.get("pace"))
+  assert trot["diagonal_agreement"] > 0.95 and trot["lateral_agreement"] < 0.7
+  assert pace["lateral_agreement"] > 0.95 and pace["diagonal_agreement"] < 0.7
+  assert evaluate.reference_footfalls(motions.get("canter"))["flight"] > 0.1
+
+
+def test_env_starts_some_episodes_in_other_motions():
+  env = BatchedQuadrupedEnv(num_worlds=64, motion="stand", seed=0, init_other_motions=1.0)
+  env.reset()
+  joints = env.physics.qpos[:, env.index.joint_qpos]
+  stand = motions.get("stand").joint_angles(env.phase)
+  # Every world starts away from the standing pose (in trot, canter, jump, pace or sit).
+  assert np.all(np.abs(joints - stand).max(axis=1) > 0.05)
+  with pytest.raises(ValueError, match="fraction"):
+    BatchedQuadrupedEnv(num_worlds=2, motion="stand", init_other_motions=1.5)
+  env.close()

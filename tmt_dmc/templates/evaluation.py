@@ -1,0 +1,138 @@
+"""Evaluates a template controller under pushes: alive, recovery, tracking, footfalls.
+
+    python -m tmt_dmc.templates.evaluate --motion=trot --episodes=100 --seed=0 \
+        --push_dv=0.5 --json_out=out/eval_trot.json
+
+Episodes of `--seconds` (20 s) run batched, one world each, from random start phases
+under random control directives in the motion's range. Every `--push_interval` (2 s) a
+horizontal push in a random direction changes the torso's velocity by `--push_dv` m/s
+over 0.1 s. Figures:
+
+- `alive_rate`: episodes that never fall (a non-foot body on the ground).
+- `recovery_rate`: pushes after which the walker is back in its cycle within two cycles
+  (or before the next push, if sooner): alive, and over some whole-cycle stretch inside
+  that window (half the window for the long stand and sit cycles) the RMS joint
+  tracking error stays below `--recovered_pose_error` (rad).
+- `pose_error`: mean RMS joint tracking error (rad) over alive steps.
+- `speed_error`: mean |v - v_target| (m/s) of the forward speed over alive steps after
+  the first cycle, for the locomotion motions.
+- `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
+  with no foot down (flight), and for each leg pair the fraction of time both share a
+  contact state, beside the reference motion's own values.
+"""
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+
+PAIRS = {
+  "diagonal": ((0, 3), (1, 2)),  # front_left + hind_right, front_right + hind_left
+  "lateral": ((0, 2), (1, 3)),  # left pair, right pair
+  "front": ((0, 1),),
+  "hind": ((2, 3),),
+}
+
+
+def footfall_summary(contacts):
+  """Duty per foot, flight fraction and pair agreement of (T, N, 4) contact flags."""
+  contacts = np.asarray(contacts, dtype=bool).reshape(-1, 4)
+  summary = {
+    "duty": contacts.mean(axis=0).round(3).tolist(),
+    "flight": float((~contacts.any(axis=1)).mean()),
+  }
+  for name, pairs in PAIRS.items():
+    summary[f"{name}_agreement"] = float(
+      np.mean([(contacts[:, a] == contacts[:, b]).mean() for a, b in pairs])
+    )
+  return summary
+
+
+def reference_footfalls(motion):
+  phases = np.linspace(0.0, 1.0, 400, endpoint=False)
+  return footfall_summary(motion.foot_contacts(phases))
+
+
+def evaluate(
+  template,
+  episodes=100,
+  seed=0,
+  seconds=20.0,
+  push_dv=0.5,
+  push_interval=2.0,
+  recovered_pose_error=0.2,
+  progress=True,
+):
+  """Runs the protocol; returns the figures as a dict."""
+  motion = template.motion
+  steps = round(seconds / 0.025)
+  env = BatchedQuadrupedEnv(
+    num_worlds=episodes,
+    motion=motion,
+    seed=seed,
+    max_episode_steps=steps + 1,
+    action_scale=template.action_scale,
+    push_dv=push_dv,
+    push_interval=push_interval,
+  )
+  td = env.reset()
+  alive = np.ones(episodes, dtype=bool)
+  pose_errors, speed_errors, contacts = [], [], []
+  push_steps = max(1, round(push_interval / env.control_timestep))
+  push_length = max(1, round(0.1 / env.control_timestep))
+  # Recovery must happen within two cycles, and before the next push; the calm stretch
+  # that proves it lasts a cycle, or half the window where the cycle is long (stand, sit).
+  window = min(2 * round(motion.period / env.control_timestep), push_steps - push_length)
+  cycle_steps = max(1, min(round(motion.period / env.control_timestep), window // 2))
+  per_step_error = np.zeros((steps, episodes))
+  for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
+    obs = td["observation"].numpy()
+    td["action"] = torch.from_numpy(template.act(obs))
+    td = env.step(td)["next"]
+    fell = td["terminated"].numpy().reshape(-1)
+    alive &= ~fell
+    joints = env.physics.qpos[:, env.index.joint_qpos]
+    rms = np.sqrt(np.mean((joints - motion.joint_angles(env.phase)) ** 2, axis=-1))
+    rms[~alive] = np.inf
+    per_step_error[step] = rms
+    if np.any(alive):
+      pose_errors.append(rms[alive])
+      contacts.append(td["observation"].numpy()[alive][:, observations.SLICES["foot_contacts"]])
+      if motion.speed > 0 and step >= cycle_steps:
+        root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
+        root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
+        yaw = observations.yaw_of(root_qpos[:, 3:7])
+        forward = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
+        speed_errors.append(np.abs(forward - env.directive[alive, 0]))
+  env.close()
+
+  # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
+  recovered, pushes = 0, 0
+  for start in range(push_steps - 1, steps, push_steps):
+    begin, end = start + push_length, start + push_length + window
+    if end > steps:
+      break
+    errors = per_step_error[begin:end]  # (window, episodes)
+    # Back in the cycle: some whole-cycle window whose every step tracks closely.
+    kernel = np.ones(cycle_steps)
+    below = (errors < recovered_pose_error).astype(float)
+    full = np.stack([np.convolve(below[:, i], kernel, mode="valid") for i in range(episodes)], 1)
+    ok = (full >= cycle_steps).any(axis=0) & np.isfinite(per_step_error[end - 1])
+    recovered += int(ok.sum())
+    pushes += episodes
+  result = {
+    "motion": motion.name,
+    "episodes": episodes,
+    "seconds": seconds,
+    "push_dv": push_dv,
+    "alive_rate": float(alive.mean()),
+    "recovery_rate": recovered / max(pushes, 1),
+    "pushes": pushes,
+    "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
+    "speed_error": float(np.mean(np.concatenate(speed_errors))) if speed_errors else None,
+    "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
+    "reference_footfalls": reference_footfalls(motion),
+    "checkpoint": template.metadata,
+  }
+  return result
