@@ -30,12 +30,36 @@ class Imitation(composer.Task):
     physics_timestep=batched_env.PHYSICS_TIMESTEP,
     control_timestep=batched_env.CONTROL_TIMESTEP,
     start_phase=None,
+    directive=None,
+    push_dv=0.0,
+    push_interval=2.0,
+    push_duration=0.1,
   ):
+    """Builds the task.
+
+    Args:
+      walker: a `Quadruped`.
+      arena: the arena to walk on (a `floors.Floor` in `imitation(...)`).
+      motion: a motion name of `tmt_dmc.motions.MOTIONS`, or a `Motion`.
+      action_scale: radians of residual joint target at full action.
+      physics_timestep, control_timestep: seconds.
+      start_phase: the phase to start at (random by default).
+      directive: fixed (forward speed m/s, turning rate rad/s); random in the
+        motion's range by default.
+      push_dv, push_interval, push_duration: every `push_interval` s a horizontal push
+        in a random direction changes the torso's velocity by `push_dv` m/s over
+        `push_duration` s (the batched env's protocol); 0 disables pushes.
+    """
     self._walker = walker
     self._arena = arena
     self._motion = motions.get(motion) if isinstance(motion, str) else motion
     self._action_scale = float(action_scale)
     self._start_phase = start_phase
+    self._fixed_directive = None if directive is None else np.asarray(directive, float)
+    self._push_dv, self._push_interval, self._push_duration = push_dv, push_interval, push_duration
+    self._steps = 0
+    self._push_steps_left = 0
+    self._push_force = np.zeros(3)
     self._arena.add_free_entity(self._walker)
     self.set_timesteps(physics_timestep=physics_timestep, control_timestep=control_timestep)
     self.phase = 0.0
@@ -108,6 +132,10 @@ class Imitation(composer.Task):
       self.phase = float(motions.check_phase(self._start_phase))
     low, high = batched_env.directive_range(self._motion)
     self.directive = random_state.uniform(low, high)
+    if self._fixed_directive is not None:
+      self.directive = self._fixed_directive.copy()
+    self._steps = 0
+    self._push_steps_left = 0
     yaw = random_state.uniform(-np.pi, np.pi)
     qpos, qvel = batched_env.reference_qpos_qvel(
       self._motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
@@ -124,6 +152,30 @@ class Imitation(composer.Task):
     # The walker's prev_action is what the policy sent, as in the batched env.
     physics.bind(self._walker.actuators).ctrl = ctrl
     self._walker.prev_action[:] = action
+    self._apply_pushes(physics, random_state)
+
+  def _apply_pushes(self, physics, random_state):
+    """The batched env's push protocol (`BatchedQuadrupedEnv._pushes`), for one world."""
+    if self._push_dv <= 0.0:
+      return
+    interval = max(1, round(self._push_interval / self.control_timestep))
+    if self._steps % interval == interval - 1 and self._push_steps_left == 0:
+      angle = random_state.uniform(-np.pi, np.pi)
+      mass = physics.bind(self._walker.root_body).subtreemass
+      force = mass * self._push_dv / self._push_duration
+      self._push_force = force * np.array([np.cos(angle), np.sin(angle), 0.0])
+      self._push_steps_left = max(1, round(self._push_duration / self.control_timestep))
+    torso = physics.bind(self._walker.root_body)
+    if self._push_steps_left > 0:
+      torso.xfrc_applied[:3] = self._push_force
+      self._push_steps_left -= 1
+    else:
+      torso.xfrc_applied[:3] = 0.0
+
+  @property
+  def pushing(self):
+    """True while a push is being applied."""
+    return self._push_steps_left > 0
 
   def after_substep(self, physics, random_state):
     self._walker.after_substep(physics, random_state)
@@ -131,6 +183,7 @@ class Imitation(composer.Task):
       self.fallen = True
 
   def after_step(self, physics, random_state):
+    self._steps += 1
     control_period = self.control_timestep / self._motion.period
     self.phase = (self.phase + control_period) % 1.0
     torso_height = physics.data.qpos[self._index.root_qpos][2]

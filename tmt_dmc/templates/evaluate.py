@@ -26,7 +26,10 @@ flags.DEFINE_float(
   "recovered_pose_error", 0.2, "RMS joint error (rad) that counts as back in the cycle."
 )
 flags.DEFINE_string("json_out", None, "Where to write the figures.")
-flags.DEFINE_string("video_out", None, "Optional mp4 of one episode (needs MUJOCO_GL=osmesa).")
+flags.DEFINE_string(
+  "video_out", None, "Optional mp4 of one pushed episode, with a gait diagram beside it as .png."
+)
+flags.DEFINE_float("video_seconds", 6.0, "Length of the video episode.")
 
 
 def main(argv):
@@ -42,6 +45,20 @@ def main(argv):
     FLAGS.push_interval,
     FLAGS.recovered_pose_error,
   )
+  if FLAGS.video_out:
+    from tmt_dmc.templates import video
+
+    diagram = os.path.splitext(FLAGS.video_out)[0] + "_footfalls.png"
+    episode = video.write_video(
+      template,
+      FLAGS.video_out,
+      diagram,
+      seconds=FLAGS.video_seconds,
+      push_dv=FLAGS.push_dv,
+      push_interval=FLAGS.push_interval,
+      seed=FLAGS.seed,
+    )
+    result["video"] = {"path": FLAGS.video_out, "footfalls": diagram, "fallen": episode["fallen"]}
   text = json.dumps(result, indent=2)
   print(text)
   if FLAGS.json_out:

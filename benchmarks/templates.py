@@ -1,0 +1,126 @@
+r"""Template controllers, per motion: training cost and quality, from the shipped files.
+
+Reads each shipped checkpoint's metadata (samples, wall-clock hours, samples per hour)
+and, with `--evaluate`, runs `tmt_dmc.templates.evaluate`'s push protocol on it, then
+writes one table (Markdown and JSON) with the issue's bars beside the figures.
+
+    python -m benchmarks.templates --evaluate --episodes=100 \
+        --json_out=benchmarks/results/templates.json
+"""
+
+import json
+import os
+
+import torch
+from absl import app, flags
+
+from tmt_dmc import motions
+from tmt_dmc.templates import checkpoint, controller, evaluation
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("templates", list(motions.MOTIONS), "Motions to report.")
+flags.DEFINE_bool("evaluate", True, "Run the push evaluation on each template.")
+flags.DEFINE_integer("episodes", 100, "Evaluation episodes per template.")
+flags.DEFINE_float("seconds", 20.0, "Evaluation episode length.")
+flags.DEFINE_float("push_dv", 0.5, "Evaluation pushes, m/s.")
+flags.DEFINE_integer("seed", 0, "Evaluation seed.")
+flags.DEFINE_string("json_out", None, "JSON output; a .md table is written beside it.")
+
+BARS = {
+  "alive_rate": (">=", 0.98),
+  "recovery_rate": (">=", 0.95),
+  "speed_error": ("<=", 0.1),
+  "train_minutes": ("<=", 45.0),
+  "samples_per_hour": (">=", 3e7),
+}
+
+
+def meets(name, value):
+  if value is None:
+    return None
+  op, bound = BARS[name]
+  return value >= bound if op == ">=" else value <= bound
+
+
+def report(names, evaluate=True, episodes=100, seconds=20.0, push_dv=0.5, seed=0):
+  rows = {}
+  for name in names:
+    path = checkpoint.shipped_path(name)
+    if not os.path.exists(path):
+      rows[name] = {"shipped": False}
+      continue
+    template = controller.load(name)
+    meta = template.metadata
+    row = {
+      "shipped": True,
+      "samples": meta["samples"],
+      "train_minutes": meta["wall_hours"] * 60.0,
+      "samples_per_hour": meta["samples_per_hour"],
+      "code_version": meta["code_version"],
+    }
+    if evaluate:
+      result = evaluation.evaluate(template, episodes, seed, seconds, push_dv, progress=False)
+      row.update({k: result[k] for k in ("alive_rate", "recovery_rate", "pose_error")})
+      row["speed_error"] = result["speed_error"] if template.motion.speed > 0 else None
+      row["footfalls"] = result["footfalls"]
+      row["reference_footfalls"] = result["reference_footfalls"]
+    row["bars"] = {k: meets(k, row.get(k)) for k in BARS}
+    rows[name] = row
+  return rows
+
+
+def markdown(rows):
+  head = "| motion | alive | recovery | pose err (rad) | speed err (m/s) | train min | samples/h |"
+  lines = [head, "|" + "---|" * 7]
+  for name, row in rows.items():
+    if not row["shipped"]:
+      lines.append(f"| {name} | not trained yet | | | | | |")
+      continue
+
+    def cell(key, fmt, row=row):
+      value = row.get(key)
+      if value is None:
+        return "n/a"
+      mark = " ✗" if row["bars"].get(key) is False else ""
+      return format(value, fmt) + mark
+
+    lines.append(
+      f"| {name} | {cell('alive_rate', '.3f')} | {cell('recovery_rate', '.3f')} | "
+      f"{cell('pose_error', '.3f')} | {cell('speed_error', '.3f')} | "
+      f"{cell('train_minutes', '.1f')} | {cell('samples_per_hour', '.3g')} |"
+    )
+  bars = ", ".join(f"{k} {op} {b:g}" for k, (op, b) in BARS.items())
+  lines.append(f"\nBars: {bars}. ✗ marks a figure that misses its bar.")
+  return "\n".join(lines)
+
+
+def main(argv):
+  del argv
+  torch.set_num_threads(1)
+  rows = report(
+    FLAGS.templates, FLAGS.evaluate, FLAGS.episodes, FLAGS.seconds, FLAGS.push_dv, FLAGS.seed
+  )
+  table = markdown(rows)
+  print(table)
+  if FLAGS.json_out:
+    os.makedirs(os.path.dirname(os.path.abspath(FLAGS.json_out)), exist_ok=True)
+    with open(FLAGS.json_out, "w") as handle:
+      json.dump(
+        {
+          "templates": rows,
+          "protocol": {
+            "episodes": FLAGS.episodes,
+            "seconds": FLAGS.seconds,
+            "push_dv": FLAGS.push_dv,
+            "seed": FLAGS.seed,
+          },
+        },
+        handle,
+        indent=2,
+      )
+    with open(os.path.splitext(FLAGS.json_out)[0] + ".md", "w") as handle:
+      handle.write(table + "\n")
+
+
+if __name__ == "__main__":
+  app.run(main)
