@@ -48,6 +48,7 @@ class ModelIndex:
   torso_body: int
   foot_touch: np.ndarray  # sensordata indices, one per foot
   fall_touch: np.ndarray  # sensordata indices of the non-foot touch sensors
+  actuator_force: np.ndarray  # sensordata indices of the 12 actuator torques
   ctrl_low: np.ndarray
   ctrl_high: np.ndarray
 
@@ -74,6 +75,7 @@ class ModelIndex:
       torso_body=int(physics.bind(walker.root_body).element_id),
       foot_touch=sensor_adr(walker.foot_touch_sensors),
       fall_touch=sensor_adr(walker.fall_touch_sensors),
+      actuator_force=sensor_adr(walker.actuator_force_sensors),
       ctrl_low=np.asarray(actuators.ctrlrange[:, 0], dtype=np.float64),
       ctrl_high=np.asarray(actuators.ctrlrange[:, 1], dtype=np.float64),
     )

@@ -32,6 +32,16 @@ def motion_hash(motion):
   return digest.hexdigest()[:16]
 
 
+def content_hash(payload):
+  """A hash of a checkpoint's weights (actor and critic, normalizer included)."""
+  digest = hashlib.sha256()
+  for part in ("actor", "critic"):
+    for key, tensor in sorted(payload[part].items()):
+      digest.update(key.encode())
+      digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+  return digest.hexdigest()[:16]
+
+
 def save(path, payload):
   """Writes `payload` to `path` atomically (a temporary file, then a rename)."""
   directory = os.path.dirname(os.path.abspath(path))

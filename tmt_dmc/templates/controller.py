@@ -58,6 +58,7 @@ class TemplateController:
       )
     self.config = config
     self.metadata = payload["metadata"]
+    self.content_hash = checkpoint.content_hash(payload)
     self.action_scale = config["action_scale"]
     self.actor, self.critic, self.normalizer = networks.make_networks(
       config["observation_size"], hidden=config["hidden"]

@@ -42,6 +42,7 @@ FALL_TOUCH_SENSORS = ("torso_touch", "head_touch") + tuple(
   f"{leg}_{part}_touch" for leg in LEGS for part in ("thigh", "calf")
 )
 FOOT_TOUCH_SENSORS = tuple(f"{leg}_foot_touch" for leg in LEGS)
+ACTUATOR_FORCE_SENSORS = tuple(f"{name}_force" for name in JOINT_NAMES)
 
 
 class Quadruped(legacy_base.Walker):
@@ -143,6 +144,10 @@ class Quadruped(legacy_base.Walker):
   @composer.cached_property
   def fall_touch_sensors(self):
     return tuple(self._mjcf_root.find("sensor", n) for n in FALL_TOUCH_SENSORS)
+
+  @composer.cached_property
+  def actuator_force_sensors(self):
+    return tuple(self._mjcf_root.find("sensor", n) for n in ACTUATOR_FORCE_SENSORS)
 
   def aliveness(self, physics):
     """In [-1, 0]: 0 upright, -1 upside down (the torso's z axis against gravity)."""

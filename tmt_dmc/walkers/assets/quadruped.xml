@@ -199,5 +199,18 @@
     <touch name="front_right_calf_touch" site="front_right_calf_touch"/>
     <touch name="hind_left_calf_touch" site="hind_left_calf_touch"/>
     <touch name="hind_right_calf_touch" site="hind_right_calf_touch"/>
+    <!-- Actuator torques, for the transition tensor's effort (sum of |torque| dt). -->
+    <actuatorfrc name="front_left_abduction_force" actuator="front_left_abduction"/>
+    <actuatorfrc name="front_left_hip_force" actuator="front_left_hip"/>
+    <actuatorfrc name="front_left_knee_force" actuator="front_left_knee"/>
+    <actuatorfrc name="front_right_abduction_force" actuator="front_right_abduction"/>
+    <actuatorfrc name="front_right_hip_force" actuator="front_right_hip"/>
+    <actuatorfrc name="front_right_knee_force" actuator="front_right_knee"/>
+    <actuatorfrc name="hind_left_abduction_force" actuator="hind_left_abduction"/>
+    <actuatorfrc name="hind_left_hip_force" actuator="hind_left_hip"/>
+    <actuatorfrc name="hind_left_knee_force" actuator="hind_left_knee"/>
+    <actuatorfrc name="hind_right_abduction_force" actuator="hind_right_abduction"/>
+    <actuatorfrc name="hind_right_hip_force" actuator="hind_right_hip"/>
+    <actuatorfrc name="hind_right_knee_force" actuator="hind_right_knee"/>
   </sensor>
 </mujoco>

@@ -1,0 +1,148 @@
+"""Population of the transition tensor, the unified controller and the transition protocol.
+
+Tiny untrained templates stand in for trained ones: these tests check the machinery
+(determinism, resume, switching at the planned step), not the templates' quality.
+"""
+
+import numpy as np
+import pytest
+
+from tmt_dmc.sim import observations
+from tmt_dmc.sim.switching import SwitchingWorlds
+from tmt_dmc.templates import TemplateController, ppo
+from tmt_dmc.tensor import evaluation, population, storage, transitions
+from tmt_dmc.tensor.quality import quality
+from tmt_dmc.unified import UnifiedController
+
+VOCABULARY = ("stand", "sit")
+
+
+@pytest.fixture(scope="module")
+def templates(tmp_path_factory):
+  out = {}
+  for name in VOCABULARY:
+    config = {
+      "motion": name,
+      "num_worlds": 8,
+      "steps_per_batch": 8,
+      "epochs": 1,
+      "minibatch": 64,
+      "learning_rate": 3e-4,
+      "gamma": 0.97,
+      "lmbda": 0.95,
+      "clip_epsilon": 0.2,
+      "entropy_coef": 0.0,
+      "push_dv": 0.0,
+      "push_interval": 2.0,
+      "max_episode_steps": 50,
+      "init_other_motions": 0.0,
+      "init_noise": 0.0,
+      "seed": 0,
+      "hidden": [16, 16],
+      "action_scale": 0.4,
+      "observation_size": observations.SIZE,
+    }
+    payload = ppo.train(
+      config, str(tmp_path_factory.mktemp(name)), total_frames=64, max_hours=1, progress=False
+    )
+    out[name] = TemplateController(payload)
+  return out
+
+
+def _populate(templates, path=None, max_chunks=None):
+  return population.populate(
+    templates,
+    VOCABULARY,
+    source_cells=2,
+    destination_cells=2,
+    repetitions=2,
+    seed=3,
+    num_worlds=4,
+    path=path,
+    warmup_s=0.25,
+    horizon_s=1.5,
+    progress=False,
+    max_chunks=max_chunks,
+  )
+
+
+def test_population_is_deterministic_and_resumable(templates, tmp_path):
+  whole = _populate(templates)
+  assert whole.is_complete()
+  path = str(tmp_path / "tensor.npz")
+  partial = _populate(templates, path=path, max_chunks=2)  # "killed" after two of four chunks
+  assert 0.0 < partial.fill_fraction() < 1.0
+  resumed = _populate(templates, path=path)
+  assert resumed.is_complete()
+  for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    np.testing.assert_array_equal(getattr(resumed, field), getattr(whole, field), err_msg=field)
+  loaded = storage.load(path, expected_templates={n: t.content_hash for n, t in templates.items()})
+  np.testing.assert_array_equal(loaded.effort, whole.effort)
+  assert set(loaded.metadata["effort_per_cycle"]) == set(VOCABULARY)
+
+
+def test_resume_refuses_other_templates(templates, tmp_path):
+  path = str(tmp_path / "tensor.npz")
+  _populate(templates, path=path, max_chunks=1)
+  swapped = {"stand": templates["sit"], "sit": templates["stand"]}
+  with pytest.raises(ValueError, match="other templates"):
+    _populate(swapped, path=path)
+
+
+def test_first_stable_step_finds_the_first_calm_cycle():
+  steps, worlds = 12, 2
+  pose = np.full((steps, worlds), 0.5)
+  pose[4:8, 0] = 0.05  # world 0: calm from step 4 for 4 steps
+  contacts = np.ones((steps, worlds, 4), dtype=bool)
+  first = transitions.first_stable_step(pose, contacts, contacts, np.array([4, 4]))
+  np.testing.assert_array_equal(first, [4, -1])
+  # Contacts out of step with the reference are not stable either.
+  first = transitions.first_stable_step(pose, contacts, ~contacts, np.array([4, 4]))
+  np.testing.assert_array_equal(first, [-1, -1])
+
+
+def test_controller_switches_at_the_planned_step(templates):
+  tensor = _populate(templates)
+  tables = quality(tensor)
+  # Plant a best cell: source phase 0.5 -> destination phase 0.5.
+  tables.quality[:] = 0.0
+  tables.quality[0, 1, 1, 1] = 1.0
+  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+  worlds.reset_to_reference([0], 0, 0.0)
+  controller.request(worlds, 0, "sit")
+  status = controller.status(worlds, 0)
+  assert status["pending"]["destination"] == "sit"
+  wait = status["pending"]["in_steps"]
+  # With 2 cells, phases in [0.25, 0.75) fall in cell 1 (phi = 0.5, the nearest cell);
+  # stand's 2 s cycle reaches 0.25 after 0.5 s: 20 control steps.
+  assert wait == 20
+  for _ in range(wait):
+    worlds.step(controller.act(worlds))
+    assert worlds.names[worlds.active[0]] == "stand"
+  worlds.step(controller.act(worlds))
+  assert worlds.names[worlds.active[0]] == "sit"
+  step, world, source, destination, source_phase, destination_phase = controller.switches[-1]
+  assert (source, destination) == (0, 1) and abs(source_phase - 0.25) < 1e-9
+  assert destination_phase == 0.5
+  with pytest.raises(ValueError, match="unknown motion"):
+    controller.request(worlds, 0, "gallop")
+  worlds.close()
+
+
+def test_evaluation_reports_every_pair(templates):
+  controller = UnifiedController(templates, selection="random", seed=0)
+  result = evaluation.evaluate_pairs(
+    controller,
+    VOCABULARY,
+    trials=3,
+    num_worlds=4,
+    warmup_s=0.25,
+    settle_s=1.0,
+    hold_s=0.5,
+    progress=False,
+  )
+  assert set(result) == {"stand:sit", "sit:stand"}
+  for row in result.values():
+    assert row["trials"] + row["invalid"] == 3
+    assert row["success_rate"] is None or 0.0 <= row["success_rate"] <= 1.0

@@ -1,0 +1,584 @@
+"""Tests for the transition tensor's data, quality, queries and storage (synthetic, fast).
+
+No simulation: tensors are filled by hand, and the vectorized quality is checked against
+the loop reference, the queries against planted cells, and the file format against
+round trips, failing saves and damaged files.
+"""
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from tmt_dmc.tensor import (
+  Preferences,
+  TransitionTensor,
+  best_reachable,
+  best_transition,
+  consolidated_samples,
+  edge_cost,
+  plan_route,
+  quality,
+  quality_reference,
+  storage,
+  top_k,
+)
+
+VOCAB = ("trot", "canter", "jump")
+TABLES = (
+  "samples",
+  "consolidated",
+  "cell_alive_fraction",
+  "duration",
+  "effort",
+  "accuracy",
+  "alive_fraction",
+  "variance",
+  "stability",
+  "quality",
+)
+
+
+def grid(tensor):
+  """Broadcastable (i, j, r) indices covering one pair's whole (P, Q, R) block."""
+  P, Q, R = tensor.source_cells, tensor.destination_cells, tensor.repetitions
+  return np.arange(P)[:, None, None], np.arange(Q)[None, :, None], np.arange(R)[None, None, :]
+
+
+def fill(tensor, m, n, alive=True, duration=0.5, effort=1.0, accuracy=1.0, diverged=False):
+  tensor.set_samples(
+    m,
+    n,
+    *grid(tensor),
+    alive=alive,
+    duration=duration,
+    effort=effort,
+    accuracy=accuracy,
+    diverged=diverged,
+  )
+
+
+def fill_all(tensor, **outcomes):
+  for m, n in tensor.pairs():
+    fill(tensor, m, n, **outcomes)
+  return tensor
+
+
+def random_tensor(seed=0, cells=6, repetitions=3):
+  """M = 3, P = Q = `cells`: dead, never-stabilized, diverged and unfilled samples mixed in."""
+  rng = np.random.default_rng(seed)
+  tensor = TransitionTensor.empty(VOCAB, cells, cells, repetitions)
+  shape = (cells, cells, repetitions)
+  for m, n in tensor.pairs():
+    alive = rng.random(shape) > 0.3
+    duration = np.where(alive, rng.uniform(0.1, 2.0, shape), np.nan)
+    duration[rng.random(shape) < 0.1] = np.nan
+    i, j, r = (np.broadcast_to(axis, shape) for axis in grid(tensor))
+    keep = rng.random(shape) > 0.1
+    tensor.set_samples(
+      m,
+      n,
+      i[keep],
+      j[keep],
+      r[keep],
+      alive=alive[keep],
+      diverged=(rng.random(shape) < 0.1)[keep],
+      duration=duration[keep],
+      effort=rng.uniform(0.5, 3.0, shape)[keep],
+      accuracy=rng.uniform(0.0, 20.0, shape)[keep],
+    )
+  return tensor
+
+
+def assert_tables_equal(first, second, tolerance=1e-9):
+  assert first.radius == second.radius
+  for name in TABLES:
+    a, b = getattr(first, name), getattr(second, name)
+    assert np.array_equal(np.isnan(a), np.isnan(b)), name
+    np.testing.assert_allclose(a, b, rtol=0, atol=tolerance, err_msg=name)
+
+
+def assert_tensors_equal(first, second):
+  assert first.vocabulary == second.vocabulary
+  assert first.metadata == second.metadata
+  for name in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    assert np.array_equal(getattr(first, name), getattr(second, name), equal_nan=True), name
+
+
+# The tensor itself.
+
+
+def test_empty_tensor_layout():
+  tensor = TransitionTensor.empty(VOCAB, 4, 5, 2, metadata={"seed": 3})
+  assert tensor.shape == (3, 4, 3, 5, 2)
+  assert tensor.index("jump") == 2
+  assert tensor.pairs() == [(m, n) for m in VOCAB for n in VOCAB if m != n]
+  np.testing.assert_array_equal(tensor.source_phases, [0, 0.25, 0.5, 0.75])
+  np.testing.assert_array_equal(tensor.destination_phases, np.arange(5) / 5)
+  assert tensor.fill_fraction() == 0.0 and not tensor.is_complete()
+  assert len(tensor.unfilled()[0]) == 6 * 4 * 5 * 2
+  assert tensor.source_cell(0.99) == 0 and tensor.destination_cell(0.41) == 2
+  assert np.isnan(tensor.duration).all() and tensor.metadata == {"seed": 3}
+
+
+def test_set_samples_vectorized_and_fill_fraction():
+  tensor = TransitionTensor.empty(VOCAB, 2, 2, 1)
+  tensor.set_samples(
+    ["trot", "jump"],
+    [1, "canter"],
+    [0, 1],
+    [1, 0],
+    0,
+    alive=[True, False],
+    duration=[0.3, np.nan],
+    effort=[1.5, np.nan],
+    accuracy=[2.0, np.nan],
+  )
+  assert tensor.filled[0, 0, 1, 1, 0] and tensor.filled[2, 1, 1, 0, 0]
+  assert tensor.alive[0, 0, 1, 1, 0] and not tensor.alive[2, 1, 1, 0, 0]
+  assert tensor.duration[0, 0, 1, 1, 0] == 0.3
+  assert tensor.fill_fraction() == pytest.approx(2 / 24)
+  fill_all(tensor)
+  assert tensor.is_complete() and len(tensor.unfilled()[0]) == 0
+
+
+@pytest.mark.parametrize(
+  "call, match",
+  [
+    (lambda t: t.index("gallop"), r"unknown motion 'gallop'.*\['trot', 'canter', 'jump'\]"),
+    (lambda t: t.index(5), "out of range"),
+    (lambda t: fill(t, "trot", "trot"), "source and destination must differ"),
+    (
+      lambda t: t.set_samples(0, 1, 2, 0, 0, alive=1, duration=1, effort=1, accuracy=1),
+      r"\[0, 2\)",
+    ),
+    (
+      lambda t: t.set_samples(0, 1, 0.5, 0, 0, alive=1, duration=1, effort=1, accuracy=1),
+      "integer",
+    ),
+    (
+      lambda t: t.set_samples(0, 1, [0, 0], 0, 0, alive=1, duration=1, effort=1, accuracy=1),
+      "twice|more than once",
+    ),
+    (lambda t: fill(t, 0, 1, effort=0.0), "effort must be finite and > 0"),
+    (lambda t: fill(t, 0, 1, duration=-1.0), "duration must be NaN"),
+    (lambda t: fill(t, 0, 1, accuracy=-1.0), "accuracy must be finite and >= 0"),
+    (lambda t: fill(t, 0, 1, alive=np.ones(3, bool)), "broadcast"),
+    (lambda t: t.source_cell(1.0), r"\[0, 1\)"),
+  ],
+)
+def test_tensor_bad_inputs(call, match):
+  tensor = TransitionTensor.empty(VOCAB, 2, 2, 1)
+  with pytest.raises(ValueError, match=match):
+    call(tensor)
+  assert not tensor.filled.any()  # a rejected call records nothing
+
+
+def test_tensor_constructor_validation():
+  with pytest.raises(ValueError, match="at least 2 motions"):
+    TransitionTensor.empty(("trot",), 2, 2, 1)
+  with pytest.raises(ValueError, match="duplicate"):
+    TransitionTensor.empty(("trot", "trot"), 2, 2, 1)
+  with pytest.raises(ValueError, match="source_cells must be a positive integer"):
+    TransitionTensor.empty(VOCAB, 0, 2, 1)
+  good = TransitionTensor.empty(VOCAB, 2, 2, 1)
+  arrays = {name: getattr(good, name) for name in ("alive", "diverged", "duration")}
+  arrays.update(effort=good.effort, accuracy=good.accuracy[..., :1, :], filled=good.filled)
+  with pytest.raises(ValueError, match="accuracy must have shape"):
+    TransitionTensor(VOCAB, **arrays)
+  filled = good.filled.copy()
+  filled[1, 0, 1, 0, 0] = True
+  arrays.update(accuracy=good.accuracy, filled=filled)
+  with pytest.raises(ValueError, match="diagonal"):
+    TransitionTensor(VOCAB, **arrays)
+
+
+# Consolidated outcome Γ.
+
+
+def test_consolidated_outcome_by_hand():
+  tensor = TransitionTensor.empty(("trot", "jump"), 3, 3, 2)
+  # Cell (0, 0): Γ = α / e · exp(−Δt) with Δt in seconds, and a fall (Γ = 0).
+  tensor.set_samples(
+    0, 1, 0, 0, [0, 1], alive=[True, False], duration=[0.5, np.nan], effort=2.0, accuracy=3.0
+  )
+  # Cell (1, 2): alive but never stabilized (Γ = 0), and a diverged sample (excluded).
+  tensor.set_samples(
+    0, 1, 1, 2, [0, 1], alive=True, diverged=[False, True], duration=np.nan, effort=1, accuracy=1
+  )
+  gamma = consolidated_samples(tensor)
+  assert gamma[0, 0, 1, 0, 0] == pytest.approx(3.0 / 2.0 * math.exp(-0.5))
+  assert gamma[0, 0, 1, 0, 1] == 0.0 and gamma[0, 1, 1, 2, 0] == 0.0
+  assert np.isnan(gamma[0, 1, 1, 2, 1]) and np.isnan(gamma[0, 2, 1, 2, 0])  # diverged, unfilled
+  tables = quality(tensor)
+  assert tables.consolidated[0, 0, 1, 0] == pytest.approx(0.75 * math.exp(-0.5))
+  assert tables.samples[0, 1, 1, 2] == 1 and tables.cell_alive_fraction[0, 1, 1, 2] == 1.0
+  assert tables.cell_alive_fraction[0, 0, 1, 0] == 0.5 and tables.duration[0, 0, 1, 0] == 0.5
+  # Cells with no valid sample: quality 0 and stability 0; the diagonal too.
+  assert tables.quality[0, 2, 1, 1] == 0.0 and tables.stability[0, 2, 1, 1] == 0.0
+  assert np.isnan(tables.duration[0, 2, 1, 1]) and not tables.quality[0, :, 0].any()
+
+  preferences = Preferences(duration=2.0, effort=0.5, accuracy=0.0)
+  gamma = consolidated_samples(tensor, preferences)
+  assert gamma[0, 0, 1, 0, 0] == pytest.approx(1.0 / math.sqrt(2.0) * math.exp(-1.0))
+  assert quality(tensor, {"duration": 0.0, "effort": 0.0, "accuracy": 1.0}).consolidated[
+    0, 0, 1, 0
+  ] == pytest.approx(1.5)
+
+
+def test_preferences_validation():
+  assert Preferences() == Preferences(1, 1, 1)
+  with pytest.raises(ValueError, match="effort must be finite and >= 0"):
+    Preferences(effort=-1)
+  with pytest.raises(ValueError, match="unknown preferences"):
+    quality(TransitionTensor.empty(VOCAB, 2, 2, 1), {"speed": 1.0})
+  with pytest.raises(ValueError, match="delta"):
+    quality(TransitionTensor.empty(VOCAB, 2, 2, 1), delta=1.5)
+  with pytest.raises(ValueError, match="beta"):
+    quality(TransitionTensor.empty(VOCAB, 2, 2, 1), beta=-1)
+
+
+# Stability ψ and quality Q.
+
+
+@pytest.mark.parametrize(
+  "preferences, beta, delta",
+  [(None, 0.015, None), (Preferences(2.0, 0.5, 1.5), 0.3, 2 / 6), (None, 1.0, 0.9)],
+)
+def test_vectorized_quality_matches_reference(preferences, beta, delta):
+  tensor = random_tensor()
+  assert 0.0 < tensor.fill_fraction() < 1.0 and tensor.diverged.any()
+  vectorized = quality(tensor, preferences, beta, delta)
+  reference = quality_reference(tensor, preferences, beta, delta)
+  assert_tables_equal(vectorized, reference)
+  assert vectorized.variance.max() > 0.1  # the check is not vacuous
+
+
+def test_uneven_grid_matches_reference():
+  tensor = TransitionTensor.empty(("a", "b"), 5, 7, 2)
+  rng = np.random.default_rng(1)
+  shape = (5, 7, 2)
+  fill(tensor, "a", "b", alive=rng.random(shape) > 0.4, accuracy=rng.uniform(0, 5, shape))
+  fill(tensor, "b", "a", duration=rng.uniform(0, 3, shape), effort=rng.uniform(0.2, 2, shape))
+  assert_tables_equal(quality(tensor, delta=0.3), quality_reference(tensor, delta=0.3))
+  assert quality(tensor, delta=0.3).radius == (2, 2)
+
+
+def test_neighbourhood_wraps_around_both_phase_axes():
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 6, 6, 1))
+  # One fall, at the last cell of both axes: φ = 5/6, ω = 5/6.
+  fill_one = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  tensor.set_samples("trot", "jump", 5, 5, 0, **fill_one)
+  tables = quality(tensor)
+  alive = tables.alive_fraction[0, :, 2, :]
+  # Cell (0, 0) sees (5, 5) across both edges; (0, 1) sees it across φ, (1, 0) across ω.
+  for i, j in [(0, 0), (0, 4), (4, 0), (5, 5), (0, 5), (5, 0)]:
+    assert alive[i, j] == pytest.approx(8 / 9), (i, j)
+  assert alive[2, 2] == 1.0 and alive[0, 1] == 1.0 and alive[3, 5] == 1.0
+  assert tables.variance[0, 0, 2, 0] > 0.0 and tables.variance[0, 2, 2, 2] == 0.0
+  assert tables.alive_fraction[0, :, 1, :].min() == 1.0  # other pairs untouched
+  assert_tables_equal(tables, quality_reference(tensor))
+
+
+def test_constant_outcome_neighbourhood():
+  tensor = TransitionTensor.empty(("a", "b"), 4, 4, 4)
+  # Accuracy 0: every valid sample's Γ is 0, fallen or not, so the variance is 0 and the
+  # stability is the alive fraction. Diverged samples count nowhere.
+  rng = np.random.default_rng(2)
+  shape = (4, 4, 4)
+  alive = rng.random(shape) > 0.5
+  diverged = rng.random(shape) < 0.2
+  fill(tensor, "a", "b", alive=alive, accuracy=0.0, diverged=diverged)
+  tables = quality(tensor, beta=10.0)
+  assert np.all(tables.variance[0, :, 1, :] == 0.0)
+  np.testing.assert_allclose(tables.stability[0, :, 1, :], tables.alive_fraction[0, :, 1, :])
+  valid = ~diverged
+  # With P = Q = 4 and k = 1, cell (0, 0) sees cells {3, 0, 1} x {3, 0, 1}.
+  near = np.zeros((4, 4), bool)
+  near[np.ix_([3, 0, 1], [3, 0, 1])] = True
+  expected = (alive & valid)[near].sum() / valid[near].sum()
+  assert tables.alive_fraction[0, 0, 1, 0] == pytest.approx(expected)
+  assert np.all(tables.quality == 0.0)
+
+
+def test_stability_formula():
+  tensor = TransitionTensor.empty(("a", "b"), 3, 3, 2)
+  fill(tensor, "a", "b", accuracy=np.array([1.0, 3.0]))  # Γ ∈ {e^−0.5, 3 e^−0.5}, half each
+  tables = quality(tensor, beta=0.5)
+  variance = (math.exp(-0.5)) ** 2  # ((3 − 1) / 2 · e^−0.5)²
+  assert tables.variance[0, 1, 1, 1] == pytest.approx(variance)
+  assert tables.stability[0, 1, 1, 1] == pytest.approx(math.exp(-0.5 * variance))
+  assert tables.quality[0, 1, 1, 1] == pytest.approx(math.exp(-0.5 * variance) * 2 * math.exp(-0.5))
+
+
+# Queries.
+
+
+def planted(best=(4, 2), pair=("trot", "jump")):
+  """All alive and alike, but one cell of `pair` has 3x the accuracy."""
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 6, 2), accuracy=1.0)
+  tensor.set_samples(*pair, *best, [0, 1], alive=True, duration=0.5, effort=1.0, accuracy=3.0)
+  return tensor
+
+
+def test_best_transition_and_top_k_find_the_planted_cell():
+  tensor = planted()
+  best = best_transition(tensor, "trot", "jump")
+  assert (best.source_cell, best.destination_cell) == (4, 2)
+  assert best.source_phase == 0.5 and best.destination_phase == pytest.approx(2 / 6)
+  assert best.source == "trot" and best.destination == "jump" and best.selection == "quality"
+  assert best.alive_fraction == 1.0 and best.duration == 0.5 and best.accuracy == 3.0
+  assert best.outcome == pytest.approx(3 * math.exp(-0.5))
+  ranked = top_k(tensor, "trot", "jump", 10)
+  assert ranked[0] == best and len(ranked) == 10
+  scores = [t.quality for t in ranked]
+  assert scores == sorted(scores, reverse=True)
+  tables = quality(tensor)
+  assert scores[-1] >= np.sort(tables.quality[0, :, 2, :].ravel())[-10]
+  # Tables work as well as the tensor, and preferences must agree with them.
+  assert best_transition(tables, "trot", "jump") == best
+  with pytest.raises(ValueError, match="computed with"):
+    best_transition(tables, "trot", "jump", preferences=Preferences(duration=2.0))
+
+
+def test_best_reachable_respects_the_wait():
+  tensor = planted(best=(4, 2))  # the best source phase is 4 / 8 = 0.5
+  period = 0.8
+  # From phase 0.9: 0.5 comes round after 0.6 of a cycle, 0.48 s.
+  within = best_reachable(tensor, "trot", "jump", 0.9, 0.3, period_s=period)
+  assert within.wait_s <= 0.3 and within.source_cell != 4
+  assert within.wait_s == pytest.approx(((within.source_phase - 0.9) % 1.0) * period)
+  everything = best_reachable(tensor, "trot", "jump", 0.9, 10.0, period_s=period)
+  assert everything.source_cell == 4 and everything.wait_s == pytest.approx(0.6 * period)
+  # Wrap-around: phase 0 (cell 0) is 0.1 of a cycle after 0.9; ties go to the shortest wait.
+  uniform = fill_all(TransitionTensor.empty(VOCAB, 8, 6, 1))
+  first = best_reachable(uniform, "trot", "jump", 0.9, 10.0, period_s=period)
+  assert first.source_cell == 0 and first.wait_s == pytest.approx(0.1 * period)
+  exact = best_reachable(uniform, "trot", "jump", 0.375, 0.0, period_s=period)
+  assert exact.source_cell == 3 and exact.wait_s == 0.0
+  # The built-in motion's period by default (trot: 0.48 s).
+  assert best_reachable(tensor, "trot", "jump", 0.5, 0.0).source_cell == 4
+  with pytest.raises(ValueError, match="next comes in"):
+    best_reachable(tensor, "trot", "jump", 0.01, 0.01, period_s=period)
+  with pytest.raises(ValueError, match="max_wait_s must be >= 0"):
+    best_reachable(tensor, "trot", "jump", 0.5, -0.1)
+  with pytest.raises(ValueError, match=r"\[0, 1\)"):
+    best_reachable(tensor, "trot", "jump", 1.0, 0.1)
+
+
+def test_ablation_selections_choose_their_tables_argmax():
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 2), accuracy=1.0)
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  # A brilliant outcome at (2, 2) amid falls: outcome picks it, quality and stability avoid it.
+  for i, j in [(1, 1), (1, 2), (2, 1), (3, 3), (2, 3), (3, 2)]:
+    tensor.set_samples("canter", "jump", i, j, [0, 1], **dead)
+  tensor.set_samples("canter", "jump", 2, 2, [0, 1], alive=True, duration=0, effort=1, accuracy=9)
+  tables = quality(tensor)
+  chosen = {}
+  for selection, table in [
+    ("quality", tables.quality),
+    ("outcome", tables.consolidated),
+    ("stability", tables.stability),
+  ]:
+    pick = best_transition(tables, "canter", "jump", selection=selection)
+    scores = table[1, :, 2, :]
+    assert scores[pick.source_cell, pick.destination_cell] == scores.max()
+    assert pick.selection == selection
+    ranked = top_k(tables, "canter", "jump", 3, selection=selection)
+    assert ranked[0] == pick
+    chosen[selection] = (pick.source_cell, pick.destination_cell)
+  assert chosen["outcome"] == (2, 2) and chosen["quality"] != (2, 2)
+  # Random: reproducible with the generator; best_reachable switches at once.
+  first = best_transition(
+    tables, "canter", "jump", selection="random", rng=np.random.default_rng(5)
+  )
+  again = best_transition(
+    tables, "canter", "jump", selection="random", rng=np.random.default_rng(5)
+  )
+  assert first == again and first.selection == "random"
+  now = best_reachable(
+    tables, "canter", "jump", 0.49, 0.2, selection="random", rng=np.random.default_rng(0)
+  )
+  assert now.wait_s == 0.0 and now.source_cell == 4
+  with pytest.raises(ValueError, match="numpy.random.Generator"):
+    best_transition(tables, "canter", "jump", selection="random")
+  with pytest.raises(ValueError, match="selection must be one of"):
+    best_transition(tables, "canter", "jump", selection="best")
+  with pytest.raises(ValueError, match="top_k ranks by"):
+    top_k(tables, "canter", "jump", 3, selection="random")
+
+
+def test_query_bad_inputs():
+  tensor = planted()
+  with pytest.raises(ValueError, match=r"unknown motion 'gallop'.*'trot'"):
+    best_transition(tensor, "trot", "gallop")
+  with pytest.raises(ValueError, match="same motion 'trot'"):
+    best_transition(tensor, "trot", "trot")
+  with pytest.raises(ValueError, match="same motion"):
+    plan_route(tensor, "jump", "jump")
+  with pytest.raises(ValueError, match=r"k must be an integer in \[1, 48\]"):
+    top_k(tensor, "trot", "jump", 0)
+  with pytest.raises(ValueError, match="TransitionTensor or QualityTables"):
+    best_transition({"trot": 1}, "trot", "jump")
+  custom = fill_all(TransitionTensor.empty(("hop", "skip"), 2, 2, 1))
+  with pytest.raises(ValueError, match="pass period_s"):
+    best_reachable(custom, "hop", "skip", 0.0, 0.1)
+
+
+def test_plan_route_detours_around_an_unreliable_edge():
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 4, 4, 5))
+  # trot -> jump: 1 in 5 survives, everywhere; trot -> canter -> jump always does.
+  alive = np.zeros((4, 4, 5), bool)
+  alive[..., 0] = True
+  fill(tensor, "trot", "jump", alive=alive)
+  route = plan_route(tensor, "trot", "jump")
+  assert [(t.source, t.destination) for t in route] == [("trot", "canter"), ("canter", "jump")]
+  assert route[0].alive_fraction == 1.0
+  # Reliable again: direct, one hop.
+  fill(tensor, "trot", "jump", alive=True)
+  route = plan_route(tensor, "trot", "jump")
+  assert [(t.source, t.destination) for t in route] == [("trot", "jump")]
+  assert route[0] == best_transition(tensor, "trot", "jump")
+  # Nothing survives anywhere out of trot: no route.
+  for destination in ("canter", "jump"):
+    fill(tensor, "trot", destination, alive=False, duration=np.nan)
+  with pytest.raises(ValueError, match="no route from 'trot' to 'jump'"):
+    plan_route(tensor, "trot", "jump")
+  with pytest.raises(ValueError, match="quality >= 100"):
+    plan_route(tensor, "canter", "jump", min_quality=100.0)
+
+
+def test_edge_cost():
+  edge = best_transition(planted(), "trot", "jump")
+  assert edge_cost(edge, edge.quality) == pytest.approx(-math.log(edge.alive_fraction) + 1e-3)
+  assert edge_cost(edge, 2 * edge.quality, tie_break=0.1) == pytest.approx(0.15)
+
+
+# Storage.
+
+
+def partial_tensor():
+  tensor = random_tensor(seed=3, cells=4, repetitions=2)
+  tensor.metadata.update(templates={"trot": "aa", "canter": "bb", "jump": "cc"}, seed=7, beta=0.015)
+  return tensor
+
+
+def test_storage_round_trip(tmp_path):
+  tensor = partial_tensor()
+  path = tmp_path / "tensor.npz"
+  storage.save(tensor, path)
+  loaded = storage.load(path, expected_templates={"trot": "aa", "jump": "cc", "sit": "zz"})
+  assert_tensors_equal(loaded, tensor)
+  assert 0 < loaded.fill_fraction() < 1
+  assert_tables_equal(quality(loaded), quality(tensor), tolerance=0)
+  assert os.listdir(tmp_path) == ["tensor.npz"]
+
+
+def test_failing_save_leaves_nothing_behind(tmp_path, monkeypatch):
+  path = tmp_path / "tensor.npz"
+  storage.save(partial_tensor(), path)
+  before = path.read_bytes()
+
+  def broken(*args, **kwargs):
+    raise OSError("disk full")
+
+  monkeypatch.setattr(np, "savez_compressed", broken)
+  with pytest.raises(OSError, match="disk full"):
+    storage.save(fill_all(TransitionTensor.empty(VOCAB, 2, 2, 1)), path)
+  assert os.listdir(tmp_path) == ["tensor.npz"] and path.read_bytes() == before
+  with pytest.raises(ValueError, match="JSON-serializable"):
+    storage.save(TransitionTensor.empty(VOCAB, 2, 2, 1, metadata={"bad": object()}), path)
+  assert os.listdir(tmp_path) == ["tensor.npz"]
+
+
+def test_load_rejects_damaged_files(tmp_path):
+  path = tmp_path / "tensor.npz"
+  storage.save(partial_tensor(), path)
+  data = path.read_bytes()
+  truncated = tmp_path / "truncated.npz"
+  truncated.write_bytes(data[: len(data) // 2])
+  with pytest.raises(ValueError, match="truncated.npz.*not readable"):
+    storage.load(truncated)
+  garbage = tmp_path / "garbage.npz"
+  garbage.write_bytes(b"not a zip at all" * 10)
+  with pytest.raises(ValueError, match="garbage.npz.*transition tensor"):
+    storage.load(garbage)
+  with pytest.raises(FileNotFoundError):
+    storage.load(tmp_path / "absent.npz")
+
+  arrays = dict(np.load(path))
+  lacking = tmp_path / "lacking.npz"
+  np.savez(lacking, **{k: v for k, v in arrays.items() if k != "accuracy"})
+  with pytest.raises(ValueError, match=r"lacking.npz: missing arrays \['accuracy'\]"):
+    storage.load(lacking)
+  headless = tmp_path / "headless.npz"
+  np.savez(headless, **{k: v for k, v in arrays.items() if k != "header"})
+  with pytest.raises(ValueError, match="no 'header'"):
+    storage.load(headless)
+  old = tmp_path / "old.npz"
+  header = str(arrays["header"]).replace('"format_version": 1', '"format_version": 0')
+  np.savez(old, **{**arrays, "header": np.array(header)})
+  with pytest.raises(ValueError, match="old.npz: format version 0.*version 1"):
+    storage.load(old)
+  misshapen = tmp_path / "misshapen.npz"
+  np.savez(misshapen, **{**arrays, "effort": arrays["effort"][:, :1]})
+  with pytest.raises(ValueError, match=r"'effort' has shape \(3, 1, 3, 4, 2\).*\(3, 4, 3, 4, 2\)"):
+    storage.load(misshapen)
+
+
+def test_load_names_the_motions_whose_templates_changed(tmp_path):
+  path = tmp_path / "tensor.npz"
+  storage.save(partial_tensor(), path)
+  installed = {"trot": "aa", "canter": "b2", "jump": "c2"}
+  with pytest.raises(ValueError) as error:
+    storage.load(path, expected_templates=installed)
+  message = str(error.value)
+  assert "canter (tensor built with 'bb', installed 'b2')" in message
+  assert "jump (tensor built with 'cc', installed 'c2')" in message
+  assert "trot (" not in message
+  assert "python -m tmt_dmc.tensor.build --vocab=trot,canter,jump" in message
+  assert str(path) in message
+
+
+def restrict(tensor, sources):
+  """A copy of `tensor` with only the samples out of the `sources` (indices) filled."""
+  chunk = TransitionTensor.empty(
+    tensor.vocabulary, *tensor.shape[1:2], *tensor.shape[3:], metadata=tensor.metadata
+  )
+  keep = tensor.filled.copy()
+  keep[[k for k in range(len(tensor.vocabulary)) if k not in sources]] = False
+  for name in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    getattr(chunk, name)[keep] = getattr(tensor, name)[keep]
+  return chunk
+
+
+def test_merge_update_and_resume_chunk_by_chunk(tmp_path):
+  path = tmp_path / "tensor.npz"
+  whole = partial_tensor()
+  layout = (VOCAB, 4, 4, 2)
+  metadata = dict(whole.metadata)
+  first = storage.resume(path, *layout, metadata=metadata)
+  assert not first.filled.any()
+  # Two chunks: the samples out of trot, then the rest.
+  chunks = [restrict(whole, source) for source in ([0], [1, 2])]
+  storage.update(path, chunks[0])
+  resumed = storage.resume(path, *layout, metadata=metadata)
+  assert resumed.filled[0].any() and not resumed.filled[1:].any()
+  merged = storage.update(path, chunks[1], expected_templates=whole.metadata["templates"])
+  assert_tensors_equal(merged, whole)
+  assert_tensors_equal(storage.load(path), whole)
+  # Conflicting samples need overwrite=True; other layouts are refused.
+  conflict = whole.copy()
+  conflict.accuracy[conflict.filled & conflict.alive] += 1.0
+  with pytest.raises(ValueError, match="different outcomes"):
+    storage.merge(whole, conflict)
+  assert_tensors_equal(storage.merge(whole, conflict, overwrite=True), conflict)
+  with pytest.raises(ValueError, match="layouts differ"):
+    storage.merge(whole, TransitionTensor.empty(VOCAB, 4, 4, 3))
+  with pytest.raises(ValueError, match="delete it to start over"):
+    storage.resume(path, VOCAB, 6, 4, 2)
+  stale = whole.copy()
+  stale.metadata["templates"] = {"trot": "aa", "canter": "zz", "jump": "cc"}
+  with pytest.raises(ValueError, match=r"template hashes differ for \['canter'\]"):
+    storage.merge(whole, stale)

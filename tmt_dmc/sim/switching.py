@@ -1,0 +1,188 @@
+"""Batched worlds that each follow one motion of a vocabulary, and can switch mid-motion.
+
+This is the engine under the transition tensor's population and the unified controller:
+world i tracks motion `active[i]` at phase `phase[i]` under `directive[i]`; a switch
+changes its motion and phase while the physics carries on from the very state the
+source controller left, which is what creates TMT's novel transitions. Stepping, the
+residual action mapping, observations, rewards and the fall test are the training
+environment's (`BatchedQuadrupedEnv`), so a template acts here exactly as it learned.
+"""
+
+import numpy as np
+
+from tmt_dmc import motions as motion_library
+from tmt_dmc.sim import observations, rewards
+from tmt_dmc.sim.env import (
+  CONTROL_TIMESTEP,
+  MIN_TORSO_HEIGHT,
+  PHYSICS_TIMESTEP,
+  directive_range,
+  reference_qpos_qvel,
+)
+from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
+
+
+class SwitchingWorlds:
+  """N worlds over a motion vocabulary, stepped a control period at a time (numpy API)."""
+
+  def __init__(self, vocabulary, num_worlds, num_threads=None, seed=0, action_scale=0.4):
+    if isinstance(vocabulary, str):
+      vocabulary = (vocabulary,)
+    self.motions = tuple(motion_library.get(m) if isinstance(m, str) else m for m in vocabulary)
+    self.names = tuple(m.name for m in self.motions)
+    if len(set(self.names)) != len(self.names):
+      raise ValueError(f"the vocabulary repeats a motion: {self.names}")
+    self.num_worlds = int(num_worlds)
+    self.action_scale = float(action_scale)
+    self.control_timestep = CONTROL_TIMESTEP
+    self.physics_timestep = PHYSICS_TIMESTEP
+    mjcf_physics, walker, _ = build_model()
+    mjcf_physics.model.opt.timestep = PHYSICS_TIMESTEP
+    self._mjcf_physics = mjcf_physics
+    self.model = mjcf_physics.model.ptr
+    self.index = ModelIndex.from_physics(mjcf_physics, walker)
+    substeps = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
+    self.physics = BatchedPhysics(self.model, self.num_worlds, substeps, num_threads=num_threads)
+    self.periods = np.array([m.period for m in self.motions])
+    self.active = np.zeros(self.num_worlds, dtype=np.int64)
+    self.phase = np.zeros(self.num_worlds)
+    self.directive = np.zeros((self.num_worlds, 2))
+    self.previous_action = np.zeros((self.num_worlds, 12))
+    self.rng = np.random.default_rng(seed)
+
+  def motion_id(self, name):
+    if name not in self.names:
+      raise ValueError(f"unknown motion {name!r}; this vocabulary has {', '.join(self.names)}")
+    return self.names.index(name)
+
+  def close(self):
+    self.physics.close()
+
+  # ---- per-motion helpers -----------------------------------------------------------
+
+  def groups(self, worlds=None):
+    """(motion id, motion, world indices) for every motion with worlds."""
+    worlds = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds)
+    active = self.active[worlds]
+    for k, motion in enumerate(self.motions):
+      chosen = worlds[active == k]
+      if len(chosen):
+        yield k, motion, chosen
+
+  def reference_joint_angles(self, phase=None):
+    phase = self.phase if phase is None else phase
+    out = np.empty((self.num_worlds, 12))
+    for _, motion, worlds in self.groups():
+      out[worlds] = motion.joint_angles(phase[worlds])
+    return out
+
+  def random_directive(self, motion_ids):
+    out = np.zeros((len(motion_ids), 2))
+    for k, motion in enumerate(self.motions):
+      chosen = motion_ids == k
+      low, high = directive_range(motion)
+      out[chosen] = self.rng.uniform(low, high, (int(chosen.sum()), 2))
+    return out
+
+  # ---- starting and switching --------------------------------------------------------
+
+  def reset_to_reference(self, worlds, motion_ids, phases, directive=None, noise=0.0):
+    """Puts `worlds` in the reference state of their motion at `phases` (random yaw)."""
+    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
+    motion_ids = np.broadcast_to(np.asarray(motion_ids, dtype=np.int64), worlds.shape)
+    phases = np.broadcast_to(motion_library.check_phase(phases), worlds.shape)
+    states = np.empty((len(worlds), self.physics.state_size))
+    yaw = self.rng.uniform(-np.pi, np.pi, len(worlds))
+    for k, motion in enumerate(self.motions):
+      chosen = np.flatnonzero(motion_ids == k)
+      if not len(chosen):
+        continue
+      qpos, qvel = reference_qpos_qvel(
+        motion, phases[chosen], yaw[chosen], self.index, self.model.qpos0, self.model.nv
+      )
+      if noise > 0.0:
+        qpos[:, self.index.joint_qpos] += self.rng.normal(0.0, noise, (len(chosen), 12))
+        qvel[:, self.index.joint_qvel] += self.rng.normal(0.0, 10 * noise, (len(chosen), 12))
+      states[chosen] = self.physics.states_from(qpos, qvel)
+    self.physics.set_state(states, worlds)
+    self.active[worlds] = motion_ids
+    self.phase[worlds] = phases
+    self.previous_action[worlds] = 0.0
+    self.directive[worlds] = self.random_directive(motion_ids) if directive is None else directive
+
+  def switch(self, worlds, motion_ids, phases, directive=None):
+    """Hands `worlds` to another motion's controller at `phases`; the physics carries on."""
+    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
+    motion_ids = np.broadcast_to(np.asarray(motion_ids, dtype=np.int64), worlds.shape)
+    self.active[worlds] = motion_ids
+    self.phase[worlds] = motion_library.check_phase(np.broadcast_to(phases, worlds.shape))
+    if directive is not None:
+      self.directive[worlds] = directive
+
+  # ---- stepping ------------------------------------------------------------------------
+
+  def observe(self):
+    physics, index = self.physics, self.index
+    qpos, qvel = physics.qpos, physics.qvel
+    return observations.observe(
+      qpos[:, index.root_qpos],
+      qvel[:, index.root_qvel],
+      qpos[:, index.joint_qpos],
+      qvel[:, index.joint_qvel],
+      physics.sensordata[:, index.foot_touch],
+      self.previous_action,
+      self.phase,
+      self.directive,
+    )
+
+  def step(self, action, xfrc_applied=None):
+    """One control period for every world under residual `action` (N, 12).
+
+    Returns a dict of (N,) arrays: `fell`, `diverged`, `effort` (sum over substeps and
+    joints of |torque| dt, N m s), `reward` and `control_reward` (the directive term of
+    the imitation reward, in [0, 1]), `pose_error` (RMS joint error to the reference,
+    rad), and `contacts` (N, 4).
+    """
+    action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    ctrl = np.zeros((self.num_worlds, self.model.nu))
+    ctrl[:, self.index.actuators] = np.clip(
+      self.reference_joint_angles() + self.action_scale * action,
+      self.index.ctrl_low,
+      self.index.ctrl_high,
+    )
+    sensors, diverged = self.physics.step(ctrl, xfrc_applied)
+    self.previous_action = action
+    self.phase = (self.phase + self.control_timestep / self.periods[self.active]) % 1.0
+    fell = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=(1, 2))
+    fell |= self.physics.qpos[:, self.index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
+    fell &= ~diverged
+    effort = np.abs(sensors[:, :, self.index.actuator_force]).sum(axis=(1, 2))
+    effort *= self.physics_timestep
+    reward = np.zeros(self.num_worlds)
+    control_reward = np.zeros(self.num_worlds)
+    pose_error = np.zeros(self.num_worlds)
+    qpos, qvel, index = self.physics.qpos, self.physics.qvel, self.index
+    for _, motion, worlds in self.groups():
+      terms = rewards.imitation_terms(
+        motion,
+        self.phase[worlds],
+        self.directive[worlds],
+        qpos[worlds][:, index.root_qpos],
+        qvel[worlds][:, index.root_qvel],
+        qpos[worlds][:, index.joint_qpos],
+        qvel[worlds][:, index.joint_qvel],
+      )
+      reward[worlds] = sum(rewards.WEIGHTS[name] * value for name, value in terms.items())
+      control_reward[worlds] = terms["directive"]
+      joints = qpos[worlds][:, index.joint_qpos]
+      reference = motion.joint_angles(self.phase[worlds])
+      pose_error[worlds] = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
+    return {
+      "fell": fell,
+      "diverged": diverged,
+      "effort": effort,
+      "reward": reward,
+      "control_reward": control_reward,
+      "pose_error": pose_error,
+      "contacts": self.physics.sensordata[:, index.foot_touch] > 0.0,
+    }

@@ -1,0 +1,72 @@
+"""Builds (or resumes building) the transition tensor of a vocabulary from the templates.
+
+    python -m tmt_dmc.tensor.build --vocab=trot,canter,jump
+
+Uses the shipped templates (`tmt_dmc.templates.load`), writes
+`tmt_dmc/tensor/data/<vocab>.npz` after every chunk, and resumes from it when killed
+(same flags). The result depends only on the templates, the grid and the seed.
+"""
+
+import json
+import os
+import time
+
+import torch
+from absl import app, flags
+
+from tmt_dmc import motions, templates
+from tmt_dmc.tensor import population
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_string("out", None, "Tensor file (default tmt_dmc/tensor/data/<vocab>.npz).")
+flags.DEFINE_integer("cells", 24, "Phase cells along both the source and destination axes.")
+flags.DEFINE_integer("repetitions", 4, "Samples per (phi, omega) cell.")
+flags.DEFINE_integer("seed", 0, "Seed.")
+flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
+flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
+flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
+
+DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
+
+
+def default_path(vocabulary):
+  return os.path.join(DATA_DIR, "_".join(vocabulary) + ".npz")
+
+
+def main(argv):
+  del argv
+  torch.set_num_threads(1)
+  unknown = [m for m in FLAGS.vocab if m not in motions.MOTIONS]
+  if unknown:
+    raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
+  if FLAGS.backend == "ray":
+    raise app.UsageError("--backend=ray is not available yet; use --backend=local")
+  vocabulary = tuple(FLAGS.vocab)
+  loaded = {name: templates.load(name) for name in vocabulary}
+  path = FLAGS.out or default_path(vocabulary)
+  started = time.time()
+  tensor = population.populate(
+    loaded,
+    vocabulary,
+    FLAGS.cells,
+    FLAGS.cells,
+    FLAGS.repetitions,
+    seed=FLAGS.seed,
+    num_worlds=FLAGS.num_worlds,
+    path=path,
+    resume=FLAGS.resume,
+    num_threads=FLAGS.threads,
+  )
+  summary = {
+    "path": path,
+    "fill_fraction": tensor.fill_fraction(),
+    "wall_s_this_run": time.time() - started,
+    "alive_fraction": float(tensor.alive[tensor.valid].mean()),
+  }
+  print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+  app.run(main)

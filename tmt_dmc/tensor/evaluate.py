@@ -1,0 +1,69 @@
+"""Success rate of every ordered transition of a vocabulary, through the unified controller.
+
+    python -m tmt_dmc.tensor.evaluate --vocab=trot,canter,jump --trials=200 --seed=0 \
+        --selection=quality --json_out=out/transitions.json
+
+`--selection` picks how the switch timing is chosen: `quality` (argmax Q), `outcome`
+(argmax Γ alone), `stability` (argmax ψ alone), or `random` (switch at once, at a random
+destination phase): the paper's ablation. The protocol is `tmt_dmc.tensor.evaluation`'s.
+"""
+
+import json
+import os
+
+import torch
+from absl import app, flags
+
+from tmt_dmc import templates
+from tmt_dmc.tensor import build, evaluation, storage
+from tmt_dmc.unified import SELECTIONS, UnifiedController
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
+flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
+flags.DEFINE_integer("seed", 0, "Seed.")
+flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
+flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
+flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
+flags.DEFINE_string("json_out", None, "Where to write the results.")
+
+
+def main(argv):
+  del argv
+  torch.set_num_threads(1)
+  vocabulary = tuple(FLAGS.vocab)
+  loaded = {name: templates.load(name) for name in vocabulary}
+  tensor = None
+  if FLAGS.selection != "random":
+    path = FLAGS.tensor or build.default_path(vocabulary)
+    if not os.path.exists(path):
+      raise app.UsageError(
+        f"no tensor at {path}; build it with python -m tmt_dmc.tensor.build "
+        f"--vocab={','.join(vocabulary)}"
+      )
+    tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  controller = UnifiedController(
+    loaded, tensor, selection=FLAGS.selection, max_wait_s=FLAGS.max_wait_s, seed=FLAGS.seed
+  )
+  pairs = evaluation.evaluate_pairs(
+    controller, vocabulary, trials=FLAGS.trials, seed=FLAGS.seed, num_worlds=FLAGS.num_worlds
+  )
+  result = {
+    "selection": FLAGS.selection,
+    "trials": FLAGS.trials,
+    "seed": FLAGS.seed,
+    "success": {pair: row["success_rate"] for pair, row in pairs.items()},
+    "details": pairs,
+    "templates": {n: t.content_hash for n, t in loaded.items()},
+  }
+  text = json.dumps(result, indent=2)
+  print(text)
+  if FLAGS.json_out:
+    os.makedirs(os.path.dirname(os.path.abspath(FLAGS.json_out)), exist_ok=True)
+    with open(FLAGS.json_out, "w") as handle:
+      handle.write(text)
+
+
+if __name__ == "__main__":
+  app.run(main)

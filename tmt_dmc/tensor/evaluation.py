@@ -1,0 +1,101 @@
+"""Transition success rates: request each ordered transition from fresh source states.
+
+The shared protocol of the tensor's evaluation and of the benchmark's comparison: for
+each ordered pair (m, n), `trials` worlds start in m's reference at a random phase under
+a random directive, run m's template for `warmup_s` (at least two cycles), and then
+n is requested. A trial succeeds when the character is alive and stable in n (see
+`transitions.first_stable_step`) within `settle_s` (3 s) of the request and still alive
+`hold_s` (5 s) after that. Trials whose source template fell before the request are
+invalid: counted apart, not as failures.
+"""
+
+import itertools
+
+import numpy as np
+from tqdm import tqdm
+
+from tmt_dmc.sim.switching import SwitchingWorlds
+from tmt_dmc.tensor import transitions
+
+
+def evaluate_pairs(
+  controller,
+  vocabulary,
+  trials=200,
+  seed=0,
+  num_worlds=256,
+  warmup_s=1.0,
+  settle_s=3.0,
+  hold_s=5.0,
+  pairs=None,
+  num_threads=None,
+  progress=True,
+):
+  """Success rate of every ordered pair, as {"m:n": {...}} plus totals."""
+  vocabulary = tuple(vocabulary)
+  pairs = list(pairs or itertools.permutations(vocabulary, 2))
+  jobs = np.array(
+    [(vocabulary.index(m), vocabulary.index(n)) for m, n in pairs for _ in range(trials)]
+  )
+  worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
+  dt = worlds.control_timestep
+  success = np.zeros(len(jobs), dtype=bool)
+  invalid = np.zeros(len(jobs), dtype=bool)
+  settle_time = np.full(len(jobs), np.nan)
+  try:
+    batches = range(0, len(jobs), num_worlds)
+    for batch, start in enumerate(tqdm(batches, desc="transitions", disable=not progress)):
+      chunk = jobs[start : start + num_worlds]
+      count = len(chunk)
+      padded = np.resize(chunk, (num_worlds, 2))
+      source, destination = padded[:, 0], padded[:, 1]
+      worlds.rng = np.random.default_rng([seed, batch])
+      controller.rng = np.random.default_rng([seed, batch, 1])
+      controller.pending.clear()
+      all_worlds = np.arange(num_worlds)
+      worlds.reset_to_reference(all_worlds, source, worlds.rng.random(num_worlds), noise=0.02)
+      warmup = int(np.ceil(max(warmup_s, 2.0 * worlds.periods[source].max()) / dt))
+      bad = np.zeros(num_worlds, dtype=bool)
+      for _ in range(warmup):
+        result = worlds.step(controller.act(worlds))
+        bad |= result["fell"] | result["diverged"]
+      for k, name in enumerate(vocabulary):
+        chosen = all_worlds[destination == k]
+        if len(chosen):
+          controller.request(worlds, chosen, name)
+      steps = int(round((settle_s + hold_s) / dt))
+      alive = np.ones(num_worlds, dtype=bool)
+      pose_error = np.full((steps, num_worlds), np.inf)
+      contacts = np.zeros((steps, num_worlds, 4), dtype=bool)
+      reference = np.zeros((steps, num_worlds, 4), dtype=bool)
+      for step in range(steps):
+        result = worlds.step(controller.act(worlds))
+        alive &= ~(result["fell"] | result["diverged"])
+        arrived = (worlds.active == destination) & alive
+        pose_error[step, arrived] = result["pose_error"][arrived]
+        contacts[step] = result["contacts"]
+        for _, motion, group in worlds.groups():
+          reference[step, group] = motion.foot_contacts(worlds.phase[group])
+      cycle_steps = transitions.stable_window_steps(worlds.periods[destination], dt)
+      first = transitions.first_stable_step(pose_error, contacts, reference, cycle_steps)
+      settled = (first >= 0) & (first * dt <= settle_s)
+      ok = settled & alive & ~bad
+      success[start : start + count] = ok[:count]
+      invalid[start : start + count] = bad[:count]
+      settle_time[start : start + count] = np.where(first >= 0, first * dt, np.nan)[:count]
+  finally:
+    worlds.close()
+
+  results = {}
+  for p, (m, n) in enumerate(pairs):
+    rows = slice(p * trials, (p + 1) * trials)
+    valid = ~invalid[rows]
+    results[f"{m}:{n}"] = {
+      "success_rate": float(success[rows][valid].mean()) if valid.any() else None,
+      "trials": int(valid.sum()),
+      "invalid": int((~valid).sum()),
+      "mean_settle_s": float(np.nanmean(settle_time[rows][valid & success[rows]]))
+      if (valid & success[rows]).any()
+      else None,
+    }
+  return results

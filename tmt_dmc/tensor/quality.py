@@ -1,0 +1,349 @@
+"""Transition quality from the raw outcomes, as in the paper's "Unifying Controllers".
+
+Per sample w = (m, φ, n, ω), the consolidated outcome (generalized with preference
+weights; w = (1, 1, 1) is the paper's Γ_w = η · α / e · exp(−Δt)):
+
+  Γ = η · α^w_accuracy / e^w_effort · exp(−w_duration · Δt)          (Δt in seconds)
+
+Γ is 0 where the character fell, and also where it survived but the destination never
+stabilized (Δt = NaN reads as an infinite duration). A cell's Γ is the mean over its
+valid (filled, non-diverged) repetitions.
+
+The neighbourhood of a cell is the 2-D sub-tensor {m, φ ± δ, n, ω ± δ}: (2k + 1) × (2k + 1)
+cells, wrapping around in both phase axes since phases are cyclic. Over all valid
+samples (all repetitions) of the neighbourhood, η_w(δ) is the fraction alive and ζ_w(δ)
+the (population) variance of Γ; the stability and the quality are
+
+  ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)),   β = 0.015,
+  Q_w = ψ_w(δ) · Γ_w.
+
+`quality` computes every table at once with cyclic window sums (cumulative sums over a
+circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the
+same by plain loops, for the tests and the benchmark only.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from tmt_dmc.tensor.outcomes import _index
+
+BETA = 0.015
+SELECTIONS = ("quality", "outcome", "stability")
+
+
+@dataclasses.dataclass(frozen=True)
+class Preferences:
+  """User preference weights of the consolidated outcome (exponents; all >= 0).
+
+  Γ = η · α^accuracy / e^effort · exp(−duration · Δt); (1, 1, 1) is the paper's, and a
+  weight of 0 ignores that outcome.
+  """
+
+  duration: float = 1.0
+  effort: float = 1.0
+  accuracy: float = 1.0
+
+  def __post_init__(self):
+    for field in dataclasses.fields(self):
+      value = getattr(self, field.name)
+      try:
+        value = float(value)
+      except (TypeError, ValueError) as error:
+        raise ValueError(f"preference {field.name} must be a number >= 0; got {value!r}") from error
+      if not (math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"preference {field.name} must be finite and >= 0; got {value}")
+      object.__setattr__(self, field.name, value)
+
+
+@dataclasses.dataclass(frozen=True)
+class QualityTables:
+  """Per-cell tables, each (M, P, M, Q); the diagonal (m == n) is all zeros (NaN for means).
+
+  Attributes:
+    vocabulary, source_cells, destination_cells: the tensor's.
+    preferences, beta: what the tables were computed with.
+    radius: (k along φ, k along ω), the neighbourhood's half-width in cells.
+    samples: valid (filled, non-diverged) samples per cell.
+    consolidated: Γ, the mean over the cell's valid samples (0 where none).
+    cell_alive_fraction: the fraction of the cell's valid samples alive (0 where none).
+    duration, effort, accuracy: means over the cell's alive, stabilized valid samples
+      (NaN where none).
+    alive_fraction: η_w(δ), the fraction alive over the neighbourhood's valid samples.
+    variance: ζ_w(δ), the variance of Γ over the neighbourhood's valid samples.
+    stability: ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)); 0 where the cell has no valid sample.
+    quality: Q_w = ψ_w(δ) · Γ_w.
+  """
+
+  vocabulary: tuple
+  source_cells: int
+  destination_cells: int
+  preferences: Preferences
+  beta: float
+  radius: tuple
+  samples: np.ndarray
+  consolidated: np.ndarray
+  cell_alive_fraction: np.ndarray
+  duration: np.ndarray
+  effort: np.ndarray
+  accuracy: np.ndarray
+  alive_fraction: np.ndarray
+  variance: np.ndarray
+  stability: np.ndarray
+  quality: np.ndarray
+
+  @property
+  def source_phases(self):
+    return np.arange(self.source_cells) / self.source_cells
+
+  @property
+  def destination_phases(self):
+    return np.arange(self.destination_cells) / self.destination_cells
+
+  def index(self, motion):
+    return _index(self.vocabulary, motion)
+
+  def table(self, selection="quality"):
+    """The table a selection maximizes: "quality" (Q), "outcome" (Γ) or "stability" (ψ)."""
+    if selection == "quality":
+      return self.quality
+    if selection == "outcome":
+      return self.consolidated
+    if selection == "stability":
+      return self.stability
+    raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
+
+
+def _preferences(preferences):
+  if preferences is None:
+    return Preferences()
+  if isinstance(preferences, Preferences):
+    return preferences
+  if isinstance(preferences, dict):
+    unknown = sorted(set(preferences) - {"duration", "effort", "accuracy"})
+    if unknown:
+      raise ValueError(f"unknown preferences {unknown}; expected duration, effort, accuracy")
+    return Preferences(**preferences)
+  raise ValueError(f"preferences must be a Preferences or a dict; got {preferences!r}")
+
+
+def _beta(beta):
+  beta = float(beta)
+  if not (math.isfinite(beta) and beta >= 0.0):
+    raise ValueError(f"beta must be finite and >= 0; got {beta}")
+  return beta
+
+
+def neighbourhood_radius(delta, cells):
+  """k = max(1, round(δ · cells)) cells either side; δ = None is one cell.
+
+  Capped at (cells − 1) // 2 so that the cyclic window never counts a cell twice.
+  """
+  if delta is None:
+    radius = 1
+  else:
+    delta = float(delta)
+    if not (math.isfinite(delta) and 0.0 <= delta < 1.0):
+      raise ValueError(f"delta is a phase fraction in [0, 1); got {delta}")
+    radius = max(1, round(delta * cells))
+  return min(radius, (cells - 1) // 2)
+
+
+def consolidated_samples(tensor, preferences=None):
+  """Γ per sample, (M, P, M, Q, R): NaN where invalid, 0 where fallen or never stabilized."""
+  preferences = _preferences(preferences)
+  valid = tensor.valid
+  stable = valid & tensor.alive & np.isfinite(tensor.duration)
+  gamma = np.where(valid, 0.0, np.nan)
+  with np.errstate(over="ignore"):
+    gamma[stable] = (
+      tensor.accuracy[stable] ** preferences.accuracy
+      / tensor.effort[stable] ** preferences.effort
+      * np.exp(-preferences.duration * tensor.duration[stable])
+    )
+  return gamma
+
+
+def _cyclic_window_sum(values, axis, radius):
+  """Σ over offsets −radius..radius along `axis`, wrapping around (values[(i + d) mod n])."""
+  if radius == 0:
+    return values.copy()
+  count = values.shape[axis]
+  head = np.take(values, np.arange(count - radius, count), axis=axis)
+  tail = np.take(values, np.arange(radius), axis=axis)
+  padded = np.concatenate([head, values, tail], axis=axis)
+  zero = np.zeros_like(np.take(padded, [0], axis=axis))
+  running = np.concatenate([zero, np.cumsum(padded, axis=axis)], axis=axis)
+  width = 2 * radius + 1
+  upper = np.take(running, np.arange(width, width + count), axis=axis)
+  lower = np.take(running, np.arange(count), axis=axis)
+  return upper - lower
+
+
+def _ratio(numerator, denominator, empty):
+  """numerator / denominator, `empty` where the denominator is 0."""
+  out = np.full(np.broadcast(numerator, denominator).shape, empty, dtype=np.float64)
+  np.divide(numerator, denominator, out=out, where=denominator > 0)
+  return out
+
+
+def quality(tensor, preferences=None, beta=BETA, delta=None):
+  """Every quality table of `tensor`, vectorized (see the module docstring).
+
+  Args:
+    tensor: a `TransitionTensor`.
+    preferences: `Preferences` (or a dict of its fields); default (1, 1, 1), the paper's.
+    beta: β of the stability, >= 0.
+    delta: δ, the neighbourhood's half-width as a phase fraction; default one cell.
+
+  Returns:
+    `QualityTables`.
+  """
+  preferences = _preferences(preferences)
+  beta = _beta(beta)
+  radius = (
+    neighbourhood_radius(delta, tensor.source_cells),
+    neighbourhood_radius(delta, tensor.destination_cells),
+  )
+  gamma = consolidated_samples(tensor, preferences)
+  valid = tensor.valid
+  stable = valid & tensor.alive & np.isfinite(tensor.duration)
+  # Shift Γ by each pair's mean before squaring: E[x²] − E[x]² then loses little precision.
+  with np.errstate(invalid="ignore"):
+    counts = valid.sum(axis=(1, 3, 4))
+    shift = _ratio(np.nansum(gamma, axis=(1, 3, 4)), counts, 0.0)[:, None, :, None, None]
+  centred = np.where(valid, gamma - shift, 0.0)
+
+  samples = valid.sum(axis=-1).astype(np.float64)
+  alive = (valid & tensor.alive).sum(axis=-1).astype(np.float64)
+  total = centred.sum(axis=-1)
+  squares = (centred**2).sum(axis=-1)
+  consolidated = _ratio(np.where(valid, gamma, 0.0).sum(axis=-1), samples, 0.0)
+  cell_alive_fraction = _ratio(alive, samples, 0.0)
+  stable_count = stable.sum(axis=-1)
+  means = {
+    name: _ratio(np.where(stable, getattr(tensor, name), 0.0).sum(axis=-1), stable_count, np.nan)
+    for name in ("duration", "effort", "accuracy")
+  }
+
+  def window(values):
+    return _cyclic_window_sum(_cyclic_window_sum(values, 1, radius[0]), 3, radius[1])
+
+  near_samples = window(samples)
+  near_mean = _ratio(window(total), near_samples, 0.0)
+  variance = np.maximum(_ratio(window(squares), near_samples, 0.0) - near_mean**2, 0.0)
+  alive_fraction = _ratio(window(alive), near_samples, 0.0)
+  stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
+  return QualityTables(
+    vocabulary=tensor.vocabulary,
+    source_cells=tensor.source_cells,
+    destination_cells=tensor.destination_cells,
+    preferences=preferences,
+    beta=beta,
+    radius=radius,
+    samples=samples.astype(np.int64),
+    consolidated=consolidated,
+    cell_alive_fraction=cell_alive_fraction,
+    duration=means["duration"],
+    effort=means["effort"],
+    accuracy=means["accuracy"],
+    alive_fraction=alive_fraction,
+    variance=variance,
+    stability=stability,
+    quality=stability * consolidated,
+  )
+
+
+def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
+  """`quality` by plain loops over cells, neighbours and repetitions: slow, obviously right.
+
+  For the tests and the benchmark only (the original release filters its sample table
+  once per sample, quadratic in the samples).
+  """
+  preferences = _preferences(preferences)
+  beta = _beta(beta)
+  count, sources, _, destinations, repetitions = tensor.shape
+  k_source = neighbourhood_radius(delta, sources)
+  k_destination = neighbourhood_radius(delta, destinations)
+  valid = tensor.valid.tolist()
+  alive = tensor.alive.tolist()
+  duration = tensor.duration.tolist()
+  effort = tensor.effort.tolist()
+  accuracy = tensor.accuracy.tolist()
+
+  def outcome(m, i, n, j, r):
+    if not (alive[m][i][n][j][r] and math.isfinite(duration[m][i][n][j][r])):
+      return 0.0
+    return (
+      math.pow(accuracy[m][i][n][j][r], preferences.accuracy)
+      / math.pow(effort[m][i][n][j][r], preferences.effort)
+      * math.exp(-preferences.duration * duration[m][i][n][j][r])
+    )
+
+  shape = (count, sources, count, destinations)
+  tables = {
+    name: np.zeros(shape)
+    for name in (
+      "consolidated",
+      "cell_alive_fraction",
+      "alive_fraction",
+      "variance",
+      "stability",
+      "quality",
+    )
+  }
+  for name in ("duration", "effort", "accuracy"):
+    tables[name] = np.full(shape, np.nan)
+  samples = np.zeros(shape, dtype=np.int64)
+  for m in range(count):
+    for n in range(count):
+      if m == n:
+        continue
+      for i in range(sources):
+        for j in range(destinations):
+          cell = [r for r in range(repetitions) if valid[m][i][n][j][r]]
+          samples[m, i, n, j] = len(cell)
+          if cell:
+            gammas = [outcome(m, i, n, j, r) for r in cell]
+            tables["consolidated"][m, i, n, j] = sum(gammas) / len(cell)
+            alive_count = sum(alive[m][i][n][j][r] for r in cell)
+            tables["cell_alive_fraction"][m, i, n, j] = alive_count / len(cell)
+          stable = [
+            r for r in cell if alive[m][i][n][j][r] and math.isfinite(duration[m][i][n][j][r])
+          ]
+          for name, values in (("duration", duration), ("effort", effort), ("accuracy", accuracy)):
+            if stable:
+              tables[name][m, i, n, j] = sum(values[m][i][n][j][r] for r in stable) / len(stable)
+          neighbours = {
+            ((i + di) % sources, (j + dj) % destinations)
+            for di in range(-k_source, k_source + 1)
+            for dj in range(-k_destination, k_destination + 1)
+          }
+          near_gammas, near_alive = [], []
+          for ii, jj in sorted(neighbours):
+            for r in range(repetitions):
+              if valid[m][ii][n][jj][r]:
+                near_gammas.append(outcome(m, ii, n, jj, r))
+                near_alive.append(alive[m][ii][n][jj][r])
+          if not near_gammas:
+            continue
+          mean = sum(near_gammas) / len(near_gammas)
+          variance = sum((x - mean) ** 2 for x in near_gammas) / len(near_gammas)
+          alive_fraction = sum(near_alive) / len(near_alive)
+          # An empty cell still has a neighbourhood, but no outcome to vouch for.
+          stability = alive_fraction * math.exp(-beta * variance) if cell else 0.0
+          tables["alive_fraction"][m, i, n, j] = alive_fraction
+          tables["variance"][m, i, n, j] = variance
+          tables["stability"][m, i, n, j] = stability
+          tables["quality"][m, i, n, j] = stability * tables["consolidated"][m, i, n, j]
+  return QualityTables(
+    vocabulary=tensor.vocabulary,
+    source_cells=sources,
+    destination_cells=destinations,
+    preferences=preferences,
+    beta=beta,
+    radius=(k_source, k_destination),
+    samples=samples,
+    **tables,
+  )

@@ -1,0 +1,288 @@
+"""One self-describing `.npz` file per transition tensor, written atomically.
+
+The archive holds the (M, P, M, Q, R) arrays `alive`, `diverged`, `duration`, `effort`,
+`accuracy` and `filled`, and `header`, a 0-d string array of JSON:
+
+  {"format": "tmt_dmc.transition_tensor", "format_version": 1,
+   "vocabulary": [...], "source_cells": P, "destination_cells": Q, "repetitions": R,
+   "metadata": {...}}                          (the tensor's metadata, e.g. template hashes)
+
+`np.load(path)` reads it. A partially filled tensor round-trips with its `filled` mask,
+so population can be resumed chunk by chunk: `resume` opens (or starts) the file,
+`update` merges a chunk's samples into it. Files are written to a temporary file in the
+target's folder and renamed over it: a failed save leaves nothing half-written.
+"""
+
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+
+import numpy as np
+
+from tmt_dmc.tensor.outcomes import FIELDS, TEMPLATE_HASHES, TransitionTensor
+
+FORMAT = "tmt_dmc.transition_tensor"
+FORMAT_VERSION = 1
+HEADER_KEYS = ("format", "format_version", "vocabulary", "source_cells", "destination_cells")
+HEADER_KEYS += ("repetitions", "metadata")
+
+
+def rebuild_command(vocabulary):
+  """The command that rebuilds a tensor for `vocabulary`."""
+  return f"python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)}"
+
+
+def save(tensor, path):
+  """Writes `tensor` to `path` (used as given) as a self-describing `.npz`, atomically.
+
+  Raises:
+    ValueError: if the metadata is not JSON-serializable.
+  """
+  if not isinstance(tensor, TransitionTensor):
+    raise ValueError(f"save needs a TransitionTensor; got {type(tensor).__name__}")
+  path = os.fspath(path)
+  header = {
+    "format": FORMAT,
+    "format_version": FORMAT_VERSION,
+    "vocabulary": list(tensor.vocabulary),
+    "source_cells": tensor.source_cells,
+    "destination_cells": tensor.destination_cells,
+    "repetitions": tensor.repetitions,
+    "metadata": tensor.metadata,
+  }
+  try:
+    text = json.dumps(header, allow_nan=True, sort_keys=True)
+  except (TypeError, ValueError) as error:
+    raise ValueError(
+      f"{path}: the tensor's metadata must be JSON-serializable ({error})"
+    ) from error
+  arrays = {name: getattr(tensor, name) for name in FIELDS}
+  arrays["header"] = np.array(text)
+  directory = os.path.dirname(os.path.abspath(path))
+  handle, temporary = tempfile.mkstemp(
+    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+  )
+  try:
+    with os.fdopen(handle, "wb") as file:
+      np.savez_compressed(file, **arrays)
+      file.flush()
+      os.fsync(file.fileno())
+    os.replace(temporary, path)
+  except BaseException:
+    # Whatever went wrong (an interrupt included), remove the partial file.
+    if os.path.exists(temporary):
+      os.remove(temporary)
+    raise
+
+
+def _read(path):
+  unreadable = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, KeyError)
+  expected = f"a transition tensor .npz archive (arrays {list(FIELDS)} and a JSON header)"
+  try:
+    archive = np.load(path, allow_pickle=False)
+  except unreadable as error:
+    raise ValueError(f"{path}: not readable as {expected} ({error})") from error
+  if not isinstance(archive, np.lib.npyio.NpzFile):
+    raise ValueError(f"{path}: a single .npy array, not {expected}")
+  try:
+    with archive:
+      # Read every member now: a truncated or corrupt member fails only when read.
+      return {key: archive[key] for key in archive.files}
+  except unreadable as error:
+    raise ValueError(
+      f"{path}: not readable as {expected}; truncated or corrupt? ({error})"
+    ) from error
+
+
+def _header(arrays, path):
+  if "header" not in arrays:
+    raise ValueError(f"{path}: no 'header' entry; not a {FORMAT} file written by storage.save")
+  raw = arrays["header"]
+  if raw.shape != () or raw.dtype.kind != "U":
+    raise ValueError(f"{path}: 'header' must be a 0-d string of JSON; got {raw.dtype} {raw.shape}")
+  try:
+    header = json.loads(str(raw[()]))
+  except json.JSONDecodeError as error:
+    raise ValueError(f"{path}: 'header' is not valid JSON ({error})") from error
+  if not isinstance(header, dict):
+    raise ValueError(f"{path}: 'header' must be a JSON object; got {type(header).__name__}")
+  missing = [key for key in HEADER_KEYS if key not in header]
+  if missing:
+    raise ValueError(f"{path}: header lacks {missing}; expected keys {list(HEADER_KEYS)}")
+  if header["format"] != FORMAT:
+    raise ValueError(f"{path}: format {header['format']!r}, expected {FORMAT!r}")
+  if header["format_version"] != FORMAT_VERSION:
+    raise ValueError(
+      f"{path}: format version {header['format_version']!r}; this code reads version "
+      f"{FORMAT_VERSION}: rebuild with {rebuild_command(header.get('vocabulary') or [])}"
+    )
+  return header
+
+
+def load(path, expected_templates=None):
+  """The `TransitionTensor` stored at `path`, validated.
+
+  Args:
+    path: a file written by `save`.
+    expected_templates: optional dict motion -> template content hash (of the templates
+      installed now); every vocabulary motion named in it must match the hash recorded
+      in the tensor's `metadata["templates"]`. Motions outside the vocabulary are
+      ignored (a tensor may cover part of the installed templates).
+
+  Raises:
+    FileNotFoundError: if there is no such file.
+    ValueError: naming the file and what was expected: not a readable archive
+      (truncated, corrupt), a missing array or header key, another format version, a
+      wrong shape or dtype, out-of-range outcomes, or template hashes that differ (naming
+      those motions and the command to rebuild).
+  """
+  path = os.fspath(path)
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"no transition tensor at {path}")
+  arrays = _read(path)
+  header = _header(arrays, path)
+  missing = [name for name in FIELDS if name not in arrays]
+  if missing:
+    raise ValueError(f"{path}: missing arrays {missing}; a tensor needs {list(FIELDS)}")
+  vocabulary = header["vocabulary"]
+  try:
+    shape = (
+      len(vocabulary),
+      int(header["source_cells"]),
+      len(vocabulary),
+      int(header["destination_cells"]),
+      int(header["repetitions"]),
+    )
+  except (TypeError, ValueError) as error:
+    raise ValueError(f"{path}: bad grid sizes in the header ({error})") from error
+  for name in FIELDS:
+    if arrays[name].shape != shape:
+      raise ValueError(
+        f"{path}: {name!r} has shape {arrays[name].shape}; the header's vocabulary and grid "
+        f"(M, P, M, Q, R) expect {shape}"
+      )
+  if not isinstance(header["metadata"], dict):
+    raise ValueError(f"{path}: header 'metadata' must be a JSON object")
+  try:
+    tensor = TransitionTensor(
+      vocabulary, **{name: arrays[name] for name in FIELDS}, metadata=header["metadata"]
+    )
+  except ValueError as error:
+    raise ValueError(f"{path}: {error}") from error
+  if expected_templates is not None:
+    check_templates(tensor, expected_templates, where=path)
+  return tensor
+
+
+def check_templates(tensor, expected_templates, where="tensor"):
+  """Raises ValueError naming each vocabulary motion whose recorded template hash differs."""
+  if not isinstance(expected_templates, dict):
+    raise ValueError(
+      f"expected_templates must be a dict motion -> hash; got {expected_templates!r}"
+    )
+  recorded = tensor.metadata.get(TEMPLATE_HASHES) or {}
+  stale = []
+  for motion in tensor.vocabulary:
+    if motion in expected_templates and recorded.get(motion) != expected_templates[motion]:
+      stale.append(
+        f"{motion} (tensor built with {recorded.get(motion)!r}, installed "
+        f"{expected_templates[motion]!r})"
+      )
+  if stale:
+    raise ValueError(
+      f"{where}: built with other templates than those installed for: {', '.join(stale)}; "
+      f"rebuild it with {rebuild_command(tensor.vocabulary)}"
+    )
+
+
+def _same_layout(first, other, where):
+  if first.vocabulary != other.vocabulary or first.shape != other.shape:
+    raise ValueError(
+      f"{where}: layouts differ: vocabulary {first.vocabulary}, (M, P, M, Q, R) {first.shape} "
+      f"vs vocabulary {other.vocabulary}, {other.shape}"
+    )
+
+
+def _equal(first, second):
+  """Elementwise equality, NaN equal to NaN."""
+  if first.dtype.kind == "f":
+    return (first == second) | (np.isnan(first) & np.isnan(second))
+  return first == second
+
+
+def merge(*tensors, overwrite=False):
+  """One tensor holding every filled sample of `tensors` (same vocabulary and grid).
+
+  The result's metadata is the first tensor's. Template hashes recorded by two tensors
+  must agree. A sample filled in several must hold the same outcomes unless `overwrite`
+  (then the last one wins).
+
+  Raises:
+    ValueError: for no tensors, different layouts or template hashes, or conflicting
+      samples.
+  """
+  if not tensors:
+    raise ValueError("merge needs at least one TransitionTensor")
+  result = tensors[0].copy()
+  for position, tensor in enumerate(tensors[1:], start=1):
+    where = f"merge: tensor {position}"
+    _same_layout(result, tensor, where)
+    mine, theirs = result.metadata.get(TEMPLATE_HASHES), tensor.metadata.get(TEMPLATE_HASHES)
+    if mine is not None and theirs is not None and mine != theirs:
+      differ = sorted(key for key in set(mine) | set(theirs) if mine.get(key) != theirs.get(key))
+      raise ValueError(f"{where}: template hashes differ for {differ}; cannot merge")
+    if mine is None and theirs is not None:
+      result.metadata[TEMPLATE_HASHES] = theirs
+    both = result.filled & tensor.filled
+    if not overwrite and np.any(both):
+      same = np.ones(both.sum(), dtype=bool)
+      for name in FIELDS:
+        same &= _equal(getattr(result, name)[both], getattr(tensor, name)[both])
+      if not np.all(same):
+        raise ValueError(
+          f"{where}: {int((~same).sum())} samples filled in both with different outcomes; "
+          "pass overwrite=True to keep the later ones"
+        )
+    taken = tensor.filled
+    for name in FIELDS:
+      getattr(result, name)[taken] = getattr(tensor, name)[taken]
+  return result
+
+
+def update(path, tensor, expected_templates=None, overwrite=False):
+  """Merges `tensor`'s filled samples into the file at `path` (created if absent); returns it.
+
+  For resuming population chunk by chunk (one writer at a time: there is no file lock).
+  """
+  path = os.fspath(path)
+  if os.path.exists(path):
+    tensor = merge(load(path, expected_templates), tensor, overwrite=overwrite)
+  elif expected_templates is not None:
+    check_templates(tensor, expected_templates, where=path)
+  save(tensor, path)
+  return tensor
+
+
+def resume(
+  path,
+  vocabulary,
+  source_cells,
+  destination_cells,
+  repetitions,
+  metadata=None,
+  expected_templates=None,
+):
+  """The tensor at `path` if there is one (of this layout), else a fresh empty one.
+
+  Raises:
+    ValueError: if the file holds another vocabulary or grid (naming both), or see `load`.
+  """
+  fresh = TransitionTensor.empty(vocabulary, source_cells, destination_cells, repetitions, metadata)
+  path = os.fspath(path)
+  if not os.path.exists(path):
+    return fresh
+  tensor = load(path, expected_templates)
+  _same_layout(tensor, fresh, f"{path} (delete it to start over)")
+  return tensor

@@ -1,0 +1,146 @@
+"""`UnifiedController`: the template controllers and the transition tensor as one.
+
+It takes requests (world, motion, control directive). On a request it looks ahead over
+the source phases its clock will actually visit within `max_wait_s` (one per control
+step), picks the step and destination phase with the best value of the selection's
+table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation), waits
+for that step, and then switches the world to the destination template at omega*. A
+newer request replaces a pending one; `cancel` drops it.
+
+It drives any runner with the `SwitchingWorlds` interface (`active`, `phase`, `names`,
+`periods`, `control_timestep`, `observe`, `switch`, `groups`), batched or one Composer
+world.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from tmt_dmc.tensor import quality as quality_lib
+
+SELECTIONS = ("quality", "outcome", "stability", "random")
+
+
+@dataclasses.dataclass
+class Pending:
+  destination: int
+  switch_step: int  # the controller step at which the switch fires
+  destination_phase: float
+  directive: np.ndarray
+  score: float
+
+
+class UnifiedController:
+  """Switches each world between templates at the timings the tensor recommends."""
+
+  def __init__(
+    self,
+    templates,
+    tensor=None,
+    tables=None,
+    selection="quality",
+    preferences=None,
+    max_wait_s=2.0,
+    seed=0,
+  ):
+    if selection not in SELECTIONS:
+      raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
+    if tables is None and selection != "random":
+      if tensor is None:
+        raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
+      tables = quality_lib.quality(tensor, preferences)
+    self.templates = templates
+    self.tables = tables
+    self.selection = selection
+    self.max_wait_s = float(max_wait_s)
+    self.rng = np.random.default_rng(seed)
+    self.pending = {}
+    self.steps = 0
+    self.switches = []  # (step, world, source, destination, source phase, destination phase)
+
+  def _table(self):
+    return self.tables.table(self.selection)
+
+  def plan(self, runner, world, destination):
+    """(steps to wait, destination phase, score) for switching `world` to `destination`."""
+    source = int(runner.active[world])
+    if self.selection == "random":
+      return 0, float(self.rng.random()), 0.0
+    table = self._table()
+    src = self.tables.index(runner.names[source])
+    dst = self.tables.index(runner.names[destination])
+    step_phase = runner.control_timestep / runner.periods[source]
+    horizon = max(0, int(self.max_wait_s / runner.control_timestep))
+    phases = (runner.phase[world] + step_phase * np.arange(horizon + 1)) % 1.0
+    cells = np.floor(phases * self.tables.source_cells + 0.5).astype(int) % self.tables.source_cells
+    rows = table[src, cells, dst, :]  # (steps, Q)
+    best_cell = rows.argmax(axis=1)
+    best = rows[np.arange(len(rows)), best_cell]
+    wait = int(np.argmax(best >= best.max()))  # the earliest of the best
+    omega = best_cell[wait] / self.tables.destination_cells
+    return wait, float(omega), float(best[wait])
+
+  def request(self, runner, worlds, motion, directive=None):
+    """Asks `worlds` to move to `motion` (a name), optionally under a new directive."""
+    worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
+    if motion not in runner.names:
+      raise ValueError(f"unknown motion {motion!r}; this controller has {', '.join(runner.names)}")
+    destination = runner.names.index(motion)
+    for world in worlds:
+      world = int(world)
+      if directive is None:
+        new_directive = runner.random_directive(np.array([destination]))[0]
+      else:
+        new_directive = np.asarray(directive, dtype=np.float64)
+      if runner.active[world] == destination:
+        runner.directive[world] = new_directive
+        self.pending.pop(world, None)
+        continue
+      wait, omega, score = self.plan(runner, world, destination)
+      self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
+
+  def cancel(self, worlds):
+    """Drops the pending requests of `worlds`."""
+    for world in np.atleast_1d(worlds):
+      self.pending.pop(int(world), None)
+
+  def _fire(self, runner):
+    due = [w for w, p in self.pending.items() if p.switch_step <= self.steps]
+    for world in due:
+      pending = self.pending.pop(world)
+      self.switches.append(
+        (
+          self.steps,
+          world,
+          int(runner.active[world]),
+          pending.destination,
+          float(runner.phase[world]),
+          pending.destination_phase,
+        )
+      )
+      runner.switch([world], pending.destination, pending.destination_phase, pending.directive)
+
+  def act(self, runner):
+    """Fires due switches, then each world's action from its active template."""
+    self._fire(runner)
+    observation = runner.observe()
+    actions = np.zeros((runner.num_worlds, 12))
+    for k, _motion, chosen in runner.groups():
+      actions[chosen] = self.templates[runner.names[k]].act(observation[chosen])
+    self.steps += 1
+    return actions
+
+  def status(self, runner, world=0):
+    """The active template, its phase and the pending request of `world`."""
+    pending = self.pending.get(world)
+    return {
+      "active": runner.names[int(runner.active[world])],
+      "phase": float(runner.phase[world]),
+      "pending": None
+      if pending is None
+      else {
+        "destination": runner.names[pending.destination],
+        "in_steps": pending.switch_step - self.steps,
+        "destination_phase": pending.destination_phase,
+      },
+    }
