@@ -402,12 +402,67 @@ def machine_info():
   }
 
 
+def measure_population(vocabulary, num_worlds, threads, chunks=2):
+  """Tensor population throughput in physics steps/s, with the shipped templates.
+
+  Simulates `chunks` batches of transition samples exactly as population does (warm-up,
+  switch, horizon: `tmt_dmc.tensor.transitions.simulate`), counting every physics step
+  of every world.
+  """
+  from tmt_dmc import templates as template_library
+  from tmt_dmc.sim.switching import SwitchingWorlds
+  from tmt_dmc.tensor import transitions
+
+  loaded = {name: template_library.load(name) for name in vocabulary}
+  effort = transitions.cycle_effort(loaded, vocabulary, num_worlds=16, seconds=1.0)
+  worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=threads, seed=0)
+  rng = np.random.default_rng(0)
+  periods = worlds.periods
+  steps = 0
+  start = time.perf_counter()
+  for _ in range(chunks):
+    source = rng.integers(len(vocabulary), size=num_worlds)
+    destination = (source + 1 + rng.integers(len(vocabulary) - 1, size=num_worlds)) % len(
+      vocabulary
+    )
+    transitions.simulate(
+      worlds, loaded, source, rng.random(num_worlds), destination, rng.random(num_worlds), effort
+    )
+    warmup = int(np.ceil(max(1.0, 2.0 * periods[source].max()) / worlds.control_timestep))
+    steps += (warmup + int(round(5.0 / worlds.control_timestep))) * num_worlds
+  elapsed = time.perf_counter() - start
+  worlds.close()
+  return {
+    "population_steps_per_s": steps * PHYSICS_STEPS_PER_FRAME / elapsed,
+    "population_samples_per_s": chunks * num_worlds / elapsed,
+    "population_vocabulary": list(vocabulary),
+  }
+
+
+def run_tensor_benchmark(seconds, threads, num_worlds, vocabulary=("trot", "canter", "jump")):
+  """`--workload=tensor`: population throughput beside raw rollout on the same cores."""
+  walker = walker_model()
+  results = {"limit_steps_per_s": measure_rollout(*walker, num_worlds, threads, seconds)}
+  results.update(measure_population(vocabulary, num_worlds, threads))
+  results["ratio_population_to_limit"] = _ratio(
+    results["population_steps_per_s"], results["limit_steps_per_s"]
+  )
+  results["targets"] = {"ratio_population_to_limit": ">= 0.7"}
+  results["config"] = {
+    "threads": threads,
+    "num_worlds": num_worlds,
+    "workload": "tensor",
+    "seconds": seconds,
+  }
+  results["machine"] = machine_info()
+  return results
+
+
 def run_benchmark(seconds=5.0, threads=None, num_worlds=64, workload="env", include_naive=True):
   """Runs every measurement and returns the results as a JSON-ready dict."""
   if workload == "tensor":
-    raise app.UsageError(
-      "--workload=tensor is not implemented yet (reserved for a later issue); use --workload=env."
-    )
+    torch.set_num_threads(1)
+    return run_tensor_benchmark(seconds, threads or os.cpu_count() or 1, num_worlds)
   if workload != "env":
     raise app.UsageError(f"Unknown --workload={workload!r}.")
   threads = threads or os.cpu_count() or 1
@@ -533,7 +588,10 @@ def main(argv):
     workload=FLAGS.workload,
     include_naive=FLAGS.include_naive,
   )
-  print(format_table(results))
+  if FLAGS.workload == "tensor":
+    print(json.dumps(results, indent=2))
+  else:
+    print(format_table(results))
   if FLAGS.json_out:
     with open(FLAGS.json_out, "w") as json_file:
       json.dump(results, json_file, indent=2)

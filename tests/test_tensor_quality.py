@@ -370,10 +370,10 @@ def test_best_reachable_respects_the_wait():
 def test_ablation_selections_choose_their_tables_argmax():
   tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 2), accuracy=1.0)
   dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
-  # A brilliant outcome at (2, 2) amid falls: outcome picks it, quality and stability avoid it.
-  for i, j in [(1, 1), (1, 2), (2, 1), (3, 3), (2, 3), (3, 2)]:
+  # A fine outcome at (2, 2) amid falls: outcome picks it, quality and stability avoid it.
+  for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
     tensor.set_samples("canter", "jump", i, j, [0, 1], **dead)
-  tensor.set_samples("canter", "jump", 2, 2, [0, 1], alive=True, duration=0, effort=1, accuracy=9)
+  tensor.set_samples("canter", "jump", 2, 2, [0, 1], alive=True, duration=0, effort=1, accuracy=2)
   tables = quality(tensor)
   chosen = {}
   for selection, table in [
@@ -388,7 +388,7 @@ def test_ablation_selections_choose_their_tables_argmax():
     ranked = top_k(tables, "canter", "jump", 3, selection=selection)
     assert ranked[0] == pick
     chosen[selection] = (pick.source_cell, pick.destination_cell)
-  assert chosen["outcome"] == (2, 2) and chosen["quality"] != (2, 2)
+  assert chosen["outcome"] == (2, 2) and chosen["quality"] != (2, 2) != chosen["stability"]
   # Random: reproducible with the generator; best_reachable switches at once.
   first = best_transition(
     tables, "canter", "jump", selection="random", rng=np.random.default_rng(5)

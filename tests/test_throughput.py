@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from tmt_dmc.templates import checkpoint
+
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 STEP_RATE_KEYS = (
@@ -74,7 +76,16 @@ def test_json_records_machine_and_config(results):
   assert results["config"]["threads"] == 2
 
 
-def test_tensor_workload_is_not_implemented_yet():
-  completed = _run_benchmark("--workload=tensor", "--seconds=0.2")
-  assert completed.returncode != 0
-  assert "not implemented yet" in completed.stderr
+@pytest.mark.skipif(
+  not all(os.path.exists(checkpoint.shipped_path(m)) for m in ("trot", "canter", "jump")),
+  reason="the tensor workload runs the shipped trot, canter and jump templates",
+)
+def test_tensor_workload_reports_population_throughput(tmp_path):
+  out = tmp_path / "tensor.json"
+  completed = _run_benchmark(
+    "--workload=tensor", "--seconds=0.2", "--num_worlds=4", f"--json_out={out}"
+  )
+  assert completed.returncode == 0, completed.stderr[-2000:]
+  results = json.loads(out.read_text())
+  assert results["population_steps_per_s"] > 0 and results["limit_steps_per_s"] > 0
+  assert 0 < results["ratio_population_to_limit"]

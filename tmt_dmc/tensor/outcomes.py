@@ -334,8 +334,11 @@ class TransitionTensor:
           f"{list(self.vocabulary)}; got {np.unique(values[bad])[:5]}"
         )
       return values.astype(np.intp)
+    # Object dtype keeps a mixed list's ints ints (asarray would make them strings).
+    values = np.asarray(motion, dtype=object)
     try:
-      return np.array([self.index(value) for value in values.ravel()]).reshape(values.shape)
+      indices = [self.index(value) for value in values.ravel()]
+      return np.array(indices, dtype=np.intp).reshape(values.shape)
     except ValueError as error:
       raise ValueError(f"{name}: {error}") from error
 
@@ -345,7 +348,9 @@ def _index(vocabulary, motion):
   if isinstance(motion, str | np.str_):
     if motion in vocabulary:
       return vocabulary.index(str(motion))
-    raise ValueError(f"unknown motion {motion!r}; the tensor's vocabulary is {list(vocabulary)}")
+    raise ValueError(
+      f"unknown motion {str(motion)!r}; the tensor's vocabulary is {list(vocabulary)}"
+    )
   if isinstance(motion, int | np.integer) and not isinstance(motion, bool):
     if 0 <= motion < len(vocabulary):
       return int(motion)
