@@ -34,8 +34,20 @@ def rebuild_command(vocabulary):
   return f"python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)}"
 
 
+def _plain(value):
+  """NumPy scalars and arrays in metadata as JSON numbers and lists (they load as such)."""
+  if isinstance(value, np.generic):
+    return value.item()
+  if isinstance(value, np.ndarray):
+    return value.tolist()
+  raise TypeError(f"{type(value).__name__} is not JSON-serializable")
+
+
 def save(tensor, path):
   """Writes `tensor` to `path` (used as given) as a self-describing `.npz`, atomically.
+
+  Metadata must be JSON-serializable; NumPy scalars and arrays are written as numbers
+  and lists (and load as such).
 
   Raises:
     ValueError: if the metadata is not JSON-serializable.
@@ -53,7 +65,7 @@ def save(tensor, path):
     "metadata": tensor.metadata,
   }
   try:
-    text = json.dumps(header, allow_nan=True, sort_keys=True)
+    text = json.dumps(header, allow_nan=True, sort_keys=True, default=_plain)
   except (TypeError, ValueError) as error:
     raise ValueError(
       f"{path}: the tensor's metadata must be JSON-serializable ({error})"
