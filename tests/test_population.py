@@ -130,6 +130,31 @@ def test_controller_switches_at_the_planned_step(templates):
   worlds.close()
 
 
+def test_controller_drives_a_composer_task_the_same_way(templates):
+  """One controller, two runners: in Composer it switches at the same step and phase."""
+  from tmt_dmc.tasks import imitation
+  from tmt_dmc.unified import ComposerRunner
+
+  tensor = _populate(templates)
+  tables = quality(tensor)
+  tables.quality[:] = 0.0
+  tables.quality[0, 1, 1, 1] = 1.0
+  env = imitation.imitation(list(VOCABULARY), random_state=0, start_phase=0.0)
+  runner = ComposerRunner(env)
+  time_step = env.reset()
+  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  controller.request(runner, 0, "sit", directive=[0.0, 0.0])
+  assert controller.status(runner)["pending"]["in_steps"] == 20
+  for _ in range(21):
+    time_step = env.step(controller.act(runner)[0])
+  assert env.task.motion.name == "sit"
+  _, _, source, destination, source_phase, destination_phase = controller.switches[-1]
+  assert (source, destination) == (0, 1) and abs(source_phase - 0.25) < 1e-9
+  assert abs(env.task.phase - (0.5 + 0.025 / 2.0)) < 1e-9  # one step after omega* = 0.5
+  assert time_step.observation["observation"].shape == (observations.SIZE,)
+  env.close()
+
+
 def test_evaluation_reports_every_pair(templates):
   controller = UnifiedController(templates, selection="random", seed=0)
   result = evaluation.evaluate_pairs(

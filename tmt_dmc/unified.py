@@ -16,6 +16,7 @@ import dataclasses
 
 import numpy as np
 
+from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import quality as quality_lib
 
 SELECTIONS = ("quality", "outcome", "stability", "random")
@@ -144,3 +145,66 @@ class UnifiedController:
         "destination_phase": pending.destination_phase,
       },
     }
+
+
+class ComposerRunner:
+  """One Composer world (a task with `motions`, `active`, `phase`, `directive`, `switch`)
+  seen through the `SwitchingWorlds` interface, so a `UnifiedController` can drive it.
+
+      runner = ComposerRunner(env)
+      time_step = env.reset()
+      controller.request(runner, 0, "canter")
+      while not time_step.last():
+        time_step = env.step(controller.act(runner)[0])
+  """
+
+  num_worlds = 1
+
+  def __init__(self, env):
+    self.env = env
+    self.task = env.task
+
+  @property
+  def names(self):
+    return tuple(m.name for m in self.task.motions)
+
+  @property
+  def periods(self):
+    return np.array([m.period for m in self.task.motions])
+
+  @property
+  def control_timestep(self):
+    return self.task.control_timestep
+
+  @property
+  def active(self):
+    return np.array([self.task.active])
+
+  @property
+  def phase(self):
+    return np.array([self.task.phase])
+
+  @property
+  def directive(self):
+    return self.task.directive[None]  # a view: writes reach the task
+
+  def observe(self):
+    return self.task._observation(self.env.physics)[None]
+
+  def switch(self, worlds, motion_ids, phases, directive=None):
+    motion_id = int(np.asarray(motion_ids).reshape(-1)[0])
+    phase = float(np.asarray(phases).reshape(-1)[0])
+    if directive is not None:
+      directive = np.asarray(directive, dtype=np.float64).reshape(-1, 2)[0]
+    self.task.switch(motion_id, phase, directive)
+
+  def groups(self, worlds=None):
+    yield self.task.active, self.task.motion, np.array([0])
+
+  def random_directive(self, motion_ids, rng=None):
+    rng = rng or np.random.default_rng()
+    out = np.zeros((len(motion_ids), 2))
+    for row, motion_id in enumerate(motion_ids):
+      low, high = directive_range(self.task.motions[int(motion_id)])
+      out[row] = rng.uniform(low, high)
+    return out

@@ -52,7 +52,12 @@ class Imitation(composer.Task):
     """
     self._walker = walker
     self._arena = arena
-    self._motion = motions.get(motion) if isinstance(motion, str) else motion
+    # `motion` may be one motion or a vocabulary (a sequence): the task then tracks the
+    # active one, and `switch` hands the walker to another mid-motion (TMT's switch).
+    if isinstance(motion, str) or not isinstance(motion, (list, tuple)):
+      motion = (motion,)
+    self.motions = tuple(motions.get(m) if isinstance(m, str) else m for m in motion)
+    self.active = 0
     self._action_scale = float(action_scale)
     self._start_phase = start_phase
     self._fixed_directive = None if directive is None else np.asarray(directive, float)
@@ -89,7 +94,20 @@ class Imitation(composer.Task):
 
   @property
   def motion(self):
-    return self._motion
+    """The motion being tracked now."""
+    return self.motions[self.active]
+
+  def switch(self, motion, phase, directive=None):
+    """Tracks `motion` (a name or an index of `motions`) from `phase` on."""
+    names = [m.name for m in self.motions]
+    if isinstance(motion, str):
+      if motion not in names:
+        raise ValueError(f"unknown motion {motion!r}; this task has {', '.join(names)}")
+      motion = names.index(motion)
+    self.active = int(motion)
+    self.phase = float(motions.check_phase(phase))
+    if directive is not None:
+      self.directive = np.asarray(directive, dtype=np.float64).copy()
 
   @property
   def task_observables(self):
@@ -126,11 +144,12 @@ class Imitation(composer.Task):
 
   def initialize_episode(self, physics, random_state):
     self._walker.initialize_episode(physics, random_state)
+    self.active = 0  # every episode starts in the first motion of the vocabulary
     if self._start_phase is None:
       self.phase = float(random_state.uniform())
     else:
       self.phase = float(motions.check_phase(self._start_phase))
-    low, high = batched_env.directive_range(self._motion)
+    low, high = batched_env.directive_range(self.motion)
     self.directive = random_state.uniform(low, high)
     if self._fixed_directive is not None:
       self.directive = self._fixed_directive.copy()
@@ -138,7 +157,7 @@ class Imitation(composer.Task):
     self._push_steps_left = 0
     yaw = random_state.uniform(-np.pi, np.pi)
     qpos, qvel = batched_env.reference_qpos_qvel(
-      self._motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
+      self.motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
     )
     physics.data.qpos[:] = qpos[0]
     physics.data.qvel[:] = qvel[0]
@@ -147,7 +166,7 @@ class Imitation(composer.Task):
 
   def before_step(self, physics, action, random_state):
     action = np.clip(action, -1.0, 1.0)
-    target = self._motion.joint_angles(self.phase) + self._action_scale * action
+    target = self.motion.joint_angles(self.phase) + self._action_scale * action
     ctrl = np.clip(target, self._index.ctrl_low, self._index.ctrl_high)
     # The walker's prev_action is what the policy sent, as in the batched env.
     physics.bind(self._walker.actuators).ctrl = ctrl
@@ -184,7 +203,7 @@ class Imitation(composer.Task):
 
   def after_step(self, physics, random_state):
     self._steps += 1
-    control_period = self.control_timestep / self._motion.period
+    control_period = self.control_timestep / self.motion.period
     self.phase = (self.phase + control_period) % 1.0
     torso_height = physics.data.qpos[self._index.root_qpos][2]
     if torso_height < batched_env.MIN_TORSO_HEIGHT:
@@ -194,7 +213,7 @@ class Imitation(composer.Task):
     if self.fallen:
       return 0.0
     terms = rewards.imitation_terms(
-      self._motion, np.array([self.phase]), self.directive[None], *self._split_state(physics)
+      self.motion, np.array([self.phase]), self.directive[None], *self._split_state(physics)
     )
     return float(sum(rewards.WEIGHTS[name] * value[0] for name, value in terms.items()))
 
