@@ -171,3 +171,31 @@ def test_evaluation_reports_every_pair(templates):
   for row in result.values():
     assert row["trials"] + row["invalid"] == 3
     assert row["success_rate"] is None or 0.0 <= row["success_rate"] <= 1.0
+
+
+def test_value_strategy_switches_at_the_best_value(templates):
+  from tmt_dmc.unified import VALUE_PHASES
+
+  controller = UnifiedController(templates, selection="value", seed=0)
+  worlds = SwitchingWorlds(VOCABULARY, 2, seed=0)
+  worlds.reset_to_reference([0, 1], 0, 0.0)
+  controller.request(worlds, [0, 1], "sit", directive=[0.0, 0.0])
+  rows = np.repeat(worlds.observe()[:1], VALUE_PHASES, axis=0)
+  angle = 2 * np.pi * np.arange(VALUE_PHASES) / VALUE_PHASES
+  rows[:, observations.SLICES["phase"]] = np.stack([np.sin(angle), np.cos(angle)], -1)
+  rows[:, observations.SLICES["directive"]] = 0.0
+  expected = np.argmax(templates["sit"].value(rows)) / VALUE_PHASES
+  worlds.step(controller.act(worlds))
+  assert [worlds.names[a] for a in worlds.active] == ["sit", "sit"]
+  switch = next(s for s in controller.switches if s[1] == 0)
+  assert switch[5] == expected
+  # An unreachable threshold waits the whole max_wait_s, then switches anyway.
+  patient = UnifiedController(templates, selection="value", value_threshold=1e9, max_wait_s=0.25)
+  worlds.reset_to_reference([0, 1], 0, 0.0)
+  patient.request(worlds, [0], "sit")
+  for _ in range(10):
+    worlds.step(patient.act(worlds))
+    assert worlds.names[worlds.active[0]] == "stand"
+  worlds.step(patient.act(worlds))
+  assert worlds.names[worlds.active[0]] == "sit"
+  worlds.close()

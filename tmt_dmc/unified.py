@@ -7,6 +7,12 @@ table (Q by default; Γ, ψ or an immediate random switch for the paper's ablati
 for that step, and then switches the world to the destination template at omega*. A
 newer request replaces a pending one; `cancel` drops it.
 
+`selection="value"` is the paper's Value Function strategy (after DeepMimic), which needs
+no tensor: at every step of a pending request it evaluates the destination template's
+value V_n(s, omega) of the current state at `VALUE_PHASES` destination phases, and
+switches at the best omega as soon as that value reaches `value_threshold` (at once when
+the threshold is None), or when `max_wait_s` has passed.
+
 It drives any runner with the `SwitchingWorlds` interface (`active`, `phase`, `names`,
 `periods`, `control_timestep`, `observe`, `switch`, `groups`), batched or one Composer
 world.
@@ -16,10 +22,13 @@ import dataclasses
 
 import numpy as np
 
+from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import quality as quality_lib
 
-SELECTIONS = ("quality", "outcome", "stability", "random")
+SELECTIONS = ("quality", "outcome", "stability", "random", "value")
+# Destination phases the value-function strategy compares at each step.
+VALUE_PHASES = 24
 
 
 @dataclasses.dataclass
@@ -42,11 +51,12 @@ class UnifiedController:
     selection="quality",
     preferences=None,
     max_wait_s=2.0,
+    value_threshold=None,
     seed=0,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
-    if tables is None and selection != "random":
+    if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
       tables = quality_lib.quality(tensor, preferences)
@@ -54,6 +64,7 @@ class UnifiedController:
     self.tables = tables
     self.selection = selection
     self.max_wait_s = float(max_wait_s)
+    self.value_threshold = value_threshold
     self.rng = np.random.default_rng(seed)
     self.pending = {}
     self.steps = 0
@@ -67,6 +78,9 @@ class UnifiedController:
     source = int(runner.active[world])
     if self.selection == "random":
       return 0, float(self.rng.random()), 0.0
+    if self.selection == "value":
+      # Decided step by step in `_fire`; the wait is only an upper bound here.
+      return int(self.max_wait_s / runner.control_timestep), 0.0, 0.0
     table = self._table()
     src = self.tables.index(runner.names[source])
     dst = self.tables.index(runner.names[destination])
@@ -105,7 +119,26 @@ class UnifiedController:
     for world in np.atleast_1d(worlds):
       self.pending.pop(int(world), None)
 
+  def _value_choices(self, runner, observation):
+    """Switches value-strategy requests whose best V_n(s, omega) is good enough now."""
+    omegas = np.arange(VALUE_PHASES) / VALUE_PHASES
+    angle = 2.0 * np.pi * omegas
+    for world, pending in self.pending.items():
+      template = self.templates[runner.names[pending.destination]]
+      rows = np.repeat(observation[world][None], VALUE_PHASES, axis=0)
+      rows[:, observations.SLICES["phase"]] = np.stack([np.sin(angle), np.cos(angle)], -1)
+      rows[:, observations.SLICES["directive"]] = pending.directive
+      values = template.value(rows)
+      best = int(np.argmax(values))
+      threshold = self.value_threshold
+      if threshold is None or values[best] >= threshold or pending.switch_step <= self.steps:
+        pending.switch_step = self.steps
+        pending.destination_phase = float(omegas[best])
+        pending.score = float(values[best])
+
   def _fire(self, runner):
+    if self.selection == "value" and self.pending:
+      self._value_choices(runner, runner.observe())
     due = [w for w, p in self.pending.items() if p.switch_step <= self.steps]
     for world in due:
       pending = self.pending.pop(world)

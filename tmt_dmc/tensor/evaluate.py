@@ -5,7 +5,9 @@
 
 `--selection` picks how the switch timing is chosen: `quality` (argmax Q), `outcome`
 (argmax Γ alone), `stability` (argmax ψ alone), or `random` (switch at once, at a random
-destination phase): the paper's ablation. The protocol is `tmt_dmc.tensor.evaluation`'s.
+destination phase): the paper's ablation; `value` is the Value Function strategy (the
+destination template's V(s, omega) decides, no tensor). The protocol is
+`tmt_dmc.tensor.evaluation`'s.
 """
 
 import json
@@ -26,6 +28,7 @@ flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
+flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
 
@@ -35,7 +38,7 @@ def main(argv):
   vocabulary = tuple(FLAGS.vocab)
   loaded = {name: templates.load(name) for name in vocabulary}
   tensor = None
-  if FLAGS.selection != "random":
+  if FLAGS.selection not in ("random", "value"):
     path = FLAGS.tensor or build.default_path(vocabulary)
     if not os.path.exists(path):
       raise app.UsageError(
