@@ -34,6 +34,8 @@ class Imitation(composer.Task):
     push_dv=0.0,
     push_interval=2.0,
     push_duration=0.1,
+    start_position=(0.0, 0.0),
+    start_yaw=None,
   ):
     """Builds the task.
 
@@ -49,6 +51,8 @@ class Imitation(composer.Task):
       push_dv, push_interval, push_duration: every `push_interval` s a horizontal push
         in a random direction changes the torso's velocity by `push_dv` m/s over
         `push_duration` s (the batched env's protocol); 0 disables pushes.
+      start_position: (x, y) of the torso at the start.
+      start_yaw: heading at the start, radians (random by default).
     """
     self._walker = walker
     self._arena = arena
@@ -60,6 +64,8 @@ class Imitation(composer.Task):
     self.active = 0
     self._action_scale = float(action_scale)
     self._start_phase = start_phase
+    self._start_position = np.asarray(start_position, dtype=np.float64)
+    self._start_yaw = start_yaw
     self._fixed_directive = None if directive is None else np.asarray(directive, float)
     self._push_dv, self._push_interval, self._push_duration = push_dv, push_interval, push_duration
     self._steps = 0
@@ -155,10 +161,11 @@ class Imitation(composer.Task):
       self.directive = self._fixed_directive.copy()
     self._steps = 0
     self._push_steps_left = 0
-    yaw = random_state.uniform(-np.pi, np.pi)
+    yaw = random_state.uniform(-np.pi, np.pi) if self._start_yaw is None else self._start_yaw
     qpos, qvel = batched_env.reference_qpos_qvel(
       self.motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
     )
+    qpos[0, self._index.root_qpos.start : self._index.root_qpos.start + 2] = self._start_position
     physics.data.qpos[:] = qpos[0]
     physics.data.qvel[:] = qvel[0]
     physics.forward()
