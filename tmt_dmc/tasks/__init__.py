@@ -1,16 +1,19 @@
 """Composer tasks, loaded by name like `dm_control.suite` tasks.
 
+env = tmt_dmc.tasks.load("hole_jump", random_state=0, hole_width=0.6)
 env = tmt_dmc.tasks.load("imitation_trot", random_state=0)
 """
 
 import functools
 
 from tmt_dmc import motions
+from tmt_dmc.tasks import hole_jump as _hole_jump
 from tmt_dmc.tasks import imitation as _imitation
 
 _TASKS = {
   f"imitation_{name}": functools.partial(_imitation.imitation, name) for name in motions.MOTIONS
 }
+_TASKS["hole_jump"] = _hole_jump.hole_jump
 ALL_TASKS = tuple(sorted(_TASKS))
 
 

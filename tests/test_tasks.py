@@ -1,0 +1,46 @@
+"""Composer tasks: the registry, the hole-jump corridor and its bad input."""
+
+import numpy as np
+import pytest
+
+from tmt_dmc import tasks
+from tmt_dmc.walkers import quadruped
+
+
+def test_registry_lists_and_rejects():
+  assert "hole_jump" in tasks.ALL_TASKS and "imitation_sit" in tasks.ALL_TASKS
+  with pytest.raises(ValueError, match="valid tasks: .*hole_jump"):
+    tasks.load("hole_run")
+
+
+def test_hole_corridor_geometry():
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.6, holes=2)
+  env.reset()
+  arena = env.task.arena
+  assert len(arena.holes) == 2
+  for start, end in arena.holes:
+    assert end - start == pytest.approx(0.6)
+  assert arena.goal_x > arena.holes[-1][1]
+  env.close()
+
+
+def test_hole_is_deadly():
+  """A walker dropped above the hole falls for real and the episode ends."""
+  env = tasks.load("hole_jump", random_state=0, hole_width=1.2)
+  env.reset()
+  physics, task = env.physics, env.task
+  start, end = task.arena.holes[0]
+  physics.data.qpos[task._index.root_qpos.start] = 0.5 * (start + end)
+  physics.data.qvel[:] = 0.0
+  time_step = None
+  for _ in range(40):
+    time_step = env.step(np.zeros(12))
+    if time_step.last():
+      break
+  assert time_step.last() and task.fallen and not task.success
+  env.close()
+
+
+def test_too_wide_a_hole_is_a_clear_error():
+  with pytest.raises(ValueError, match="hole_width must be in"):
+    tasks.load("hole_jump", hole_width=3 * quadruped.BODY_LENGTH)

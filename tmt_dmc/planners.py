@@ -1,0 +1,98 @@
+"""High-level planners: they send motion requests and directives to a `UnifiedController`.
+
+`HoleJumpPlanner` runs up in `run_motion`, requests the jump at the moment its predicted
+flight centres on the hole (it asks the controller for the planned wait and destination
+phase, and reads the jump's lift-off phase and flight length off the reference motion),
+and runs on after landing.
+"""
+
+import numpy as np
+
+from tmt_dmc import motions
+
+
+def flight_of(motion):
+  """(lift-off phase, landing phase, root travel in flight, m) of a motion with a flight."""
+  phases = np.linspace(0.0, 1.0, 720, endpoint=False)
+  airborne = ~motion.foot_contacts(phases).any(axis=-1)
+  if not airborne.any():
+    raise ValueError(f"{motion.name} has no flight phase")
+  # The flight is the run of airborne samples; find its first sample after a stance one.
+  starts = np.flatnonzero(airborne & ~np.roll(airborne, 1))
+  lift = starts[0]
+  land = lift
+  while airborne[land % len(phases)]:
+    land += 1
+  lift_phase, land_phase = phases[lift], phases[land % len(phases)]
+  x_lift = motion.root_position(np.array([lift_phase]))[0, 0]
+  x_land = motion.root_position(np.array([land_phase]))[0, 0]
+  if land_phase < lift_phase:
+    x_land += motion.speed * motion.period
+  return float(lift_phase), float(land_phase), float(x_land - x_lift)
+
+
+class HoleJumpPlanner:
+  """Run, jump each hole of a `HoleJump` task, run on to the goal."""
+
+  def __init__(
+    self,
+    controller,
+    runner,
+    run_motion="canter",
+    jump_motion="jump",
+    run_speed=None,
+    jump_speed=None,
+  ):
+    self.controller = controller
+    self.runner = runner
+    self.run_motion = run_motion
+    self.jump_motion = jump_motion
+    run, jump = motions.get(run_motion), motions.get(jump_motion)
+    self.run_speed = run.speed if run_speed is None else run_speed
+    self.jump_speed = jump.speed if jump_speed is None else jump_speed
+    self.lift_phase, self.land_phase, self.flight_length = flight_of(jump)
+    self.jump_period = jump.period
+    self.reset()
+
+  def reset(self):
+    self.state = "start"
+    self.hole = 0
+    self.log = []
+
+  def _request(self, motion, speed):
+    self.controller.request(self.runner, 0, motion, directive=(speed, 0.0))
+    self.log.append((self.controller.steps, motion))
+
+  def predicted_liftoff_x(self, physics):
+    """Torso x at lift-off if the jump were requested now."""
+    task = self.runner.task
+    jump_id = self.runner.names.index(self.jump_motion)
+    wait, omega, _ = self.controller.plan(self.runner, 0, jump_id)
+    dt = self.runner.control_timestep
+    to_lift = ((self.lift_phase - omega) % 1.0) * self.jump_period
+    speed = float(physics.data.qvel[task._index.root_qvel][0])
+    return task.torso_x(physics) + speed * (wait * dt + to_lift)
+
+  def step(self, physics):
+    """Called once per control step, before `controller.act`."""
+    task = self.runner.task
+    holes = task.arena.holes
+    if self.state == "start":
+      self._request(self.run_motion, self.run_speed)
+      self.state = "run"
+      return
+    if self.state == "run" and self.hole < len(holes) and not self.controller.pending:
+      start, end = holes[self.hole]
+      target = 0.5 * (start + end) - 0.5 * self.flight_length
+      if self.predicted_liftoff_x(physics) >= target:
+        self._request(self.jump_motion, self.jump_speed)
+        self.state = "jump"
+      return
+    if self.state == "jump" and not self.controller.pending:
+      jumping = task.motion.name == self.jump_motion
+      _, end = holes[self.hole]
+      landed = jumping and task.torso_x(physics) > end + 0.2 and task.phase >= self.land_phase
+      if landed:
+        self.hole += 1
+        self._request(self.run_motion, self.run_speed)
+        self.state = "run"

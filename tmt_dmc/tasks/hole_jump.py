@@ -1,0 +1,164 @@
+"""Hole jump: run, jump one or more holes, and run on to the end of a corridor.
+
+The paper's motivating task: "to jump over a wide hole and quickly reach the
+destination, the character needs to run fast enough, followed by jumping and running
+towards the goal." The corridor is a row of platforms (tops at z = 0) with holes between
+them; the ground plane lies 10 m below, as in dm_control's `GapsCorridor`, so falling
+into a hole is real. The walker starts trotting at the start of the run-up, facing +x.
+"""
+
+from dm_control import composer
+
+from tmt_dmc.tasks.imitation import Imitation
+from tmt_dmc.walkers import quadruped
+
+# Holes up to two body lengths: the issue asks for at least 1.5.
+MAX_HOLE_WIDTH = 2.0 * quadruped.BODY_LENGTH
+_THICKNESS = 0.1
+
+
+class HoleCorridor(composer.Arena):
+  """Platforms along +x separated by holes of `hole_width`."""
+
+  def _build(
+    self, hole_width=0.5, holes=1, run_up=6.0, platform_length=4.0, width=2.0, name="hole_corridor"
+  ):
+    super()._build(name=name)
+    hole_width = float(hole_width)
+    if not 0.0 < hole_width <= MAX_HOLE_WIDTH:
+      raise ValueError(
+        f"hole_width must be in (0, {MAX_HOLE_WIDTH:.3f}] m (two body lengths of "
+        f"{quadruped.BODY_LENGTH} m); got {hole_width}"
+      )
+    if int(holes) < 1:
+      raise ValueError(f"holes must be at least 1, got {holes}")
+    self._mjcf_root.visual.headlight.set_attributes(
+      ambient=(0.4, 0.4, 0.4), diffuse=(0.8, 0.8, 0.8), specular=(0.1, 0.1, 0.1)
+    )
+    texture = self._mjcf_root.asset.add(
+      "texture",
+      name="grid",
+      type="2d",
+      builtin="checker",
+      rgb1=(0.2, 0.3, 0.4),
+      rgb2=(0.1, 0.2, 0.3),
+      width=300,
+      height=300,
+      mark="edge",
+      markrgb=(0.8, 0.8, 0.8),
+    )
+    material = self._mjcf_root.asset.add(
+      "material",
+      name="platform",
+      texture=texture,
+      texrepeat=(1, 1),
+      texuniform=True,
+      reflectance=0.1,
+    )
+    self._mjcf_root.asset.add(
+      "texture",
+      name="skybox",
+      type="skybox",
+      builtin="gradient",
+      rgb1=(0.4, 0.6, 0.8),
+      rgb2=(0, 0, 0),
+      width=100,
+      height=600,
+    )
+    self.holes = []
+    self.platforms = []
+    start, length = -1.0, run_up + 1.0
+    for k in range(int(holes) + 1):
+      self.platforms.append((start, start + length))
+      self._mjcf_root.worldbody.add(
+        "geom",
+        name=f"platform_{k}",
+        type="box",
+        material=material,
+        pos=(start + length / 2, 0, -_THICKNESS),
+        size=(length / 2, width / 2, _THICKNESS),
+      )
+      if k < holes:
+        self.holes.append((start + length, start + length + hole_width))
+        start, length = start + length + hole_width, platform_length
+    self.goal_x = self.platforms[-1][1] - 1.0
+    # Far below, so that a walker in a hole falls for real.
+    self._mjcf_root.worldbody.add(
+      "geom", name="abyss", type="plane", pos=(0, 0, -10), size=(200, 200, 1), rgba=(0, 0, 0, 0)
+    )
+    self.hole_width = hole_width
+
+
+class HoleJump(Imitation):
+  """Cross every hole and reach `goal_x`; falling into a hole ends the episode."""
+
+  def __init__(
+    self,
+    walker,
+    vocabulary=("trot", "canter", "jump"),
+    hole_width=0.5,
+    holes=1,
+    run_up=6.0,
+    **kwargs,
+  ):
+    arena = HoleCorridor(hole_width=hole_width, holes=holes, run_up=run_up)
+    kwargs.setdefault("start_phase", 0.0)
+    kwargs.setdefault("directive", (1.0, 0.0))
+    super().__init__(
+      walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
+    )
+    self.success = False
+    self.transitions = []
+
+  @property
+  def arena(self):
+    return self._arena
+
+  def initialize_episode(self, physics, random_state):
+    super().initialize_episode(physics, random_state)
+    self.success = False
+    self.transitions = []
+
+  def switch(self, motion, phase, directive=None):
+    previous = self.motion.name
+    super().switch(motion, phase, directive)
+    self.transitions.append(
+      (round(self._steps * self.control_timestep, 3), previous, self.motion.name, float(phase))
+    )
+
+  def torso_x(self, physics):
+    return float(physics.data.qpos[self._index.root_qpos][0])
+
+  def after_step(self, physics, random_state):
+    super().after_step(physics, random_state)
+    if not self.fallen and self.torso_x(physics) >= self._arena.goal_x:
+      self.success = True
+
+  def get_reward(self, physics):
+    if self.fallen:
+      return 0.0
+    # Progress along the corridor, m/s.
+    return float(physics.data.qvel[self._index.root_qvel][0])
+
+  def should_terminate_episode(self, physics):
+    return self.fallen or self.success
+
+  def get_discount(self, physics):
+    return 0.0 if self.fallen else 1.0
+
+  def metrics(self, physics):
+    return {
+      "success": self.success,
+      "fallen": self.fallen,
+      "time_s": round(self._steps * self.control_timestep, 3),
+      "x": self.torso_x(physics),
+      "transitions": list(self.transitions),
+    }
+
+
+def hole_jump(random_state=None, environment_kwargs=None, **task_kwargs):
+  """A `composer.Environment` of the hole-jump task."""
+  task = HoleJump(quadruped.Quadruped(), **task_kwargs)
+  kwargs = {"time_limit": 30.0, "strip_singleton_obs_buffer_dim": True}
+  kwargs.update(environment_kwargs or {})
+  return composer.Environment(task, random_state=random_state, **kwargs)
