@@ -96,3 +96,34 @@ class HoleJumpPlanner:
         self.hole += 1
         self._request(self.run_motion, self.run_speed)
         self.state = "run"
+
+
+def run_episode(env, controller, planner, render=None):
+  """Plays one episode of a planner-driven task; returns its metrics and timeline.
+
+  render: optional (height, width, camera) to also return labelled frames.
+  """
+  from tmt_dmc import render as render_lib
+
+  time_step = env.reset()
+  planner.reset()
+  controller.pending.clear()
+  timeline = {"time": [], "motion": [], "phase": [], "x": []}
+  frames = []
+  physics, task = env.physics, env.task
+  while not time_step.last():
+    planner.step(physics)
+    time_step = env.step(controller.act(planner.runner)[0])
+    timeline["time"].append(float(physics.data.time))
+    timeline["motion"].append(task.motion.name)
+    timeline["phase"].append(float(task.phase))
+    timeline["x"].append(task.torso_x(physics))
+    if render is not None:
+      height, width, camera = render
+      frame = physics.render(height, width, camera_id=camera)
+      frames.append(
+        render_lib.label(
+          frame, f"{task.motion.name}  t={physics.data.time:.2f}s  phase {task.phase:.2f}"
+        )
+      )
+  return {"metrics": task.metrics(physics), "timeline": timeline, "frames": frames}
