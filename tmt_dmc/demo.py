@@ -1,10 +1,16 @@
-"""The README's main job: play every motion of the vocabulary on the walker.
+"""The README's main job.
 
-    MUJOCO_GL=osmesa python -m tmt_dmc.demo --out=out/demo
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --out=out/demo                  # the motions
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=hole_jump --out=out/demo # a task
 
-Writes `motions.png`, a contact sheet of each motion's key poses (one row a motion,
-one column a phase), and `motions.mp4`, two cycles of each motion played on the walker
-with its reference root motion, and prints what it wrote.
+`--task=motions` writes `motions.png`, a contact sheet of each motion's key poses (one
+row a motion, one column a phase), and `motions.mp4`, two cycles of each motion played on
+the walker with its reference root motion.
+
+`--task=hole_jump` runs the unified controller (shipped templates and tensor) with the
+hole-jump planner, prints the outcome (success, time, transitions), and writes
+`hole_jump.mp4`, `hole_jump_timeline.png` (the active motion, its phase and the switch
+points) and the outcome as JSON (`--json_out`).
 """
 
 import json
@@ -19,7 +25,11 @@ from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
 
 FLAGS = flags.FLAGS
+flags.DEFINE_enum("task", "motions", ["motions", "hole_jump"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
+flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
+flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
+flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
@@ -55,8 +65,75 @@ class MotionPlayer:
     self.physics.free()
 
 
+def timeline_plot(path, timeline, transitions, title):
+  """The active motion and its phase over time, with the switch points."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  names = sorted(set(timeline["motion"]), key=timeline["motion"].index)
+  levels = [names.index(m) for m in timeline["motion"]]
+  figure, (top, bottom) = plt.subplots(2, 1, figsize=(9, 4.2), sharex=True)
+  top.step(timeline["time"], levels, where="post", color="#7a4a1e")
+  top.set_yticks(range(len(names)), names)
+  top.set_title(title, fontsize=10)
+  bottom.plot(timeline["time"], timeline["phase"], ".", markersize=2, color="#1f5f8b")
+  bottom.set_ylabel("phase")
+  bottom.set_xlabel("time (s)")
+  for when, source, destination, _ in transitions:
+    for ax in (top, bottom):
+      ax.axvline(when, color="red", linewidth=0.8, alpha=0.6)
+    top.annotate(f"{source}→{destination}", (when, len(names) - 0.6), fontsize=7, rotation=90)
+  figure.tight_layout()
+  figure.savefig(path, dpi=110)
+  plt.close(figure)
+
+
+def run_hole_jump():
+  from tmt_dmc import planners, tasks
+  from tmt_dmc.tasks import evaluate as task_evaluate
+  from tmt_dmc.unified import ComposerRunner
+
+  render.check_gl()
+  controller = task_evaluate.make_controller()
+  env = tasks.load("hole_jump", random_state=FLAGS.seed, hole_width=FLAGS.hole_width)
+  runner = ComposerRunner(env)
+  planner = planners.HoleJumpPlanner(controller, runner)
+  result = planners.run_episode(
+    env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
+  )
+  env.close()
+  metrics = result["metrics"]
+  os.makedirs(FLAGS.out, exist_ok=True)
+  video = os.path.join(FLAGS.out, "hole_jump.mp4")
+  render.save_video(video, result["frames"], fps=40)
+  plot = os.path.join(FLAGS.out, "hole_jump_timeline.png")
+  outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
+  timeline_plot(
+    plot,
+    result["timeline"],
+    metrics["transitions"],
+    f"hole jump, hole {FLAGS.hole_width:.2f} m: {outcome} in {metrics['time_s']:.2f} s",
+  )
+  summary = {
+    "success": metrics["success"],
+    "time_s": metrics["time_s"],
+    "transitions": metrics["transitions"],
+    "video": video,
+    "timeline": plot,
+  }
+  print(json.dumps(summary, indent=2))
+  if FLAGS.json_out:
+    with open(FLAGS.json_out, "w") as handle:
+      json.dump(summary, handle, indent=2)
+
+
 def main(argv):
   del argv
+  if FLAGS.task == "hole_jump":
+    run_hole_jump()
+    return
   chosen = [motions.get(name) for name in FLAGS.play]
   os.makedirs(FLAGS.out, exist_ok=True)
   player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
