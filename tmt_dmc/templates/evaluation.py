@@ -15,7 +15,8 @@ over 0.1 s. Figures:
   tracking error stays below `--recovered_pose_error` (rad).
 - `pose_error`: mean RMS joint tracking error (rad) over alive steps.
 - `speed_error`: mean |v - v_target| (m/s) of the forward speed over alive steps after
-  the first cycle, for the locomotion motions.
+  the first cycle, for the locomotion motions; `turn_error` the same for the turning
+  rate (rad/s).
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
   contact state, beside the reference motion's own values.
@@ -78,7 +79,7 @@ def evaluate(
   )
   td = env.reset()
   alive = np.ones(episodes, dtype=bool)
-  pose_errors, speed_errors, contacts = [], [], []
+  pose_errors, speed_errors, turn_errors, contacts = [], [], [], []
   push_steps = max(1, round(push_interval / env.control_timestep))
   push_length = max(1, round(0.1 / env.control_timestep))
   # Recovery must happen within two cycles, and before the next push; the calm stretch
@@ -105,6 +106,8 @@ def evaluate(
         yaw = observations.yaw_of(root_qpos[:, 3:7])
         forward = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
         speed_errors.append(np.abs(forward - env.directive[alive, 0]))
+        yaw_rate = observations.quat_rotate(root_qpos[:, 3:7], root_qvel[:, 3:6])[:, 2]
+        turn_errors.append(np.abs(yaw_rate - env.directive[alive, 1]))
   env.close()
 
   # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
@@ -131,6 +134,7 @@ def evaluate(
     "pushes": pushes,
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
     "speed_error": float(np.mean(np.concatenate(speed_errors))) if speed_errors else None,
+    "turn_error": float(np.mean(np.concatenate(turn_errors))) if turn_errors else None,
     "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "checkpoint": template.metadata,
