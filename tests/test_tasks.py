@@ -44,3 +44,19 @@ def test_hole_is_deadly():
 def test_too_wide_a_hole_is_a_clear_error():
   with pytest.raises(ValueError, match="hole_width must be in"):
     tasks.load("hole_jump", hole_width=3 * quadruped.BODY_LENGTH)
+
+
+def test_goal_reach_places_targets_in_range():
+  env = tasks.load("goal_reach", random_state=0, distance_min=3.0, distance_max=10.0)
+  for _ in range(3):
+    env.reset()
+    assert 3.0 - 1e-6 <= env.task.distance(env.physics) <= 10.0 + 0.1
+  env.close()
+
+
+def test_goal_reach_refuses_a_target_inside_an_obstacle():
+  env = tasks.load("goal_reach", random_state=0, obstacles=[(5.0, 0.0, 1.0)])
+  env.reset()
+  with pytest.raises(ValueError, match="inside the obstacle"):
+    env.task.set_target((5.2, 0.3))
+  env.close()

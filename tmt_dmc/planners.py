@@ -127,3 +127,77 @@ def run_episode(env, controller, planner, render=None):
         )
       )
   return {"metrics": task.metrics(physics), "timeline": timeline, "frames": frames}
+
+
+class GoalReachPlanner:
+  """Steer to the target, canter when far, trot when near, then stand (or sit) on it."""
+
+  def __init__(
+    self,
+    controller,
+    runner,
+    far_motion="canter",
+    near_motion="trot",
+    rest_motion="stand",
+    far_distance=4.0,
+    turn_gain=1.5,
+    then_sit=False,
+  ):
+    self.controller = controller
+    self.runner = runner
+    self.far_motion, self.near_motion, self.rest_motion = far_motion, near_motion, rest_motion
+    self.far_distance = far_distance
+    self.turn_gain = turn_gain
+    self.then_sit = then_sit
+    self.reset()
+
+  def reset(self):
+    self.state = "start"
+    self.log = []
+
+  def _speed_range(self, name):
+    from tmt_dmc.sim.env import directive_range
+
+    low, high = directive_range(motions.get(name))
+    return low[0], high[0], low[1], high[1]
+
+  def _steer(self, physics, motion):
+    task = self.runner.task
+    offset = task.target - task.torso_xy(physics)
+    error = (np.arctan2(offset[1], offset[0]) - task.heading(physics) + np.pi) % (2 * np.pi) - np.pi
+    low, high, turn_low, turn_high = self._speed_range(motion)
+    # Slow down when facing away, so that the turn radius stays small.
+    speed = low if abs(error) > 0.6 else min(high, max(low, 0.5 * np.linalg.norm(offset)))
+    turn = float(np.clip(self.turn_gain * error, turn_low, turn_high))
+    return np.array([speed, turn])
+
+  def _request(self, motion, directive):
+    self.controller.request(self.runner, 0, motion, directive=directive)
+    self.log.append((self.controller.steps, motion))
+
+  def step(self, physics):
+    task = self.runner.task
+    distance = task.distance(physics)
+    if self.state == "start":
+      motion = self.far_motion if distance > self.far_distance else self.near_motion
+      self._request(motion, self._steer(physics, motion))
+      self.state = "move"
+      return
+    if self.state == "move":
+      if self.controller.pending:
+        return
+      active = task.motion.name
+      speed = float(np.linalg.norm(physics.data.qvel[task._index.root_qvel][:2]))
+      if distance < 0.25 + 0.35 * speed:
+        self._request(self.rest_motion, np.zeros(2))
+        self.state = "rest"
+        return
+      if active == self.far_motion and distance < self.far_distance:
+        self._request(self.near_motion, self._steer(physics, self.near_motion))
+        return
+      self.runner.directive[0] = self._steer(physics, active)
+      return
+    if self.state == "rest" and self.then_sit and not self.controller.pending:
+      if task.motion.name == self.rest_motion:
+        self._request("sit", np.zeros(2))
+        self.state = "sit"

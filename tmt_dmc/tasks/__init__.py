@@ -7,6 +7,7 @@ env = tmt_dmc.tasks.load("imitation_trot", random_state=0)
 import functools
 
 from tmt_dmc import motions
+from tmt_dmc.tasks import goal_reach as _goal_reach
 from tmt_dmc.tasks import hole_jump as _hole_jump
 from tmt_dmc.tasks import imitation as _imitation
 
@@ -14,6 +15,7 @@ _TASKS = {
   f"imitation_{name}": functools.partial(_imitation.imitation, name) for name in motions.MOTIONS
 }
 _TASKS["hole_jump"] = _hole_jump.hole_jump
+_TASKS["goal_reach"] = _goal_reach.goal_reach
 ALL_TASKS = tuple(sorted(_TASKS))
 
 

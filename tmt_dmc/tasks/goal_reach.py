@@ -1,0 +1,146 @@
+"""Goal reach: walk to a target on a floor and come to rest there, standing or sitting.
+
+The target is placed at a random distance (`distance_min`..`distance_max`, m) and
+bearing from the start. The task succeeds when the torso is within `radius` of the
+target, the walker is in a resting motion (stand or sit), and it has stayed slower
+than 0.2 m/s for `rest_s` seconds. Falling ends the episode.
+"""
+
+import numpy as np
+from dm_control import composer
+from dm_control.locomotion.arenas import floors
+
+from tmt_dmc.tasks.imitation import Imitation
+from tmt_dmc.walkers import quadruped
+
+RESTING = ("stand", "sit")
+
+
+class GoalReach(Imitation):
+  """Reach a random target and rest on it."""
+
+  def __init__(
+    self,
+    walker,
+    vocabulary=("trot", "canter", "stand", "sit"),
+    distance_min=3.0,
+    distance_max=10.0,
+    radius=0.5,
+    rest_s=1.0,
+    obstacles=(),
+    **kwargs,
+  ):
+    if not 0.0 < distance_min <= distance_max:
+      raise ValueError(f"need 0 < distance_min <= distance_max; got {distance_min}, {distance_max}")
+    arena = floors.Floor(size=(distance_max + 4.0, distance_max + 4.0))
+    kwargs.setdefault("directive", (0.0, 0.0))
+    super().__init__(
+      walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
+    )
+    self._distance = (float(distance_min), float(distance_max))
+    self.radius = float(radius)
+    self._rest_steps = max(1, round(rest_s / self.control_timestep))
+    # Obstacles: (x, y, half size) boxes; a target inside one is refused.
+    self.obstacles = [tuple(map(float, box)) for box in obstacles]
+    for k, (x, y, half) in enumerate(self.obstacles):
+      arena.mjcf_model.worldbody.add(
+        "geom",
+        name=f"obstacle_{k}",
+        type="box",
+        pos=(x, y, half),
+        size=(half, half, half),
+        rgba=(0.6, 0.3, 0.3, 1),
+      )
+    self._marker = arena.mjcf_model.worldbody.add(
+      "site", name="target", type="cylinder", size=(self.radius, 0.005), rgba=(0.9, 0.2, 0.2, 0.5)
+    )
+    self.target = np.zeros(2)
+    self.success = False
+    self.transitions = []
+    self._resting_steps = 0
+
+  @property
+  def arena(self):
+    return self._arena
+
+  def set_target(self, target):
+    target = np.asarray(target, dtype=np.float64)
+    for x, y, half in self.obstacles:
+      if abs(target[0] - x) <= half + self.radius and abs(target[1] - y) <= half + self.radius:
+        raise ValueError(
+          f"target {tuple(target.round(2))} lies inside the obstacle at ({x}, {y}) of half "
+          f"size {half} (with the {self.radius} m radius)"
+        )
+    self.target = target
+
+  def initialize_episode_mjcf(self, random_state):
+    distance = random_state.uniform(*self._distance)
+    bearing = random_state.uniform(-np.pi, np.pi)
+    for _ in range(100):
+      try:
+        self.set_target(distance * np.array([np.cos(bearing), np.sin(bearing)]))
+        break
+      except ValueError:
+        bearing = random_state.uniform(-np.pi, np.pi)
+    self._marker.pos = (self.target[0], self.target[1], 0.005)
+
+  def initialize_episode(self, physics, random_state):
+    super().initialize_episode(physics, random_state)
+    self.success = False
+    self.transitions = []
+    self._resting_steps = 0
+
+  def switch(self, motion, phase, directive=None):
+    previous = self.motion.name
+    super().switch(motion, phase, directive)
+    self.transitions.append(
+      (round(self._steps * self.control_timestep, 3), previous, self.motion.name, float(phase))
+    )
+
+  def torso_xy(self, physics):
+    return physics.data.qpos[self._index.root_qpos][:2].copy()
+
+  def torso_x(self, physics):
+    return float(self.torso_xy(physics)[0])
+
+  def heading(self, physics):
+    w, x, y, z = physics.data.qpos[self._index.root_qpos][3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+  def distance(self, physics):
+    return float(np.linalg.norm(self.target - self.torso_xy(physics)))
+
+  def after_step(self, physics, random_state):
+    super().after_step(physics, random_state)
+    speed = float(np.linalg.norm(physics.data.qvel[self._index.root_qvel][:2]))
+    resting = self.motion.name in RESTING and speed < 0.2 and self.distance(physics) < self.radius
+    self._resting_steps = self._resting_steps + 1 if resting else 0
+    if not self.fallen and self._resting_steps >= self._rest_steps:
+      self.success = True
+
+  def get_reward(self, physics):
+    return 0.0 if self.fallen else float(np.exp(-self.distance(physics)))
+
+  def should_terminate_episode(self, physics):
+    return self.fallen or self.success
+
+  def get_discount(self, physics):
+    return 0.0 if self.fallen else 1.0
+
+  def metrics(self, physics):
+    return {
+      "success": self.success,
+      "fallen": self.fallen,
+      "time_s": round(self._steps * self.control_timestep, 3),
+      "distance": self.distance(physics),
+      "target": self.target.tolist(),
+      "transitions": list(self.transitions),
+    }
+
+
+def goal_reach(random_state=None, environment_kwargs=None, **task_kwargs):
+  """A `composer.Environment` of the goal-reach task."""
+  task = GoalReach(quadruped.Quadruped(), **task_kwargs)
+  kwargs = {"time_limit": 40.0, "strip_singleton_obs_buffer_dim": True}
+  kwargs.update(environment_kwargs or {})
+  return composer.Environment(task, random_state=random_state, **kwargs)
