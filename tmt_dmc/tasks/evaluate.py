@@ -2,6 +2,8 @@
 
     python -m tmt_dmc.tasks.evaluate --task=hole_jump --episodes=100 --seed=0 \
         --hole_width=0.6 --json_out=out/hole_jump.json
+    python -m tmt_dmc.tasks.evaluate --task=goal_reach --episodes=100 --seed=0 \
+        --distance_min=3 --distance_max=10 --json_out=out/goal_reach.json
 """
 
 import json
@@ -17,14 +19,21 @@ from tmt_dmc.tensor import build, storage
 from tmt_dmc.unified import ComposerRunner, UnifiedController
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("task", "hole_jump", ["hole_jump"], "Task to evaluate.")
+flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach"], "Task to evaluate.")
 flags.DEFINE_integer("episodes", 100, "Episodes (one seed each).")
 flags.DEFINE_integer("seed", 0, "First seed.")
 flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
-flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped trot_canter_jump one).")
+flags.DEFINE_float("distance_min", 3.0, "goal_reach: nearest target, m.")
+flags.DEFINE_float("distance_max", 10.0, "goal_reach: farthest target, m.")
+flags.DEFINE_list("vocab", None, "Motions (default: trot,canter,jump or trot,canter,stand,sit).")
+flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for the vocabulary).")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
-VOCABULARY = ("trot", "canter", "jump")
+VOCABULARIES = {
+  "hole_jump": ("trot", "canter", "jump"),
+  "goal_reach": ("trot", "canter", "stand", "sit"),
+}
+VOCABULARY = VOCABULARIES["hole_jump"]
 
 
 def make_controller(vocabulary=VOCABULARY, tensor_path=None):
@@ -61,11 +70,48 @@ def evaluate_hole_jump(controller, episodes, seed, hole_width, progress=True):
   }
 
 
+def evaluate_goal_reach(controller, episodes, seed, distance_min, distance_max, progress=True):
+  rows = []
+  vocabulary = tuple(controller.templates)
+  for episode in tqdm(range(episodes), desc="goal_reach", disable=not progress):
+    env = tasks.load(
+      "goal_reach",
+      random_state=seed + episode,
+      vocabulary=vocabulary,
+      distance_min=distance_min,
+      distance_max=distance_max,
+    )
+    runner = ComposerRunner(env)
+    far = "canter" if "canter" in vocabulary else "trot"
+    planner = planners.GoalReachPlanner(controller, runner, far_motion=far)
+    result = planners.run_episode(env, controller, planner)
+    rows.append(result["metrics"])
+    env.close()
+  successes = [row["success"] for row in rows]
+  times = [row["time_s"] for row in rows if row["success"]]
+  return {
+    "task": "goal_reach",
+    "distance_min": distance_min,
+    "distance_max": distance_max,
+    "episodes": episodes,
+    "seed": seed,
+    "success_rate": float(np.mean(successes)),
+    "mean_time_s": float(np.mean(times)) if times else None,
+    "episodes_detail": rows,
+  }
+
+
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  controller = make_controller(tensor_path=FLAGS.tensor)
-  result = evaluate_hole_jump(controller, FLAGS.episodes, FLAGS.seed, FLAGS.hole_width)
+  vocabulary = tuple(FLAGS.vocab or VOCABULARIES[FLAGS.task])
+  controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
+  if FLAGS.task == "hole_jump":
+    result = evaluate_hole_jump(controller, FLAGS.episodes, FLAGS.seed, FLAGS.hole_width)
+  else:
+    result = evaluate_goal_reach(
+      controller, FLAGS.episodes, FLAGS.seed, FLAGS.distance_min, FLAGS.distance_max
+    )
   summary = {k: v for k, v in result.items() if k != "episodes_detail"}
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
