@@ -250,3 +250,31 @@ def test_env_starts_some_episodes_in_other_motions():
   with pytest.raises(ValueError, match="fraction"):
     BatchedQuadrupedEnv(num_worlds=2, motion="stand", init_other_motions=1.5)
   env.close()
+
+
+def test_training_on_a_local_ray_cluster(tmp_path):
+  """The same PPO loop with TorchRL's RayCollector on a local Ray instance of 2 CPUs."""
+  ray = pytest.importorskip("ray")
+  ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+  try:
+    config = tiny_config(num_worlds=16, steps_per_batch=8)
+    payload = train.train(
+      config,
+      str(tmp_path),
+      total_frames=3 * 128,
+      max_hours=1,
+      progress=False,
+      backend="ray",
+      ray_collectors=2,
+    )
+    assert payload["metadata"]["samples"] == 3 * 128
+    assert payload["iteration"] == 3
+  finally:
+    ray.shutdown()
+
+
+def test_unknown_backend_is_refused(tmp_path):
+  with pytest.raises(ValueError, match="backend"):
+    train.train(
+      tiny_config(), str(tmp_path), total_frames=128, max_hours=1, progress=False, backend="spark"
+    )

@@ -39,6 +39,45 @@ def code_version():
     return "unknown"
 
 
+def make_ray_collector(
+  actor, env_kwargs, num_worlds, seed, frames_per_batch, total_frames, address, num_collectors
+):
+  """A TorchRL `RayCollector`: `num_collectors` remote workers, each a batched env."""
+  import functools
+
+  import ray
+  from torchrl.collectors.distributed import RayCollector
+
+  if num_worlds % num_collectors:
+    raise ValueError(f"num_worlds={num_worlds} must divide among {num_collectors} collectors")
+  if not ray.is_initialized():
+    if address:
+      ray.init(address=address)
+    else:
+      ray.init(num_cpus=num_collectors, include_dashboard=False)
+  # One physics thread per worker: the workers themselves are the parallelism.
+  factories = [
+    functools.partial(
+      BatchedQuadrupedEnv,
+      num_worlds=num_worlds // num_collectors,
+      num_threads=1,
+      seed=seed + 1000 * k,
+      **env_kwargs,
+    )
+    for k in range(num_collectors)
+  ]
+  return RayCollector(
+    factories,
+    policy=actor,
+    frames_per_batch=frames_per_batch,
+    total_frames=total_frames,
+    sync=True,
+    num_collectors=num_collectors,
+    remote_configs={"num_cpus": 1, "memory": 1024**3},
+    collector_kwargs={"trust_policy": True, "auto_register_policy_transforms": False},
+  )
+
+
 def train(
   config,
   run_dir,
@@ -48,23 +87,28 @@ def train(
   threads=None,
   checkpoint_every=10,
   progress=True,
+  backend="local",
+  ray_address=None,
+  ray_collectors=2,
 ):
-  """Runs PPO; returns the final checkpoint payload (also written to run_dir)."""
+  """Runs PPO; returns the final checkpoint payload (also written to run_dir).
+
+  backend: "local" steps the batched env in this process (no Ray needed); "ray" runs
+  `ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at `ray_address`
+  (a new local instance when None), each with its share of the worlds.
+  """
   torch.manual_seed(config["seed"])
   np.random.seed(config["seed"])
   motion = motions.get(config["motion"])
-  env = BatchedQuadrupedEnv(
-    num_worlds=config["num_worlds"],
-    motion=motion,
-    num_threads=threads or os.cpu_count(),
-    seed=config["seed"],
-    max_episode_steps=config["max_episode_steps"],
-    action_scale=config["action_scale"],
-    push_dv=config["push_dv"],
-    push_interval=config["push_interval"],
-    init_other_motions=config["init_other_motions"],
-    init_noise=config["init_noise"],
-  )
+  env_kwargs = {
+    "motion": config["motion"],
+    "max_episode_steps": config["max_episode_steps"],
+    "action_scale": config["action_scale"],
+    "push_dv": config["push_dv"],
+    "push_interval": config["push_interval"],
+    "init_other_motions": config["init_other_motions"],
+    "init_noise": config["init_noise"],
+  }
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]
   )
@@ -97,18 +141,38 @@ def train(
     frames, iteration = state["metadata"]["samples"], state["iteration"]
     wall_seconds = state["metadata"]["wall_hours"] * 3600.0
     torch.set_rng_state(state["torch_rng"])
-    env.set_seed(config["seed"] + iteration)
 
   frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
   remaining = max(frames_per_batch, total_frames - frames)
-  collector = Collector(
-    env,
-    actor,
-    frames_per_batch=frames_per_batch,
-    total_frames=remaining,
-    trust_policy=True,
-    auto_register_policy_transforms=False,
-  )
+  seed = config["seed"] + iteration  # a resumed run does not replay the same episodes
+  if backend == "local":
+    env = BatchedQuadrupedEnv(
+      num_worlds=config["num_worlds"],
+      num_threads=threads or os.cpu_count(),
+      seed=seed,
+      **env_kwargs,
+    )
+    collector = Collector(
+      env,
+      actor,
+      frames_per_batch=frames_per_batch,
+      total_frames=remaining,
+      trust_policy=True,
+      auto_register_policy_transforms=False,
+    )
+  elif backend == "ray":
+    collector = make_ray_collector(
+      actor,
+      env_kwargs,
+      config["num_worlds"],
+      seed,
+      frames_per_batch,
+      remaining,
+      ray_address,
+      ray_collectors,
+    )
+  else:
+    raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
   buffer = ReplayBuffer(
     storage=LazyTensorStorage(frames_per_batch),
     sampler=SamplerWithoutReplacement(),

@@ -2,6 +2,7 @@
 
     python -m tmt_dmc.templates.train --motion=trot
     python -m tmt_dmc.templates.train --motion=trot --resume   # after a kill
+    python -m tmt_dmc.templates.train --motion=trot --backend=ray --address=HOST:6379
 
 Built from TorchRL parts, as its `sota-implementations/ppo` scripts are: `Collector`
 over `BatchedQuadrupedEnv`, `GAE`, `ClipPPOLoss`, a replay buffer with
@@ -45,6 +46,9 @@ flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
 flags.DEFINE_bool("resume", False, "Continue from <run_dir>/checkpoint.pt.")
+flags.DEFINE_enum("backend", "local", ["local", "ray"], "Collect locally or on a Ray cluster.")
+flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
+flags.DEFINE_integer("ray_collectors", 2, "--backend=ray: remote collector workers.")
 flags.DEFINE_bool("ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/.")
 
 
@@ -85,6 +89,9 @@ def main(argv):
     resume=FLAGS.resume,
     threads=FLAGS.threads,
     checkpoint_every=FLAGS.checkpoint_every,
+    backend=FLAGS.backend,
+    ray_address=FLAGS.address,
+    ray_collectors=FLAGS.ray_collectors,
   )
   if FLAGS.ship:
     shipped = {k: v for k, v in final.items() if k not in ("optimizer", "torch_rng")}
