@@ -199,3 +199,31 @@ def test_value_strategy_switches_at_the_best_value(templates):
   worlds.step(patient.act(worlds))
   assert worlds.names[worlds.active[0]] == "sit"
   worlds.close()
+
+
+def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp_path):
+  """Shards on a local 2-CPU Ray instance; the first worker dies mid-shard and is retried."""
+  ray = pytest.importorskip("ray")
+  local = _populate(templates)
+  ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+  try:
+    marker = tmp_path / "worker_died"
+    remote = population.populate(
+      templates,
+      VOCABULARY,
+      source_cells=2,
+      destination_cells=2,
+      repetitions=2,
+      seed=3,
+      num_worlds=4,
+      warmup_s=0.25,
+      horizon_s=1.5,
+      progress=False,
+      backend="ray",
+      _fail_once=str(marker),
+    )
+  finally:
+    ray.shutdown()
+  assert marker.exists()  # a worker did die
+  for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    np.testing.assert_array_equal(getattr(remote, field), getattr(local, field), err_msg=field)

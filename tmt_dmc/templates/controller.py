@@ -59,6 +59,7 @@ class TemplateController:
     self.config = config
     self.metadata = payload["metadata"]
     self.content_hash = checkpoint.content_hash(payload)
+    self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
     self.action_scale = config["action_scale"]
     self.actor, self.critic, self.normalizer = networks.make_networks(
       config["observation_size"], hidden=config["hidden"]

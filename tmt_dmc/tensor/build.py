@@ -1,6 +1,7 @@
 """Builds (or resumes building) the transition tensor of a vocabulary from the templates.
 
     python -m tmt_dmc.tensor.build --vocab=trot,canter,jump
+    python -m tmt_dmc.tensor.build --vocab=trot,canter,jump --backend=ray --address=HOST:6379
 
 Uses the shipped templates (`tmt_dmc.templates.load`), writes
 `tmt_dmc/tensor/data/<vocab>.npz` after every chunk, and resumes from it when killed
@@ -27,6 +28,7 @@ flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
+flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
 
@@ -41,8 +43,6 @@ def main(argv):
   unknown = [m for m in FLAGS.vocab if m not in motions.MOTIONS]
   if unknown:
     raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
-  if FLAGS.backend == "ray":
-    raise app.UsageError("--backend=ray is not available yet; use --backend=local")
   vocabulary = tuple(FLAGS.vocab)
   loaded = {name: templates.load(name) for name in vocabulary}
   path = FLAGS.out or default_path(vocabulary)
@@ -58,6 +58,8 @@ def main(argv):
     path=path,
     resume=FLAGS.resume,
     num_threads=FLAGS.threads,
+    backend=FLAGS.backend,
+    ray_address=FLAGS.address,
   )
   summary = {
     "path": path,

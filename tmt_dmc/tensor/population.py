@@ -12,6 +12,7 @@ import os
 import subprocess
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from tmt_dmc.sim.switching import SwitchingWorlds
@@ -62,8 +63,18 @@ def populate(
   horizon_s=5.0,
   num_threads=None,
   max_chunks=None,
+  backend="local",
+  ray_address=None,
+  _fail_once=None,
 ):
-  """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given."""
+  """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.
+
+  backend: "local" simulates the chunks here; "ray" sends each chunk (a shard: samples
+  of several pairs and phase cells) to the Ray cluster at `ray_address` (a new local
+  instance when None), where a shard whose worker dies is retried. Both give the same
+  tensor, bit for bit. `_fail_once` (tests only) names a file whose absence makes the
+  first Ray worker to see it die mid-shard.
+  """
   vocabulary = tuple(vocabulary)
   missing = [name for name in vocabulary if name not in templates]
   if missing:
@@ -102,7 +113,6 @@ def populate(
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
   if max_chunks is not None:
     todo = todo[:max_chunks]
-  worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
   bar = tqdm(
     total=len(chunks),
     initial=len(chunks) - len(todo),
@@ -110,42 +120,86 @@ def populate(
     desc="populating",
     disable=not progress,
   )
+
+  def record(k, outcome):
+    chunk = chunks[k]
+    count = len(chunk)
+    m, i, n, j, r = chunk.T
+    tensor.set_samples(
+      m,
+      n,
+      i,
+      j,
+      r,
+      alive=outcome["alive"][:count],
+      diverged=outcome["diverged"][:count],
+      duration=outcome["duration"][:count],
+      effort=outcome["effort"][:count],
+      accuracy=outcome["accuracy"][:count],
+    )
+    if path:
+      storage.save(tensor, path)
+    bar.update(1)
+
+  settings = {
+    "num_worlds": num_worlds,
+    "seed": seed,
+    "warmup_s": warmup_s,
+    "horizon_s": horizon_s,
+    "effort": effort,
+    "vocabulary": vocabulary,
+    "source_phases": tensor.source_phases,
+    "destination_phases": tensor.destination_phases,
+  }
   try:
-    for k in todo:
-      chunk = chunks[k]
-      count = len(chunk)
-      # The last chunk is padded by repeating samples; the copies are discarded.
-      padded = np.resize(chunk, (num_worlds, 5))
-      m, i, n, j, _ = padded.T
-      worlds.rng = np.random.default_rng([seed, k])
-      outcome = transitions.simulate(
-        worlds,
-        templates,
-        m,
-        tensor.source_phases[i],
-        n,
-        tensor.destination_phases[j],
-        effort,
-        warmup_s=warmup_s,
-        horizon_s=horizon_s,
-      )
-      m, i, n, j, r = chunk.T
-      tensor.set_samples(
-        m,
-        n,
-        i,
-        j,
-        r,
-        alive=outcome.alive[:count],
-        diverged=outcome.diverged[:count],
-        duration=outcome.duration[:count],
-        effort=outcome.effort[:count],
-        accuracy=outcome.accuracy[:count],
-      )
-      if path:
-        storage.save(tensor, path)
-      bar.update(1)
+    if backend == "local":
+      worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
+      try:
+        for k in todo:
+          record(k, simulate_chunk(worlds, templates, chunks[k], k, settings))
+      finally:
+        worlds.close()
+    elif backend == "ray":
+      from tmt_dmc.tensor import ray_backend
+
+      for k, outcome in ray_backend.run_chunks(
+        templates, chunks, todo, settings, ray_address, fail_once=_fail_once
+      ):
+        record(k, outcome)
+    else:
+      raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
   finally:
     bar.close()
-    worlds.close()
   return tensor
+
+
+def simulate_chunk(worlds, templates, chunk, k, settings):
+  """The outcomes (a dict of arrays) of chunk `k`, simulated exactly as population does."""
+  num_worlds = settings["num_worlds"]
+  # One torch thread everywhere, so that a shard's policy arithmetic (and so its
+  # outcomes) is the same on any backend and machine.
+  threads = torch.get_num_threads()
+  torch.set_num_threads(1)
+  # The last chunk is padded by repeating samples; the copies are discarded by `record`.
+  padded = np.resize(chunk, (num_worlds, 5))
+  m, i, n, j, _ = padded.T
+  worlds.rng = np.random.default_rng([settings["seed"], k])
+  outcome = transitions.simulate(
+    worlds,
+    templates,
+    m,
+    settings["source_phases"][i],
+    n,
+    settings["destination_phases"][j],
+    settings["effort"],
+    warmup_s=settings["warmup_s"],
+    horizon_s=settings["horizon_s"],
+  )
+  torch.set_num_threads(threads)
+  return {
+    "alive": outcome.alive,
+    "diverged": outcome.diverged,
+    "duration": outcome.duration,
+    "effort": outcome.effort,
+    "accuracy": outcome.accuracy,
+  }
