@@ -5,11 +5,12 @@ Needs an OpenGL backend; on a machine without a GPU set `MUJOCO_GL=osmesa` (Debi
 """
 
 import os
-import tempfile
 
 import imageio.v2 as imageio
 import numpy as np
 from PIL import Image, ImageDraw
+
+from tmt_dmc import utils
 
 
 def check_gl():
@@ -41,36 +42,17 @@ def contact_sheet(rows, row_labels=None):
   return np.concatenate(tiles, axis=0)
 
 
-def _atomic_path(path):
-  directory = os.path.dirname(os.path.abspath(path)) or "."
-  os.makedirs(directory, exist_ok=True)
-  suffix = os.path.splitext(path)[1]
-  handle, tmp = tempfile.mkstemp(dir=directory, suffix=suffix)
-  os.close(handle)
-  return tmp
-
-
 def save_image(path, image):
-  tmp = _atomic_path(path)
-  try:
+  with utils.atomic_path(path) as tmp:
     Image.fromarray(np.asarray(image)).save(tmp)
-    os.replace(tmp, path)
-  finally:
-    if os.path.exists(tmp):
-      os.remove(tmp)
 
 
 def save_video(path, frames, fps=30):
   """Writes an mp4 (H.264, via imageio-ffmpeg's bundled ffmpeg) or a GIF, atomically."""
-  tmp = _atomic_path(path)
-  try:
+  with utils.atomic_path(path) as tmp:
     if path.endswith(".gif"):
       imageio.mimsave(tmp, list(frames), duration=1.0 / fps, loop=0)
     else:
       with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
         for frame in frames:
           w.append_data(np.asarray(frame))
-    os.replace(tmp, path)
-  finally:
-    if os.path.exists(tmp):
-      os.remove(tmp)

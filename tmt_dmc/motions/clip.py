@@ -33,12 +33,12 @@ renames it over the target, so a failed save leaves no half-written clip behind.
 """
 
 import os
-import tempfile
 import zipfile
 import zlib
 
 import numpy as np
 
+from tmt_dmc import utils
 from tmt_dmc.motions.motion import FIELDS, Motion
 
 FORMAT_VERSION = 1
@@ -62,25 +62,12 @@ def save_clip(motion, path):
   if not isinstance(motion, Motion):
     raise TypeError(f"save_clip needs a Motion; got {type(motion).__name__}")
   path = os.fspath(path)
-  directory = os.path.dirname(os.path.abspath(path))
   arrays = {key: motion.samples[key] for key in ARRAY_KEYS}
   arrays["name"] = np.array(motion.name)
   arrays["period"] = np.array(motion.period, dtype=np.float64)
   arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
-  handle, temporary = tempfile.mkstemp(
-    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
-  )
-  try:
-    with os.fdopen(handle, "wb") as file:
-      np.savez_compressed(file, **arrays)
-      file.flush()
-      os.fsync(file.fileno())
-    os.replace(temporary, path)
-  except BaseException:
-    # Whatever went wrong (including an interrupt), remove the partial file.
-    if os.path.exists(temporary):
-      os.remove(temporary)
-    raise
+  with utils.atomic_write(path) as file:
+    np.savez_compressed(file, **arrays)
 
 
 def _scalar(arrays, key, path):

@@ -171,17 +171,8 @@ class BatchedQuadrupedEnv(EnvBase):
     self.physics.set_state(states, worlds)
 
   def _observation(self):
-    physics, index = self.physics, self.index
-    qpos, qvel = physics.qpos, physics.qvel
-    return observations.observe(
-      qpos[:, index.root_qpos],
-      qvel[:, index.root_qvel],
-      qpos[:, index.joint_qpos],
-      qvel[:, index.joint_qvel],
-      physics.sensordata[:, index.foot_touch],
-      self.previous_action,
-      self.phase,
-      self.directive,
+    return observations.observe_batched(
+      self.physics, self.index, self.previous_action, self.phase, self.directive
     )
 
   def _output(self, reward, terminated, truncated):

@@ -90,3 +90,18 @@ def observe(
   out[:, SLICES["phase"]] = np.stack([np.sin(angle), np.cos(angle)], axis=-1)
   out[:, SLICES["directive"]] = directive
   return out
+
+
+def observe_batched(physics, index, previous_action, phase, directive):
+  """`observe` for every world of a `BatchedPhysics` whose layout is `index`."""
+  qpos, qvel = physics.qpos, physics.qvel
+  return observe(
+    qpos[:, index.root_qpos],
+    qvel[:, index.root_qvel],
+    qpos[:, index.joint_qpos],
+    qvel[:, index.joint_qvel],
+    physics.sensordata[:, index.foot_touch],
+    previous_action,
+    phase,
+    directive,
+  )

@@ -14,7 +14,7 @@ import torch
 from absl import app, flags
 from tqdm import tqdm
 
-from tmt_dmc import planners, tasks, templates
+from tmt_dmc import planners, tasks, templates, utils
 from tmt_dmc.tensor import build, storage
 from tmt_dmc.unified import ComposerRunner, UnifiedController
 
@@ -48,54 +48,31 @@ def make_controller(vocabulary=VOCABULARY, tensor_path=None):
   return UnifiedController(loaded, tensor)
 
 
-def evaluate_hole_jump(controller, episodes, seed, hole_width, progress=True):
-  rows = []
-  for episode in tqdm(range(episodes), desc="hole_jump", disable=not progress):
-    env = tasks.load("hole_jump", random_state=seed + episode, hole_width=hole_width)
-    runner = ComposerRunner(env)
-    planner = planners.HoleJumpPlanner(controller, runner)
-    result = planners.run_episode(env, controller, planner)
-    rows.append(result["metrics"])
-    env.close()
-  successes = [row["success"] for row in rows]
-  times = [row["time_s"] for row in rows if row["success"]]
-  return {
-    "task": "hole_jump",
-    "hole_width": hole_width,
-    "episodes": episodes,
-    "seed": seed,
-    "success_rate": float(np.mean(successes)),
-    "mean_time_s": float(np.mean(times)) if times else None,
-    "episodes_detail": rows,
-  }
+def make_planner(task, controller, runner):
+  if task == "hole_jump":
+    return planners.HoleJumpPlanner(controller, runner)
+  far = "canter" if "canter" in controller.templates else "trot"
+  return planners.GoalReachPlanner(controller, runner, far_motion=far)
 
 
-def evaluate_goal_reach(controller, episodes, seed, distance_min, distance_max, progress=True):
+def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
+  """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1."""
   rows = []
-  vocabulary = tuple(controller.templates)
-  for episode in tqdm(range(episodes), desc="goal_reach", disable=not progress):
-    env = tasks.load(
-      "goal_reach",
-      random_state=seed + episode,
-      vocabulary=vocabulary,
-      distance_min=distance_min,
-      distance_max=distance_max,
-    )
+  if task == "goal_reach":
+    task_kwargs.setdefault("vocabulary", tuple(controller.templates))
+  for episode in tqdm(range(episodes), desc=task, disable=not progress):
+    env = tasks.load(task, random_state=seed + episode, **task_kwargs)
     runner = ComposerRunner(env)
-    far = "canter" if "canter" in vocabulary else "trot"
-    planner = planners.GoalReachPlanner(controller, runner, far_motion=far)
-    result = planners.run_episode(env, controller, planner)
+    result = planners.run_episode(env, controller, make_planner(task, controller, runner))
     rows.append(result["metrics"])
     env.close()
-  successes = [row["success"] for row in rows]
   times = [row["time_s"] for row in rows if row["success"]]
   return {
-    "task": "goal_reach",
-    "distance_min": distance_min,
-    "distance_max": distance_max,
+    "task": task,
+    **{k: v for k, v in task_kwargs.items() if k != "vocabulary"},
     "episodes": episodes,
     "seed": seed,
-    "success_rate": float(np.mean(successes)),
+    "success_rate": float(np.mean([row["success"] for row in rows])),
     "mean_time_s": float(np.mean(times)) if times else None,
     "episodes_detail": rows,
   }
@@ -107,17 +84,14 @@ def main(argv):
   vocabulary = tuple(FLAGS.vocab or VOCABULARIES[FLAGS.task])
   controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
   if FLAGS.task == "hole_jump":
-    result = evaluate_hole_jump(controller, FLAGS.episodes, FLAGS.seed, FLAGS.hole_width)
+    task_kwargs = {"hole_width": FLAGS.hole_width}
   else:
-    result = evaluate_goal_reach(
-      controller, FLAGS.episodes, FLAGS.seed, FLAGS.distance_min, FLAGS.distance_max
-    )
+    task_kwargs = {"distance_min": FLAGS.distance_min, "distance_max": FLAGS.distance_max}
+  result = evaluate_task(controller, FLAGS.task, FLAGS.episodes, FLAGS.seed, **task_kwargs)
   summary = {k: v for k, v in result.items() if k != "episodes_detail"}
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
-    os.makedirs(os.path.dirname(os.path.abspath(FLAGS.json_out)), exist_ok=True)
-    with open(FLAGS.json_out, "w") as handle:
-      json.dump(result, handle, indent=2)
+    utils.write_json(FLAGS.json_out, result)
 
 
 if __name__ == "__main__":

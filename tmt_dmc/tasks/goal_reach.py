@@ -56,7 +56,6 @@ class GoalReach(Imitation):
     )
     self.target = np.zeros(2)
     self.success = False
-    self.transitions = []
     self._resting_steps = 0
 
   @property
@@ -87,21 +86,7 @@ class GoalReach(Imitation):
   def initialize_episode(self, physics, random_state):
     super().initialize_episode(physics, random_state)
     self.success = False
-    self.transitions = []
     self._resting_steps = 0
-
-  def switch(self, motion, phase, directive=None):
-    previous = self.motion.name
-    super().switch(motion, phase, directive)
-    self.transitions.append(
-      (round(self._steps * self.control_timestep, 3), previous, self.motion.name, float(phase))
-    )
-
-  def torso_xy(self, physics):
-    return physics.data.qpos[self._index.root_qpos][:2].copy()
-
-  def torso_x(self, physics):
-    return float(self.torso_xy(physics)[0])
 
   def heading(self, physics):
     w, x, y, z = physics.data.qpos[self._index.root_qpos][3:7]
@@ -131,7 +116,7 @@ class GoalReach(Imitation):
     return {
       "success": self.success,
       "fallen": self.fallen,
-      "time_s": round(self._steps * self.control_timestep, 3),
+      "time_s": self.time_s,
       "distance": self.distance(physics),
       "target": self.target.tolist(),
       "transitions": list(self.transitions),

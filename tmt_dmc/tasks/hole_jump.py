@@ -108,7 +108,6 @@ class HoleJump(Imitation):
       walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
     )
     self.success = False
-    self.transitions = []
 
   @property
   def arena(self):
@@ -117,17 +116,6 @@ class HoleJump(Imitation):
   def initialize_episode(self, physics, random_state):
     super().initialize_episode(physics, random_state)
     self.success = False
-    self.transitions = []
-
-  def switch(self, motion, phase, directive=None):
-    previous = self.motion.name
-    super().switch(motion, phase, directive)
-    self.transitions.append(
-      (round(self._steps * self.control_timestep, 3), previous, self.motion.name, float(phase))
-    )
-
-  def torso_x(self, physics):
-    return float(physics.data.qpos[self._index.root_qpos][0])
 
   def after_step(self, physics, random_state):
     super().after_step(physics, random_state)
@@ -150,7 +138,7 @@ class HoleJump(Imitation):
     return {
       "success": self.success,
       "fallen": self.fallen,
-      "time_s": round(self._steps * self.control_timestep, 3),
+      "time_s": self.time_s,
       "x": self.torso_x(physics),
       "transitions": list(self.transitions),
     }

@@ -71,6 +71,7 @@ class Imitation(composer.Task):
     self._steps = 0
     self._push_steps_left = 0
     self._push_force = np.zeros(3)
+    self.transitions = []
     self._arena.add_free_entity(self._walker)
     self.set_timesteps(physics_timestep=physics_timestep, control_timestep=control_timestep)
     self.phase = 0.0
@@ -110,10 +111,15 @@ class Imitation(composer.Task):
       if motion not in names:
         raise ValueError(f"unknown motion {motion!r}; this task has {', '.join(names)}")
       motion = names.index(motion)
+    previous = self.motion.name
     self.active = int(motion)
     self.phase = float(motions.check_phase(phase))
     if directive is not None:
       self.directive = np.asarray(directive, dtype=np.float64).copy()
+    # (time s, from, to, destination phase): what the task's metrics report.
+    self.transitions.append(
+      (round(self._steps * self.control_timestep, 3), previous, self.motion.name, self.phase)
+    )
 
   @property
   def task_observables(self):
@@ -151,6 +157,7 @@ class Imitation(composer.Task):
   def initialize_episode(self, physics, random_state):
     self._walker.initialize_episode(physics, random_state)
     self.active = 0  # every episode starts in the first motion of the vocabulary
+    self.transitions = []
     if self._start_phase is None:
       self.phase = float(random_state.uniform())
     else:
@@ -179,6 +186,16 @@ class Imitation(composer.Task):
     physics.bind(self._walker.actuators).ctrl = ctrl
     self._walker.prev_action[:] = action
     self._apply_pushes(physics, random_state)
+
+  def torso_xy(self, physics):
+    return physics.data.qpos[self._index.root_qpos][:2].copy()
+
+  def torso_x(self, physics):
+    return float(physics.data.qpos[self._index.root_qpos][0])
+
+  @property
+  def time_s(self):
+    return round(self._steps * self.control_timestep, 3)
 
   def _apply_pushes(self, physics, random_state):
     """The batched env's push protocol (`BatchedQuadrupedEnv._pushes`), for one world."""

@@ -9,10 +9,11 @@ shipped ones in `checkpoints/` drop them to stay small. Writes are atomic.
 
 import hashlib
 import os
-import tempfile
 
 import numpy as np
 import torch
+
+from tmt_dmc import utils
 
 FORMAT = "tmt_dmc.template/1"
 SHIPPED_DIR = os.path.join(os.path.dirname(__file__), "checkpoints")
@@ -44,16 +45,8 @@ def content_hash(payload):
 
 def save(path, payload):
   """Writes `payload` to `path` atomically (a temporary file, then a rename)."""
-  directory = os.path.dirname(os.path.abspath(path))
-  os.makedirs(directory, exist_ok=True)
-  handle, tmp = tempfile.mkstemp(dir=directory, suffix=".pt.tmp")
-  os.close(handle)
-  try:
-    torch.save({"format": FORMAT, **payload}, tmp)
-    os.replace(tmp, path)
-  finally:
-    if os.path.exists(tmp):
-      os.remove(tmp)
+  with utils.atomic_write(path) as file:
+    torch.save({"format": FORMAT, **payload}, file)
 
 
 def load(path):

@@ -10,7 +10,7 @@ import os
 import torch
 from absl import app, flags
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
 from tmt_dmc.templates import controller as template_controller
 from tmt_dmc.templates.evaluation import evaluate
 
@@ -62,9 +62,7 @@ def main(argv):
   text = json.dumps(result, indent=2)
   print(text)
   if FLAGS.json_out:
-    os.makedirs(os.path.dirname(os.path.abspath(FLAGS.json_out)), exist_ok=True)
-    with open(FLAGS.json_out, "w") as handle:
-      handle.write(text)
+    utils.write_json(FLAGS.json_out, result)
 
 
 if __name__ == "__main__":

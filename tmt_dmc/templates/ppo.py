@@ -8,7 +8,6 @@ command-line front end.
 """
 
 import os
-import subprocess
 import time
 
 import numpy as np
@@ -21,22 +20,9 @@ from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
 from tqdm import tqdm
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv
 from tmt_dmc.templates import checkpoint, networks
-
-
-def code_version():
-  try:
-    return subprocess.run(
-      ["git", "rev-parse", "--short", "HEAD"],
-      capture_output=True,
-      text=True,
-      check=True,
-      cwd=os.path.dirname(__file__),
-    ).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
 
 
 def make_ray_collector(
@@ -189,7 +175,7 @@ def train(
       "samples": frames,
       "wall_hours": wall_seconds / 3600.0,
       "samples_per_hour": frames / max(wall_seconds, 1e-9) * 3600.0,
-      "code_version": code_version(),
+      "code_version": utils.code_version(),
       "date": time.strftime("%Y-%m-%d %H:%M:%S"),
       "motion_hash": checkpoint.motion_hash(motion),
     }

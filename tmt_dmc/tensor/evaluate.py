@@ -16,7 +16,7 @@ import os
 import torch
 from absl import app, flags
 
-from tmt_dmc import templates
+from tmt_dmc import templates, utils
 from tmt_dmc.tensor import build, evaluation, storage
 from tmt_dmc.unified import SELECTIONS, UnifiedController
 
@@ -63,9 +63,7 @@ def main(argv):
   text = json.dumps(result, indent=2)
   print(text)
   if FLAGS.json_out:
-    os.makedirs(os.path.dirname(os.path.abspath(FLAGS.json_out)), exist_ok=True)
-    with open(FLAGS.json_out, "w") as handle:
-      handle.write(text)
+    utils.write_json(FLAGS.json_out, result)
 
 
 if __name__ == "__main__":

@@ -9,28 +9,15 @@ run, bit for bit.
 """
 
 import os
-import subprocess
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
+from tmt_dmc import utils
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import storage, transitions
 from tmt_dmc.tensor.outcomes import TransitionTensor
-
-
-def code_version():
-  try:
-    return subprocess.run(
-      ["git", "rev-parse", "--short", "HEAD"],
-      capture_output=True,
-      text=True,
-      check=True,
-      cwd=os.path.dirname(__file__),
-    ).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
 
 
 def template_hashes(templates, vocabulary):
@@ -99,7 +86,7 @@ def populate(
       metadata={
         "templates": hashes,
         "seed": seed,
-        "code_version": code_version(),
+        "code_version": utils.code_version(),
         "effort_per_cycle": effort,
         "warmup_s": warmup_s,
         "horizon_s": horizon_s,

@@ -15,12 +15,12 @@ target's folder and renamed over it: a failed save leaves nothing half-written.
 
 import json
 import os
-import tempfile
 import zipfile
 import zlib
 
 import numpy as np
 
+from tmt_dmc import utils
 from tmt_dmc.tensor.outcomes import FIELDS, TEMPLATE_HASHES, TransitionTensor
 
 FORMAT = "tmt_dmc.transition_tensor"
@@ -72,21 +72,8 @@ def save(tensor, path):
     ) from error
   arrays = {name: getattr(tensor, name) for name in FIELDS}
   arrays["header"] = np.array(text)
-  directory = os.path.dirname(os.path.abspath(path))
-  handle, temporary = tempfile.mkstemp(
-    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
-  )
-  try:
-    with os.fdopen(handle, "wb") as file:
-      np.savez_compressed(file, **arrays)
-      file.flush()
-      os.fsync(file.fileno())
-    os.replace(temporary, path)
-  except BaseException:
-    # Whatever went wrong (an interrupt included), remove the partial file.
-    if os.path.exists(temporary):
-      os.remove(temporary)
-    raise
+  with utils.atomic_write(path) as file:
+    np.savez_compressed(file, **arrays)
 
 
 def _read(path):

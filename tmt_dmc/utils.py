@@ -1,0 +1,71 @@
+"""Small shared helpers: atomic file writes, JSON output, the code version."""
+
+import contextlib
+import json
+import os
+import subprocess
+import tempfile
+
+
+@contextlib.contextmanager
+def atomic_write(path, mode="wb"):
+  """Yields a file object; on success it replaces `path` at once, on failure nothing.
+
+  The data goes to a temporary file in the same folder, is flushed and fsynced, and is
+  renamed over `path`; whatever goes wrong (an interrupt included), the partial file is
+  removed and `path` keeps its previous content.
+  """
+  path = os.fspath(path)
+  directory = os.path.dirname(os.path.abspath(path))
+  os.makedirs(directory, exist_ok=True)
+  handle, temporary = tempfile.mkstemp(
+    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+  )
+  try:
+    with os.fdopen(handle, mode) as file:
+      yield file
+      file.flush()
+      os.fsync(file.fileno())
+    os.replace(temporary, path)
+  except BaseException:
+    if os.path.exists(temporary):
+      os.remove(temporary)
+    raise
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+  """Yields a temporary path (same folder and suffix) that replaces `path` on success."""
+  path = os.fspath(path)
+  directory = os.path.dirname(os.path.abspath(path))
+  os.makedirs(directory, exist_ok=True)
+  handle, temporary = tempfile.mkstemp(
+    dir=directory, prefix=f".{os.path.basename(path)}.", suffix=os.path.splitext(path)[1]
+  )
+  os.close(handle)
+  try:
+    yield temporary
+    os.replace(temporary, path)
+  finally:
+    if os.path.exists(temporary):
+      os.remove(temporary)
+
+
+def write_json(path, value):
+  """Writes `value` as indented JSON to `path`, atomically."""
+  with atomic_write(path, "w") as file:
+    json.dump(value, file, indent=2)
+
+
+def code_version():
+  """The short git commit of this checkout, or "unknown"."""
+  try:
+    return subprocess.run(
+      ["git", "rev-parse", "--short", "HEAD"],
+      capture_output=True,
+      text=True,
+      check=True,
+      cwd=os.path.dirname(os.path.abspath(__file__)),
+    ).stdout.strip()
+  except (OSError, subprocess.CalledProcessError):
+    return "unknown"
