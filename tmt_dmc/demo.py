@@ -7,9 +7,9 @@
 row a motion, one column a phase), and `motions.mp4`, two cycles of each motion played on
 the walker with its reference root motion.
 
-`--task=hole_jump` runs the unified controller (shipped templates and tensor) with the
-hole-jump planner, prints the outcome (success, time, transitions), and writes
-`hole_jump.mp4`, `hole_jump_timeline.png` (the active motion, its phase and the switch
+`--task=hole_jump` (or `goal_reach`) runs the unified controller (shipped templates and
+tensor) with the task's planner, prints the outcome (success, time, transitions), and
+writes `<task>.mp4`, `<task>_timeline.png` (the active motion, its phase and the switch
 points) and the outcome as JSON (`--json_out`).
 """
 
@@ -20,12 +20,12 @@ import numpy as np
 from absl import app, flags
 from tqdm import tqdm
 
-from tmt_dmc import motions, render
+from tmt_dmc import motions, render, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("task", "motions", ["motions", "hole_jump"], "What to show.")
+flags.DEFINE_enum("task", "motions", ["motions", "hole_jump", "goal_reach"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
 flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
@@ -90,33 +90,38 @@ def timeline_plot(path, timeline, transitions, title):
   plt.close(figure)
 
 
-def run_hole_jump():
+def run_task(task):
+  # Task modules load lazily: the motion gallery needs no templates or tensor.
   from tmt_dmc import planners, tasks
   from tmt_dmc.tasks import evaluate as task_evaluate
   from tmt_dmc.unified import ComposerRunner
 
   render.check_gl()
-  controller = task_evaluate.make_controller()
-  env = tasks.load("hole_jump", random_state=FLAGS.seed, hole_width=FLAGS.hole_width)
+  vocabulary = task_evaluate.VOCABULARIES[task]
+  controller = task_evaluate.make_controller(vocabulary)
+  kwargs = {"hole_width": FLAGS.hole_width} if task == "hole_jump" else {"vocabulary": vocabulary}
+  env = tasks.load(task, random_state=FLAGS.seed, **kwargs)
   runner = ComposerRunner(env)
-  planner = planners.HoleJumpPlanner(controller, runner)
+  planner = task_evaluate.make_planner(task, controller, runner)
   result = planners.run_episode(
     env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
   )
   env.close()
   metrics = result["metrics"]
   os.makedirs(FLAGS.out, exist_ok=True)
-  video = os.path.join(FLAGS.out, "hole_jump.mp4")
+  video = os.path.join(FLAGS.out, f"{task}.mp4")
   render.save_video(video, result["frames"], fps=40)
-  plot = os.path.join(FLAGS.out, "hole_jump_timeline.png")
+  plot = os.path.join(FLAGS.out, f"{task}_timeline.png")
   outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
+  detail = f"hole {FLAGS.hole_width:.2f} m" if task == "hole_jump" else "target"
   timeline_plot(
     plot,
     result["timeline"],
     metrics["transitions"],
-    f"hole jump, hole {FLAGS.hole_width:.2f} m: {outcome} in {metrics['time_s']:.2f} s",
+    f"{task.replace('_', ' ')}, {detail}: {outcome} in {metrics['time_s']:.2f} s",
   )
   summary = {
+    "task": task,
     "success": metrics["success"],
     "time_s": metrics["time_s"],
     "transitions": metrics["transitions"],
@@ -125,14 +130,13 @@ def run_hole_jump():
   }
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
-    with open(FLAGS.json_out, "w") as handle:
-      json.dump(summary, handle, indent=2)
+    utils.write_json(FLAGS.json_out, summary)
 
 
 def main(argv):
   del argv
-  if FLAGS.task == "hole_jump":
-    run_hole_jump()
+  if FLAGS.task != "motions":
+    run_task(FLAGS.task)
     return
   chosen = [motions.get(name) for name in FLAGS.play]
   os.makedirs(FLAGS.out, exist_ok=True)
