@@ -109,9 +109,7 @@ def plot_all_pairs(tables, path):
 
 def main(argv):
   del argv
-  from tmt_dmc.tensor import build
-
-  path = FLAGS.tensor or build.default_path(tuple(FLAGS.vocab))
+  path = FLAGS.tensor or storage.default_path(tuple(FLAGS.vocab))
   tables = quality(storage.load(path))
   os.makedirs(FLAGS.out, exist_ok=True)
   for pair in FLAGS.pair:

@@ -24,7 +24,7 @@ import numpy as np
 
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
-from tmt_dmc.tensor import quality as quality_lib
+from tmt_dmc.tensor.quality import quality as compute_quality
 
 SELECTIONS = ("quality", "outcome", "stability", "random", "value")
 # Destination phases the value-function strategy compares at each step.
@@ -59,7 +59,7 @@ class UnifiedController:
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
-      tables = quality_lib.quality(tensor, preferences)
+      tables = compute_quality(tensor, preferences)
     self.templates = templates
     self.tables = tables
     self.selection = selection

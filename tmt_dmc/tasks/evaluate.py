@@ -15,7 +15,7 @@ from absl import app, flags
 from tqdm import tqdm
 
 from tmt_dmc import planners, tasks, templates, utils
-from tmt_dmc.tensor import build, storage
+from tmt_dmc.tensor import storage
 from tmt_dmc.unified import ComposerRunner, UnifiedController
 
 FLAGS = flags.FLAGS
@@ -38,7 +38,7 @@ VOCABULARY = VOCABULARIES["hole_jump"]
 
 def make_controller(vocabulary=VOCABULARY, tensor_path=None):
   loaded = {name: templates.load(name) for name in vocabulary}
-  path = tensor_path or build.default_path(vocabulary)
+  path = tensor_path or storage.default_path(vocabulary)
   if not os.path.exists(path):
     raise FileNotFoundError(
       f"no transition tensor at {path}; build it with python -m tmt_dmc.tensor.build "

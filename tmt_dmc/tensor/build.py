@@ -9,14 +9,13 @@ Uses the shipped templates (`tmt_dmc.templates.load`), writes
 """
 
 import json
-import os
 import time
 
 import torch
 from absl import app, flags
 
 from tmt_dmc import motions, templates
-from tmt_dmc.tensor import population
+from tmt_dmc.tensor import population, storage
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
@@ -30,12 +29,6 @@ flags.DEFINE_bool("resume", True, "Continue a partly built file instead of start
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
 
-DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
-
-
-def default_path(vocabulary):
-  return os.path.join(DATA_DIR, "_".join(vocabulary) + ".npz")
-
 
 def main(argv):
   del argv
@@ -45,7 +38,7 @@ def main(argv):
     raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
   vocabulary = tuple(FLAGS.vocab)
   loaded = {name: templates.load(name) for name in vocabulary}
-  path = FLAGS.out or default_path(vocabulary)
+  path = FLAGS.out or storage.default_path(vocabulary)
   started = time.time()
   tensor = population.populate(
     loaded,

@@ -17,7 +17,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import templates, utils
-from tmt_dmc.tensor import build, evaluation, storage
+from tmt_dmc.tensor import evaluation, storage
 from tmt_dmc.unified import SELECTIONS, UnifiedController
 
 FLAGS = flags.FLAGS
@@ -39,7 +39,7 @@ def main(argv):
   loaded = {name: templates.load(name) for name in vocabulary}
   tensor = None
   if FLAGS.selection not in ("random", "value"):
-    path = FLAGS.tensor or build.default_path(vocabulary)
+    path = FLAGS.tensor or storage.default_path(vocabulary)
     if not os.path.exists(path):
       raise app.UsageError(
         f"no tensor at {path}; build it with python -m tmt_dmc.tensor.build "

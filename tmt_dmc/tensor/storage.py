@@ -29,6 +29,14 @@ HEADER_KEYS = ("format", "format_version", "vocabulary", "source_cells", "destin
 HEADER_KEYS += ("repetitions", "metadata")
 
 
+DATA_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+
+
+def default_path(vocabulary):
+  """Where the shipped tensor of `vocabulary` lives: data/<m1>_<m2>_....npz."""
+  return os.path.join(DATA_DIR, "_".join(vocabulary) + ".npz")
+
+
 def rebuild_command(vocabulary):
   """The command that rebuilds a tensor for `vocabulary`."""
   return f"python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)}"
