@@ -8,7 +8,7 @@ a whole tensor at the default grid (3 motions, 24 x 24 cells, 4 repetitions) in 
 second.
 
     python -m benchmarks.tensor_quality --vocab_size=3 --cells=24 --repetitions=4 \
-        --json_out=/tmp/tensor_quality.json
+        --json_out=out/tensor_quality.json
 """
 
 import json

@@ -9,7 +9,7 @@ All figures are physics steps per second (one control frame is 5 physics steps o
 It also compares our walker's raw physics cost with dm_control suite's `quadruped`.
 
 Usage:
-  python -m benchmarks.throughput --seconds=3 --json_out=/tmp/throughput.json
+  python -m benchmarks.throughput --seconds=3 --json_out=out/throughput.json
 """
 
 import os
