@@ -37,6 +37,7 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.modules import MLP
 
+from tmt_dmc import utils
 from tmt_dmc.sim.composer_wrapper import ComposerEnvWrapper
 from tmt_dmc.walkers import quadruped
 
@@ -593,8 +594,7 @@ def main(argv):
   else:
     print(format_table(results))
   if FLAGS.json_out:
-    with open(FLAGS.json_out, "w") as json_file:
-      json.dump(results, json_file, indent=2)
+    utils.write_json(FLAGS.json_out, results)
     print(f"\nwrote {FLAGS.json_out}")
 
 
