@@ -227,3 +227,46 @@ def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp
   assert marker.exists()  # a worker did die
   for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
     np.testing.assert_array_equal(getattr(remote, field), getattr(local, field), err_msg=field)
+
+
+def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
+  """stand -> sit directly is unreliable in these planted tables; stand -> trot -> sit is not."""
+  vocabulary = ("stand", "sit", "trot")
+  config = dict(templates["stand"].config, motion="trot")
+  trot = TemplateController(
+    ppo.train(config, str(tmp_path), total_frames=64, max_hours=1, progress=False)
+  )
+  controllers = dict(templates, trot=trot)
+  tensor = population.populate(
+    controllers,
+    vocabulary,
+    source_cells=2,
+    destination_cells=2,
+    repetitions=1,
+    seed=0,
+    num_worlds=12,
+    warmup_s=0.25,
+    horizon_s=0.5,
+    progress=False,
+  )
+  tables = quality(tensor)
+  tables.quality[:] = 0.5
+  tables.alive_fraction[:] = 1.0
+  tables.alive_fraction[0, :, 1, :] = 0.1  # stand -> sit survives 1 in 10
+  controller = UnifiedController(controllers, tables=tables, route=True)
+  worlds = SwitchingWorlds(vocabulary, 1, seed=0)
+  worlds.reset_to_reference([0], 0, 0.0)
+  controller.request(worlds, 0, "sit", directive=[0.0, 0.0])
+  visited = [worlds.names[worlds.active[0]]]
+  for _ in range(200):
+    worlds.step(controller.act(worlds))
+    name = worlds.names[worlds.active[0]]
+    if name != visited[-1]:
+      visited.append(name)
+  assert visited == ["stand", "trot", "sit"]
+  # Without routing, the same request goes straight to sit.
+  direct = UnifiedController(controllers, tables=tables, route=False)
+  worlds.reset_to_reference([0], 0, 0.0)
+  direct.request(worlds, 0, "sit")
+  assert direct.pending[0].destination == 1
+  worlds.close()

@@ -24,6 +24,7 @@ import numpy as np
 
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
+from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import quality as compute_quality
 
 SELECTIONS = ("quality", "outcome", "stability", "random", "value")
@@ -52,6 +53,7 @@ class UnifiedController:
     preferences=None,
     max_wait_s=2.0,
     value_threshold=None,
+    route=False,
     seed=0,
   ):
     if selection not in SELECTIONS:
@@ -65,6 +67,12 @@ class UnifiedController:
     self.selection = selection
     self.max_wait_s = float(max_wait_s)
     self.value_threshold = value_threshold
+    # Beyond the paper: with route=True a request whose direct transition is less
+    # reliable than a chain through other motions follows that chain (`plan_route`),
+    # playing each intermediate motion for a cycle before the next hop.
+    self.route = bool(route) and selection in ("quality", "outcome", "stability")
+    self.routes = {}  # world -> remaining hops (motion names) after the pending one
+    self._arrived = {}  # world -> step of its last switch
     self.rng = np.random.default_rng(seed)
     self.pending = {}
     self.steps = 0
@@ -95,7 +103,7 @@ class UnifiedController:
     omega = best_cell[wait] / self.tables.destination_cells
     return wait, float(omega), float(best[wait])
 
-  def request(self, runner, worlds, motion, directive=None):
+  def request(self, runner, worlds, motion, directive=None, _hop=False):
     """Asks `worlds` to move to `motion` (a name), optionally under a new directive."""
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
@@ -103,6 +111,15 @@ class UnifiedController:
     destination = runner.names.index(motion)
     for world in worlds:
       world = int(world)
+      if not _hop:
+        self.routes.pop(world, None)
+        source_name = runner.names[int(runner.active[world])]
+        if self.route and source_name != motion:
+          hops = [t.destination for t in queries.plan_route(self.tables, source_name, motion)]
+          if len(hops) > 1:
+            self.routes[world] = (hops[1:], directive)
+            self.request(runner, [world], hops[0], directive, _hop=True)
+            continue
       if directive is None:
         new_directive = runner.random_directive(np.array([destination]))[0]
       else:
@@ -153,9 +170,26 @@ class UnifiedController:
         )
       )
       runner.switch([world], pending.destination, pending.destination_phase, pending.directive)
+      self._arrived[world] = self.steps
+
+  def _next_hops(self, runner):
+    """Requests the next hop of a route once a cycle of the intermediate motion has run."""
+    for world, (hops, directive) in list(self.routes.items()):
+      if world in self.pending or world not in self._arrived:
+        continue
+      cycle = int(round(runner.periods[int(runner.active[world])] / runner.control_timestep))
+      if self.steps - self._arrived[world] >= cycle:
+        next_motion, rest = hops[0], hops[1:]
+        if rest:
+          self.routes[world] = (rest, directive)
+        else:
+          self.routes.pop(world)
+        self.request(runner, [world], next_motion, directive, _hop=True)
 
   def act(self, runner):
     """Fires due switches, then each world's action from its active template."""
+    if self.routes:
+      self._next_hops(runner)
     self._fire(runner)
     observation = runner.observe()
     actions = np.zeros((runner.num_worlds, 12))
