@@ -28,6 +28,7 @@ flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
+flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
@@ -54,6 +55,7 @@ def main(argv):
   )
   result = {
     "selection": FLAGS.selection,
+    "route": FLAGS.route,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "success": {pair: row["success_rate"] for pair, row in pairs.items()},
