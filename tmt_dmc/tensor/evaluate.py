@@ -48,7 +48,13 @@ def main(argv):
       )
     tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
   controller = UnifiedController(
-    loaded, tensor, selection=FLAGS.selection, max_wait_s=FLAGS.max_wait_s, seed=FLAGS.seed
+    loaded,
+    tensor,
+    selection=FLAGS.selection,
+    max_wait_s=FLAGS.max_wait_s,
+    value_threshold=FLAGS.value_threshold,
+    route=FLAGS.route,
+    seed=FLAGS.seed,
   )
   pairs = evaluation.evaluate_pairs(
     controller, vocabulary, trials=FLAGS.trials, seed=FLAGS.seed, num_worlds=FLAGS.num_worlds
