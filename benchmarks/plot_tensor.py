@@ -35,6 +35,11 @@ PANELS = (
 )
 
 
+def _extent(tables):
+  half_p, half_q = 0.5 / tables.source_cells, 0.5 / tables.destination_cells
+  return (-half_q, 1 - half_q, 1 - half_p, -half_p)  # omega along x, phi down y
+
+
 def best_cell(tables, m, n):
   slice_ = tables.quality[m, :, n, :]
   i, j = np.unravel_index(np.argmax(slice_), slice_.shape)
@@ -45,15 +50,16 @@ def plot_pair(tables, source, destination, path):
   m, n = tables.index(source), tables.index(destination)
   i, j = best_cell(tables, m, n)
   figure, axes = plt.subplots(2, 3, figsize=(12, 7.2))
-  extent = (0, 1, 1, 0)  # omega along x, phi down y
+  # Cell (i, j) is the phase pair (i / P, j / Q): pixel centres sit on those phases.
+  extent = _extent(tables)
   for ax, (field, title, cmap) in zip(axes.ravel(), PANELS, strict=True):
     data = getattr(tables, field)[m, :, n, :]
     image = ax.imshow(
       np.ma.masked_invalid(data), cmap=cmap, extent=extent, aspect="auto", interpolation="nearest"
     )
     ax.plot(
-      (j + 0.5) / tables.destination_cells,
-      (i + 0.5) / tables.source_cells,
+      j / tables.destination_cells,
+      i / tables.source_cells,
       "*",
       color="red",
       markersize=14,
@@ -73,8 +79,8 @@ def plot_pair(tables, source, destination, path):
   figure.savefig(path, dpi=100)
   plt.close(figure)
   return {
-    "source_phase": i / tables.source_cells,
-    "destination_phase": j / tables.destination_cells,
+    "source_phase": float(i / tables.source_cells),
+    "destination_phase": float(j / tables.destination_cells),
     "quality": float(q),
   }
 
@@ -90,11 +96,11 @@ def plot_all_pairs(tables, path):
       if m == n:
         ax.axis("off")
         continue
-      ax.imshow(tables.quality[m, :, n, :], cmap="viridis", extent=(0, 1, 1, 0), aspect="auto")
+      ax.imshow(tables.quality[m, :, n, :], cmap="viridis", extent=_extent(tables), aspect="auto")
       i, j = best_cell(tables, m, n)
       ax.plot(
-        (j + 0.5) / tables.destination_cells,
-        (i + 0.5) / tables.source_cells,
+        j / tables.destination_cells,
+        i / tables.source_cells,
         "*",
         color="red",
         markersize=9,

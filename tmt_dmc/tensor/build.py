@@ -55,7 +55,7 @@ def main(argv):
     ray_address=FLAGS.address,
   )
   summary = {
-    "path": path,
+    "path": os.path.relpath(path),
     "fill_fraction": tensor.fill_fraction(),
     "wall_s_this_run": time.time() - started,
     "alive_fraction": float(tensor.alive[tensor.valid].mean()),
