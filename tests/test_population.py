@@ -4,12 +4,17 @@ Tiny untrained templates stand in for trained ones: these tests check the machin
 (determinism, resume, switching at the planned step), not the templates' quality.
 """
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.templates import TemplateController, ppo
+from tmt_dmc.templates import TemplateController, checkpoint, ppo
 from tmt_dmc.tensor import evaluation, population, storage, transitions
 from tmt_dmc.tensor.quality import quality
 from tmt_dmc.unified import UnifiedController
@@ -270,3 +275,27 @@ def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
   direct.request(worlds, 0, "sit")
   assert direct.pending[0].destination == 1
   worlds.close()
+
+
+@pytest.mark.skipif(
+  not all(os.path.exists(checkpoint.shipped_path(m)) for m in ("trot", "canter")),
+  reason="runs the shipped trot and canter templates",
+)
+def test_build_command_line_writes_a_complete_tensor(tmp_path):
+  out = tmp_path / "tc.npz"
+  command = [
+    sys.executable,
+    "-m",
+    "tmt_dmc.tensor.build",
+    "--vocab=trot,canter",
+    "--cells=2",
+    "--repetitions=1",
+    "--num_worlds=8",
+    f"--out={out}",
+  ]
+  result = subprocess.run(
+    command, capture_output=True, text=True, timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1")
+  )
+  assert result.returncode == 0, result.stderr[-2000:]
+  assert json.loads(result.stdout[result.stdout.index("{") :])["fill_fraction"] == 1.0
+  assert storage.load(str(out)).is_complete()

@@ -9,6 +9,7 @@ Uses the shipped templates (`tmt_dmc.templates.load`), writes
 """
 
 import json
+import os
 import time
 
 import torch
