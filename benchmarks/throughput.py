@@ -415,7 +415,7 @@ def measure_population(vocabulary, num_worlds, threads, chunks=2):
   from tmt_dmc.tensor import transitions
 
   loaded = {name: template_library.load(name) for name in vocabulary}
-  effort = transitions.cycle_effort(loaded, vocabulary, num_worlds=16, seconds=1.0)
+  steady = transitions.steady_state(loaded, vocabulary, num_worlds=16, seconds=2.5)
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=threads, seed=0)
   rng = np.random.default_rng(0)
   periods = worlds.periods
@@ -427,7 +427,7 @@ def measure_population(vocabulary, num_worlds, threads, chunks=2):
       vocabulary
     )
     transitions.simulate(
-      worlds, loaded, source, rng.random(num_worlds), destination, rng.random(num_worlds), effort
+      worlds, loaded, source, rng.random(num_worlds), destination, rng.random(num_worlds), steady
     )
     warmup = int(np.ceil(max(1.0, 2.0 * periods[source].max()) / worlds.control_timestep))
     steps += (warmup + int(round(5.0 / worlds.control_timestep))) * num_worlds

@@ -83,7 +83,7 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path):
     np.testing.assert_array_equal(getattr(resumed, field), getattr(whole, field), err_msg=field)
   loaded = storage.load(path, expected_templates={n: t.content_hash for n, t in templates.items()})
   np.testing.assert_array_equal(loaded.effort, whole.effort)
-  assert set(loaded.metadata["effort_per_cycle"]) == set(VOCABULARY)
+  assert set(loaded.metadata["steady_state"]) == set(VOCABULARY)
 
 
 def test_resume_refuses_other_templates(templates, tmp_path):

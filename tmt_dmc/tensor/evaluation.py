@@ -4,7 +4,8 @@ The shared protocol of the tensor's evaluation and of the benchmark's comparison
 each ordered pair (m, n), `trials` worlds start in m's reference at a random phase under
 a random directive, run m's template for `warmup_s` (at least two cycles), and then
 n is requested. A trial succeeds when the character is alive and stable in n (see
-`transitions.first_stable_step`) within `settle_s` (3 s) of the request and still alive
+`transitions.first_stable_step`, with each destination's own steady-state thresholds from
+`transitions.steady_state`) within `settle_s` (3 s) of the request and still alive
 `hold_s` (5 s) after that. Trials whose source template fell before the request are
 invalid: counted apart, not as failures.
 """
@@ -30,12 +31,17 @@ def evaluate_pairs(
   pairs=None,
   num_threads=None,
   progress=True,
+  steady=None,
 ):
   """Success rate of every ordered pair, as {"m:n": {...}} plus totals."""
   vocabulary = tuple(vocabulary)
   pairs = list(pairs or itertools.permutations(vocabulary, 2))
   jobs = np.array(
     [(vocabulary.index(m), vocabulary.index(n)) for m, n in pairs for _ in range(trials)]
+  )
+  # "Stable" per destination, as the tensor defines it (`transitions.steady_state`).
+  steady = steady or transitions.steady_state(
+    controller.templates, vocabulary, seed=seed, num_threads=num_threads
   )
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
   dt = worlds.control_timestep
@@ -77,7 +83,12 @@ def evaluate_pairs(
         for _, motion, group in worlds.groups():
           reference[step, group] = motion.foot_contacts(worlds.phase[group])
       cycle_steps = transitions.stable_window_steps(worlds.periods[destination], dt)
-      first = transitions.first_stable_step(pose_error, contacts, reference, cycle_steps)
+      pose_threshold, agreement_threshold = transitions.thresholds_of(
+        steady, worlds.names, destination
+      )
+      first = transitions.first_stable_step(
+        pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
+      )
       settled = (first >= 0) & (first * dt <= settle_s)
       ok = settled & alive & ~bad
       success[start : start + count] = ok[:count]

@@ -77,7 +77,7 @@ def populate(
         "pass the same settings"
       )
   else:
-    effort = transitions.cycle_effort(templates, vocabulary, seed=seed, num_threads=num_threads)
+    steady = transitions.steady_state(templates, vocabulary, seed=seed, num_threads=num_threads)
     tensor = TransitionTensor.empty(
       vocabulary,
       source_cells,
@@ -87,15 +87,14 @@ def populate(
         "templates": hashes,
         "seed": seed,
         "code_version": utils.code_version(),
-        "effort_per_cycle": effort,
+        # Per destination: effort normalizer and what "stable" means for it.
+        "steady_state": steady,
         "warmup_s": warmup_s,
         "horizon_s": horizon_s,
-        "stable_pose_error": transitions.STABLE_POSE_ERROR,
-        "stable_contact_agreement": transitions.STABLE_CONTACT_AGREEMENT,
         "num_worlds": num_worlds,
       },
     )
-  effort = tensor.metadata["effort_per_cycle"]
+  steady = tensor.metadata["steady_state"]
   chunks = sample_chunks(tensor, num_worlds, seed)
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
   if max_chunks is not None:
@@ -133,7 +132,7 @@ def populate(
     "seed": seed,
     "warmup_s": warmup_s,
     "horizon_s": horizon_s,
-    "effort": effort,
+    "steady": steady,
     "vocabulary": vocabulary,
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
@@ -178,7 +177,7 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
     settings["source_phases"][i],
     n,
     settings["destination_phases"][j],
-    settings["effort"],
+    settings["steady"],
     warmup_s=settings["warmup_s"],
     horizon_s=settings["horizon_s"],
   )

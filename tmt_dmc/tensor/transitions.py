@@ -53,13 +53,25 @@ def act_all(worlds, templates, observation):
   return actions
 
 
-def first_stable_step(pose_error, contacts, reference_contacts, cycle_steps):
+def first_stable_step(
+  pose_error,
+  contacts,
+  reference_contacts,
+  cycle_steps,
+  pose_threshold=None,
+  agreement_threshold=None,
+):
   """Index of the first step opening a stable whole cycle, per world (-1 if none).
 
-  pose_error: (T, K); contacts, reference_contacts: (T, K, 4); cycle_steps: (K,) ints.
+  pose_error: (T, K); contacts, reference_contacts: (T, K, 4); cycle_steps: (K,) ints;
+  the thresholds (K,) default to `STABLE_POSE_ERROR` and `STABLE_CONTACT_AGREEMENT`.
   """
   steps, count = pose_error.shape
-  good_pose = pose_error < STABLE_POSE_ERROR
+  if pose_threshold is None:
+    pose_threshold = np.full(count, STABLE_POSE_ERROR)
+  if agreement_threshold is None:
+    agreement_threshold = np.full(count, STABLE_CONTACT_AGREEMENT)
+  good_pose = pose_error < np.asarray(pose_threshold)[None, :]
   agreement = (contacts == reference_contacts).mean(axis=-1)  # (T, K)
   first = np.full(count, -1, dtype=np.int64)
   # Cumulative sums give every window's totals at once; loop over the few cycle lengths.
@@ -71,17 +83,31 @@ def first_stable_step(pose_error, contacts, reference_contacts, cycle_steps):
       continue
     pose_windows = pose_cum[length:, worlds] - pose_cum[:-length, worlds]  # (T-L+1, k)
     agree_windows = (agree_cum[length:, worlds] - agree_cum[:-length, worlds]) / length
-    ok = (pose_windows >= length) & (agree_windows >= STABLE_CONTACT_AGREEMENT)
+    ok = (pose_windows >= length) & (agree_windows >= agreement_threshold[worlds][None, :])
     has = ok.any(axis=0)
     first[worlds[has]] = ok[:, has].argmax(axis=0)
   return first
 
 
-def cycle_effort(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_threads=None):
-  """Mean effort (sum |torque| dt, N m s) per stable cycle of each template, dict by name.
+def _window_reduce(values, length, reduce):
+  """`reduce` ("max" or "mean") of every length-`length` window along axis 1 of (N, T)."""
+  windows = np.lib.stride_tricks.sliding_window_view(values, length, axis=1)
+  return windows.max(axis=-1) if reduce == "max" else windows.mean(axis=-1)
 
-  The normalizer of the tensor's effort: each template runs its own motion from its
-  reference for `seconds`; the last two seconds are averaged.
+
+def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_threads=None):
+  """How each template tracks its own cycle in steady state, dict by motion name.
+
+  Each template runs its own motion from its reference for `seconds`; over the last two
+  seconds it gives:
+  - `effort_per_cycle`: mean sum |torque| dt (N m s) per cycle, the tensor's effort
+    normalizer (as the original release's);
+  - `pose_error`: the RMS joint error that counts as "tracking" for this template: the
+    larger of `STABLE_POSE_ERROR` and 1.25 x its typical worst error within a cycle;
+  - `contact_agreement`: the smaller of `STABLE_CONTACT_AGREEMENT` and 0.9 x its typical
+    agreement with the reference's footfalls.
+  A transition has ended when the destination tracks as well as it does in its own cycle:
+  a template is never asked to be more exact after a switch than it is unperturbed.
   """
   out = {}
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
@@ -93,17 +119,38 @@ def cycle_effort(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_
       worlds.reset_to_reference(all_worlds, k, worlds.rng.random(num_worlds))
       total = np.zeros(num_worlds)
       alive = np.ones(num_worlds, dtype=bool)
+      errors, agreements = [], []
+      motion = worlds.motions[k]
       for step in range(steps):
         result = worlds.step(act_all(worlds, templates, worlds.observe()))
         alive &= ~(result["fell"] | result["diverged"])
         if step >= settle:
           total += result["effort"]
+          errors.append(result["pose_error"])
+          reference = motion.foot_contacts(worlds.phase)
+          agreements.append((result["contacts"] == reference).mean(axis=-1))
       per_cycle = total / (steps - settle) * (worlds.periods[k] / worlds.control_timestep)
-      # A template that cannot hold its own motion still needs a finite normalizer.
-      out[name] = float(per_cycle[alive].mean()) if alive.any() else float(per_cycle.mean())
+      keep = alive if alive.any() else np.ones(num_worlds, dtype=bool)
+      window = int(stable_window_steps(worlds.periods[k], worlds.control_timestep))
+      errors = np.stack(errors, axis=1)[keep]
+      agreements = np.stack(agreements, axis=1)[keep]
+      worst = float(np.median(_window_reduce(errors, window, "max")))
+      typical = float(np.median(_window_reduce(agreements, window, "mean")))
+      out[name] = {
+        "effort_per_cycle": float(per_cycle[keep].mean()),
+        "pose_error": max(STABLE_POSE_ERROR, 1.25 * worst),
+        "contact_agreement": min(STABLE_CONTACT_AGREEMENT, 0.9 * typical),
+      }
   finally:
     worlds.close()
   return out
+
+
+def thresholds_of(steady, names, destination):
+  """Per-world (pose error, contact agreement) thresholds for destinations `destination`."""
+  pose = np.array([steady[names[n]]["pose_error"] for n in destination])
+  agreement = np.array([steady[names[n]]["contact_agreement"] for n in destination])
+  return pose, agreement
 
 
 def simulate(
@@ -113,7 +160,7 @@ def simulate(
   source_phase,
   destination,
   destination_phase,
-  effort_per_cycle,
+  steady,
   warmup_s=1.0,
   horizon_s=5.0,
   noise=0.02,
@@ -160,11 +207,14 @@ def simulate(
     control_reward[step] = result["control_reward"]
 
   cycle_steps = stable_window_steps(periods[destination], dt)
-  first = first_stable_step(pose_error, contacts, reference_contacts, cycle_steps)
+  pose_threshold, agreement_threshold = thresholds_of(steady, worlds.names, destination)
+  first = first_stable_step(
+    pose_error, contacts, reference_contacts, cycle_steps, pose_threshold, agreement_threshold
+  )
   stable = (first >= 0) & alive & ~diverged
   duration = np.where(stable, first * dt, np.nan)
   raw_effort = np.array([effort[: max(f, 1), i].sum() for i, f in enumerate(first)])
-  normalizer = np.array([effort_per_cycle[worlds.names[n]] for n in destination])
+  normalizer = np.array([steady[worlds.names[n]]["effort_per_cycle"] for n in destination])
   accuracy = np.array(
     [
       control_reward[f : f + c, i].mean() if f >= 0 else np.nan
