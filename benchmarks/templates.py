@@ -25,6 +25,9 @@ flags.DEFINE_float("seconds", 20.0, "Evaluation episode length.")
 flags.DEFINE_float("push_dv", 0.5, "Evaluation pushes, m/s.")
 flags.DEFINE_integer("seed", 0, "Evaluation seed.")
 flags.DEFINE_string("json_out", None, "JSON output; a .md table is written beside it.")
+flags.DEFINE_string(
+  "from_results", None, "Read each template's evaluation from <dir>/<motion>.json instead."
+)
 
 BARS = {
   "alive_rate": (">=", 0.98),
@@ -42,7 +45,9 @@ def meets(name, value):
   return value >= bound if op == ">=" else value <= bound
 
 
-def report(names, evaluate=True, episodes=100, seconds=20.0, push_dv=0.5, seed=0):
+def report(
+  names, evaluate=True, episodes=100, seconds=20.0, push_dv=0.5, seed=0, from_results=None
+):
   rows = {}
   for name in names:
     path = checkpoint.shipped_path(name)
@@ -58,8 +63,17 @@ def report(names, evaluate=True, episodes=100, seconds=20.0, push_dv=0.5, seed=0
       "samples_per_hour": meta["samples_per_hour"],
       "code_version": meta["code_version"],
     }
-    if evaluate:
+    result = None
+    if from_results:
+      path = os.path.join(from_results, f"{name}.json")
+      if os.path.exists(path):
+        with open(path) as handle:
+          result = json.load(handle)
+        if result["checkpoint"]["samples"] != meta["samples"]:
+          result = None  # an evaluation of other weights
+    elif evaluate:
       result = evaluation.evaluate(template, episodes, seed, seconds, push_dv, progress=False)
+    if result is not None:
       row.update({k: result[k] for k in ("alive_rate", "recovery_rate", "pose_error")})
       row["speed_error"] = result["speed_error"] if template.motion.speed > 0 else None
       row["footfalls"] = result["footfalls"]
@@ -98,7 +112,13 @@ def main(argv):
   del argv
   torch.set_num_threads(1)
   rows = report(
-    FLAGS.templates, FLAGS.evaluate, FLAGS.episodes, FLAGS.seconds, FLAGS.push_dv, FLAGS.seed
+    FLAGS.templates,
+    FLAGS.evaluate,
+    FLAGS.episodes,
+    FLAGS.seconds,
+    FLAGS.push_dv,
+    FLAGS.seed,
+    FLAGS.from_results,
   )
   table = markdown(rows)
   print(table)
