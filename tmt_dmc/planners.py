@@ -31,6 +31,10 @@ def flight_of(motion):
   return float(lift_phase), float(land_phase), float(x_land - x_lift)
 
 
+# Torso to the hole's edge at lift-off: the forefeet stand ~0.19 m ahead of the torso.
+TAKEOFF_CLEARANCE = 0.3
+
+
 class HoleJumpPlanner:
   """Run, jump each hole of a `HoleJump` task, run on to the goal."""
 
@@ -59,15 +63,21 @@ class HoleJumpPlanner:
     self.hole = 0
     self.log = []
 
-  def _request(self, motion, speed):
-    self.controller.request(self.runner, 0, motion, directive=(speed, 0.0))
+  def _request(self, motion, speed, omega_range=None):
+    self.controller.request(self.runner, 0, motion, directive=(speed, 0.0), omega_range=omega_range)
     self.log.append((self.controller.steps, motion))
 
+  @property
+  def jump_window(self):
+    """Destination phases from which the jump lifts off within 0.3 of its cycle."""
+    return ((self.lift_phase - 0.3) % 1.0, self.lift_phase)
+
   def predicted_liftoff_x(self, physics):
-    """Torso x at lift-off if the jump were requested now."""
+    """Torso x at lift-off if the jump were requested now: the current speed held over
+    the wait for the switch and the jump's time from omega* to lift-off."""
     task = self.runner.task
     jump_id = self.runner.names.index(self.jump_motion)
-    wait, omega, _ = self.controller.plan(self.runner, 0, jump_id)
+    wait, omega, _ = self.controller.plan(self.runner, 0, jump_id, self.jump_window)
     dt = self.runner.control_timestep
     to_lift = ((self.lift_phase - omega) % 1.0) * self.jump_period
     speed = float(physics.data.qvel[task._index.root_qvel][0])
@@ -83,9 +93,10 @@ class HoleJumpPlanner:
       return
     if self.state == "run" and self.hole < len(holes) and not self.controller.pending:
       start, end = holes[self.hole]
-      target = 0.5 * (start + end) - 0.5 * self.flight_length
+      # Centre the flight on the hole, but lift off before the forefeet reach the edge.
+      target = min(0.5 * (start + end) - 0.5 * self.flight_length, start - TAKEOFF_CLEARANCE)
       if self.predicted_liftoff_x(physics) >= target:
-        self._request(self.jump_motion, self.jump_speed)
+        self._request(self.jump_motion, self.jump_speed, self.jump_window)
         self.state = "jump"
       return
     if self.state == "jump" and not self.controller.pending:
@@ -154,6 +165,16 @@ class GoalReachPlanner:
   def reset(self):
     self.state = "start"
     self.log = []
+    self._distances = []
+    self._escape_steps = 0
+
+  def _circling(self, distance, error):
+    """True when the target sits inside the turning circle: no progress for 3 s."""
+    self._distances.append(distance)
+    window = round(3.0 / self.runner.control_timestep)
+    if len(self._distances) < window or abs(error) < 1.0:
+      return False
+    return min(self._distances[-window:]) > self._distances[-window] - 0.2
 
   def _speed_range(self, name):
     from tmt_dmc.sim.env import directive_range
@@ -161,11 +182,20 @@ class GoalReachPlanner:
     low, high = directive_range(motions.get(name))
     return low[0], high[0], low[1], high[1]
 
+  def _error(self, physics):
+    task = self.runner.task
+    offset = task.target - task.torso_xy(physics)
+    return (np.arctan2(offset[1], offset[0]) - task.heading(physics) + np.pi) % (2 * np.pi) - np.pi
+
   def _steer(self, physics, motion):
     task = self.runner.task
     offset = task.target - task.torso_xy(physics)
-    error = (np.arctan2(offset[1], offset[0]) - task.heading(physics) + np.pi) % (2 * np.pi) - np.pi
+    error = self._error(physics)
     low, high, turn_low, turn_high = self._speed_range(motion)
+    if self._escape_steps > 0:
+      # Straight on, away from a target too close to turn onto; then try again.
+      self._escape_steps -= 1
+      return np.array([low, 0.0])
     # Slow down when facing away, so that the turn radius stays small.
     speed = low if abs(error) > 0.6 else min(high, max(low, 0.5 * np.linalg.norm(offset)))
     turn = float(np.clip(self.turn_gain * error, turn_low, turn_high))
@@ -195,6 +225,9 @@ class GoalReachPlanner:
       if active == self.far_motion and distance < self.far_distance:
         self._request(self.near_motion, self._steer(physics, self.near_motion))
         return
+      if self._escape_steps == 0 and self._circling(distance, self._error(physics)):
+        self._escape_steps = round(2.5 / self.runner.control_timestep)
+        self._distances.clear()
       self.runner.directive[0] = self._steer(physics, active)
       return
     if self.state == "rest" and self.then_sit and not self.controller.pending:

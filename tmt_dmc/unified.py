@@ -81,8 +81,12 @@ class UnifiedController:
   def _table(self):
     return self.tables.table(self.selection)
 
-  def plan(self, runner, world, destination):
-    """(steps to wait, destination phase, score) for switching `world` to `destination`."""
+  def plan(self, runner, world, destination, omega_range=None):
+    """(steps to wait, destination phase, score) for switching `world` to `destination`.
+
+    omega_range: optional (low, high) cyclic window of destination phases to choose from
+    (a task's preference, e.g. a jump that must take off soon after the switch).
+    """
     source = int(runner.active[world])
     if self.selection == "random":
       return 0, float(self.rng.random()), 0.0
@@ -97,14 +101,22 @@ class UnifiedController:
     phases = (runner.phase[world] + step_phase * np.arange(horizon + 1)) % 1.0
     cells = np.floor(phases * self.tables.source_cells + 0.5).astype(int) % self.tables.source_cells
     rows = table[src, cells, dst, :]  # (steps, Q)
+    if omega_range is not None:
+      omegas = np.arange(self.tables.destination_cells) / self.tables.destination_cells
+      low, high = omega_range
+      inside = ((omegas - low) % 1.0) <= ((high - low) % 1.0)
+      rows = np.where(inside[None, :], rows, -np.inf)
     best_cell = rows.argmax(axis=1)
     best = rows[np.arange(len(rows)), best_cell]
     wait = int(np.argmax(best >= best.max()))  # the earliest of the best
     omega = best_cell[wait] / self.tables.destination_cells
     return wait, float(omega), float(best[wait])
 
-  def request(self, runner, worlds, motion, directive=None, _hop=False):
-    """Asks `worlds` to move to `motion` (a name), optionally under a new directive."""
+  def request(self, runner, worlds, motion, directive=None, omega_range=None, _hop=False):
+    """Asks `worlds` to move to `motion` (a name), optionally under a new directive.
+
+    omega_range: optional (low, high) window of destination phases (see `plan`).
+    """
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
       raise ValueError(f"unknown motion {motion!r}; this controller has {', '.join(runner.names)}")
@@ -128,7 +140,7 @@ class UnifiedController:
         runner.directive[world] = new_directive
         self.pending.pop(world, None)
         continue
-      wait, omega, score = self.plan(runner, world, destination)
+      wait, omega, score = self.plan(runner, world, destination, omega_range)
       self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
 
   def cancel(self, worlds):

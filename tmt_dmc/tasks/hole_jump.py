@@ -102,7 +102,8 @@ class HoleJump(Imitation):
     **kwargs,
   ):
     arena = HoleCorridor(hole_width=hole_width, holes=holes, run_up=run_up)
-    kwargs.setdefault("start_phase", 0.0)
+    # Each seed starts the trot at its own phase: the run-up and take-off timing vary.
+    kwargs.setdefault("start_phase", None)
     kwargs.setdefault("directive", (1.0, 0.0))
     super().__init__(
       walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
