@@ -55,7 +55,6 @@ class GoalReach(Imitation):
       "site", name="target", type="cylinder", size=(self.radius, 0.005), rgba=(0.9, 0.2, 0.2, 0.5)
     )
     self.target = np.zeros(2)
-    self.success = False
     self._resting_steps = 0
 
   @property
@@ -85,7 +84,6 @@ class GoalReach(Imitation):
 
   def initialize_episode(self, physics, random_state):
     super().initialize_episode(physics, random_state)
-    self.success = False
     self._resting_steps = 0
 
   def heading(self, physics):
@@ -106,20 +104,11 @@ class GoalReach(Imitation):
   def get_reward(self, physics):
     return 0.0 if self.fallen else float(np.exp(-self.distance(physics)))
 
-  def should_terminate_episode(self, physics):
-    return self.fallen or self.success
-
-  def get_discount(self, physics):
-    return 0.0 if self.fallen else 1.0
-
   def metrics(self, physics):
     return {
-      "success": self.success,
-      "fallen": self.fallen,
-      "time_s": self.time_s,
+      **super().metrics(physics),
       "distance": self.distance(physics),
       "target": self.target.tolist(),
-      "transitions": list(self.transitions),
     }
 
 

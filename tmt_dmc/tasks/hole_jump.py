@@ -108,15 +108,10 @@ class HoleJump(Imitation):
     super().__init__(
       walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
     )
-    self.success = False
 
   @property
   def arena(self):
     return self._arena
-
-  def initialize_episode(self, physics, random_state):
-    super().initialize_episode(physics, random_state)
-    self.success = False
 
   def after_step(self, physics, random_state):
     super().after_step(physics, random_state)
@@ -129,19 +124,10 @@ class HoleJump(Imitation):
     # Progress along the corridor, m/s.
     return float(physics.data.qvel[self._index.root_qvel][0])
 
-  def should_terminate_episode(self, physics):
-    return self.fallen or self.success
-
-  def get_discount(self, physics):
-    return 0.0 if self.fallen else 1.0
-
   def metrics(self, physics):
     return {
-      "success": self.success,
-      "fallen": self.fallen,
-      "time_s": self.time_s,
+      **super().metrics(physics),
       "x": self.torso_x(physics),
-      "transitions": list(self.transitions),
     }
 
 

@@ -77,6 +77,7 @@ class Imitation(composer.Task):
     self.phase = 0.0
     self.directive = np.zeros(2)
     self.fallen = False
+    self.success = False  # goal tasks set it; imitation never ends in success
     self._index = None
 
     # Cameras need OpenGL; keep them off unless a user enables them.
@@ -177,6 +178,7 @@ class Imitation(composer.Task):
     physics.data.qvel[:] = qvel[0]
     physics.forward()
     self.fallen = False
+    self.success = False
 
   def before_step(self, physics, action, random_state):
     action = np.clip(action, -1.0, 1.0)
@@ -242,7 +244,16 @@ class Imitation(composer.Task):
     return float(sum(rewards.WEIGHTS[name] * value[0] for name, value in terms.items()))
 
   def should_terminate_episode(self, physics):
-    return self.fallen
+    return self.fallen or self.success
+
+  def metrics(self, physics):
+    """What a user reads after an episode; goal tasks add their own entries."""
+    return {
+      "success": self.success,
+      "fallen": self.fallen,
+      "time_s": self.time_s,
+      "transitions": list(self.transitions),
+    }
 
   def get_discount(self, physics):
     return 0.0 if self.fallen else 1.0
