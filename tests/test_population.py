@@ -54,7 +54,7 @@ def templates(tmp_path_factory):
   return out
 
 
-def _populate(templates, path=None, max_chunks=None):
+def _populate(templates, path=None, max_chunks=None, **kwargs):
   return population.populate(
     templates,
     VOCABULARY,
@@ -68,6 +68,7 @@ def _populate(templates, path=None, max_chunks=None):
     horizon_s=1.5,
     progress=False,
     max_chunks=max_chunks,
+    **kwargs,
   )
 
 
@@ -213,20 +214,7 @@ def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp
   ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
   try:
     marker = tmp_path / "worker_died"
-    remote = population.populate(
-      templates,
-      VOCABULARY,
-      source_cells=2,
-      destination_cells=2,
-      repetitions=2,
-      seed=3,
-      num_worlds=4,
-      warmup_s=0.25,
-      horizon_s=1.5,
-      progress=False,
-      backend="ray",
-      _fail_once=str(marker),
-    )
+    remote = _populate(templates, backend="ray", _fail_once=str(marker))
   finally:
     ray.shutdown()
   assert marker.exists()  # a worker did die
