@@ -98,6 +98,85 @@ def train(
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]
   )
+  if backend not in ("local", "ray"):
+    raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
+
+  def make_collector(seed, frames_per_batch, remaining):
+    if backend == "ray":
+      return make_ray_collector(
+        actor,
+        env_kwargs,
+        config["num_worlds"],
+        seed,
+        frames_per_batch,
+        remaining,
+        ray_address,
+        ray_collectors,
+      )
+    env = BatchedQuadrupedEnv(
+      num_worlds=config["num_worlds"],
+      num_threads=threads or os.cpu_count(),
+      seed=seed,
+      **env_kwargs,
+    )
+    return Collector(
+      env,
+      actor,
+      frames_per_batch=frames_per_batch,
+      total_frames=remaining,
+      trust_policy=True,
+      auto_register_policy_transforms=False,
+    )
+
+  return optimize(
+    config,
+    run_dir,
+    actor,
+    critic,
+    normalizer,
+    make_collector,
+    total_frames,
+    max_hours,
+    resume=resume,
+    checkpoint_every=checkpoint_every,
+    progress=progress,
+    name=config["motion"],
+    metadata={"motion_hash": checkpoint.motion_hash(motion)},
+  )
+
+
+def _policy_scale(actor):
+  """The mean state-independent action scale of `actor` (NaN if it has none)."""
+  for module in actor.modules():
+    if hasattr(module, "state_independent_scale"):
+      return module.state_independent_scale.exp().mean().item()
+  return float("nan")
+
+
+def optimize(
+  config,
+  run_dir,
+  actor,
+  critic,
+  normalizer,
+  make_collector,
+  total_frames,
+  max_hours,
+  resume=False,
+  checkpoint_every=10,
+  progress=True,
+  name="ppo",
+  metadata=None,
+):
+  """The PPO loop itself, for any actor, critic and collector (templates and baselines).
+
+  make_collector(seed, frames_per_batch, remaining_frames) builds the TorchRL collector
+  once the run knows where it starts (a resumed run collects with a new seed). config
+  needs the PPO settings (`seed`, `num_worlds`, `steps_per_batch`, `epochs`,
+  `minibatch`, `learning_rate`, `gamma`, `lmbda`, `clip_epsilon`, `entropy_coef`) and is
+  stored in the checkpoint, whose `metadata` gets `samples`, `wall_hours` and the extra
+  `metadata` given. Returns the final checkpoint payload (also in run_dir/checkpoint.pt).
+  """
   loss_module = ClipPPOLoss(
     actor_network=actor,
     critic_network=critic,
@@ -131,34 +210,7 @@ def train(
   frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
   remaining = max(frames_per_batch, total_frames - frames)
   seed = config["seed"] + iteration  # a resumed run does not replay the same episodes
-  if backend == "local":
-    env = BatchedQuadrupedEnv(
-      num_worlds=config["num_worlds"],
-      num_threads=threads or os.cpu_count(),
-      seed=seed,
-      **env_kwargs,
-    )
-    collector = Collector(
-      env,
-      actor,
-      frames_per_batch=frames_per_batch,
-      total_frames=remaining,
-      trust_policy=True,
-      auto_register_policy_transforms=False,
-    )
-  elif backend == "ray":
-    collector = make_ray_collector(
-      actor,
-      env_kwargs,
-      config["num_worlds"],
-      seed,
-      frames_per_batch,
-      remaining,
-      ray_address,
-      ray_collectors,
-    )
-  else:
-    raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
+  collector = make_collector(seed, frames_per_batch, remaining)
   buffer = ReplayBuffer(
     storage=LazyTensorStorage(frames_per_batch),
     sampler=SamplerWithoutReplacement(),
@@ -166,24 +218,24 @@ def train(
   )
   os.makedirs(run_dir, exist_ok=True)
   loggers = [
-    CSVLogger(exp_name=config["motion"], log_dir=run_dir),
-    TensorboardLogger(exp_name=config["motion"], log_dir=run_dir),
+    CSVLogger(exp_name=name, log_dir=run_dir),
+    TensorboardLogger(exp_name=name, log_dir=run_dir),
   ]
 
   def payload(with_optimizer):
-    metadata = {
+    out_metadata = {
       "samples": frames,
       "wall_hours": wall_seconds / 3600.0,
       "samples_per_hour": frames / max(wall_seconds, 1e-9) * 3600.0,
       "code_version": utils.code_version(),
       "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-      "motion_hash": checkpoint.motion_hash(motion),
+      **(metadata or {}),
     }
     out = {
       "config": config,
       "actor": actor.state_dict(),
       "critic": critic.state_dict(),
-      "metadata": metadata,
+      "metadata": out_metadata,
       "iteration": iteration,
     }
     if with_optimizer:
@@ -228,9 +280,7 @@ def train(
       "episode_end_rate": done.float().mean().item(),
       "loss_objective": torch.stack([x["loss_objective"] for x in losses]).mean().item(),
       "loss_critic": torch.stack([x["loss_critic"] for x in losses]).mean().item(),
-      "action_scale": actor.module[0].module[1].state_independent_scale.exp().mean().item()
-      if hasattr(actor.module[0].module[1], "state_independent_scale")
-      else float("nan"),
+      "action_scale": _policy_scale(actor),
       "samples_per_hour": frames / wall_seconds * 3600.0,
       "time_collect_s": timings["collect"],
       "time_update_s": timings["update"],
@@ -249,5 +299,5 @@ def train(
   collector.shutdown()
   final = payload(with_optimizer=True)
   checkpoint.save(checkpoint_path, final)
-  logging.info("trained %s: %d samples in %.2f h", config["motion"], frames, wall_seconds / 3600)
+  logging.info("trained %s: %d samples in %.2f h", name, frames, wall_seconds / 3600)
   return final
