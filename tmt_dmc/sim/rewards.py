@@ -31,6 +31,21 @@ def foot_positions_in_heading_frame(root_qpos, joint_qpos):
   return out
 
 
+def target_forward_speed(motion, phase, directive):
+  """The forward speed a directive asks for at `phase`: the reference's own speed profile
+  scaled to the directive's mean speed.
+
+  A gait's speed is its mean over a cycle; within the cycle a jump brakes to a tenth of it
+  in the crouch and flies at 1.6 times it. Rewarding the instantaneous speed against the
+  mean would pay a template for flattening its leap (the first jump template learned
+  exactly that: 1.3 m/s at any directive, 0.3 m between the forefeet's take-off and the
+  hind feet's landing instead of the reference's 1.1 m).
+  """
+  if motion.speed <= 0.0:
+    return directive[:, 0]
+  return motion.root_velocity(phase)[:, 0] * (directive[:, 0] / motion.speed)
+
+
 def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, joint_qvel):
   """Each term of the reward, a dict of (N,) arrays in [0, 1]."""
   quat = root_qpos[:, 3:7]
@@ -51,7 +66,7 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
   yaw = observations.yaw_of(quat)
   forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
   yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
-  directive_error = (forward_speed - directive[:, 0]) ** 2 + 0.25 * (
+  directive_error = (forward_speed - target_forward_speed(motion, phase, directive)) ** 2 + 0.25 * (
     yaw_rate - directive[:, 1]
   ) ** 2
   errors = {

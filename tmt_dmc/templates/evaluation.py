@@ -14,9 +14,10 @@ over 0.1 s. Figures:
   that window (half the window for the long stand and sit cycles) the RMS joint
   tracking error stays below `--recovered_pose_error` (rad).
 - `pose_error`: mean RMS joint tracking error (rad) over alive steps.
-- `speed_error`: mean |v - v_target| (m/s) of the forward speed over alive steps after
-  the first cycle, for the locomotion motions; `turn_error` the same for the turning
-  rate (rad/s).
+- `speed_error`: mean |v - v_target| (m/s) of the forward speed averaged over one cycle
+  (a gait's speed is its mean over a cycle: a jump's reference itself brakes to 0.24 and
+  flies at 2.4 m/s for its 1.5), over the alive whole-cycle windows after the first
+  cycle, for the locomotion motions; `turn_error` the same for the turning rate (rad/s).
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
   contact state, beside the reference motion's own values.
@@ -55,6 +56,19 @@ def reference_footfalls(motion):
   return footfall_summary(motion.foot_contacts(phases))
 
 
+def _cycle_mean_error(offsets, window):
+  """Mean |moving average over `window` steps| of (steps, episodes) offsets; windows that
+  reach past a fall (NaN) are left out. None when there is none."""
+  if len(offsets) < window:
+    return None
+  kernel = np.ones(window) / window
+  means = np.stack(
+    [np.convolve(offsets[:, i], kernel, mode="valid") for i in range(offsets.shape[1])], 1
+  )
+  means = means[np.isfinite(means)]
+  return float(np.mean(np.abs(means))) if means.size else None
+
+
 def evaluate(
   template,
   episodes=100,
@@ -79,7 +93,10 @@ def evaluate(
   )
   td = env.reset()
   alive = np.ones(episodes, dtype=bool)
-  pose_errors, speed_errors, turn_errors, contacts = [], [], [], []
+  pose_errors, contacts = [], []
+  # Per step forward-speed and turn-rate errors (NaN once fallen), cycle-averaged below.
+  speed_offsets = np.full((steps, episodes), np.nan)
+  turn_offsets = np.full((steps, episodes), np.nan)
   push_steps = max(1, round(push_interval / env.control_timestep))
   push_length = max(1, round(0.1 / env.control_timestep))
   # Recovery must happen within two cycles, and before the next push; the calm stretch
@@ -100,14 +117,14 @@ def evaluate(
     if np.any(alive):
       pose_errors.append(rms[alive])
       contacts.append(td["observation"].numpy()[alive][:, observations.SLICES["foot_contacts"]])
-      if motion.speed > 0 and step >= cycle_steps:
+      if motion.speed > 0:
         root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
         root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
         yaw = observations.yaw_of(root_qpos[:, 3:7])
         forward = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
-        speed_errors.append(np.abs(forward - env.directive[alive, 0]))
+        speed_offsets[step, alive] = forward - env.directive[alive, 0]
         yaw_rate = observations.quat_rotate(root_qpos[:, 3:7], root_qvel[:, 3:6])[:, 2]
-        turn_errors.append(np.abs(yaw_rate - env.directive[alive, 1]))
+        turn_offsets[step, alive] = yaw_rate - env.directive[alive, 1]
   env.close()
 
   # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
@@ -124,6 +141,9 @@ def evaluate(
     ok = (full >= cycle_steps).any(axis=0) & np.isfinite(per_step_error[end - 1])
     recovered += int(ok.sum())
     pushes += episodes
+  period_steps = max(1, round(motion.period / env.control_timestep))
+  speed_error = _cycle_mean_error(speed_offsets[period_steps:], period_steps)
+  turn_error = _cycle_mean_error(turn_offsets[period_steps:], period_steps)
   result = {
     "motion": motion.name,
     "episodes": episodes,
@@ -133,8 +153,8 @@ def evaluate(
     "recovery_rate": recovered / max(pushes, 1),
     "pushes": pushes,
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
-    "speed_error": float(np.mean(np.concatenate(speed_errors))) if speed_errors else None,
-    "turn_error": float(np.mean(np.concatenate(turn_errors))) if turn_errors else None,
+    "speed_error": speed_error,
+    "turn_error": turn_error,
     "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "checkpoint": template.metadata,

@@ -76,8 +76,13 @@ def train(
   backend="local",
   ray_address=None,
   ray_collectors=2,
+  init_from=None,
 ):
   """Runs PPO; returns the final checkpoint payload (also written to run_dir).
+
+  init_from: a checkpoint payload (e.g. a shipped template) to start from instead of
+  random weights; its samples and hours count towards this run's (the cost of a
+  template is the whole of its training).
 
   backend: "local" steps the batched env in this process (no Ray needed); "ray" runs
   `ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at `ray_address`
@@ -142,6 +147,7 @@ def train(
     progress=progress,
     name=config["motion"],
     metadata={"motion_hash": checkpoint.motion_hash(motion)},
+    init_from=init_from,
   )
 
 
@@ -167,6 +173,7 @@ def optimize(
   progress=True,
   name="ppo",
   metadata=None,
+  init_from=None,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
@@ -193,6 +200,21 @@ def optimize(
 
   frames, iteration, wall_seconds = 0, 0, 0.0
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
+  metadata = dict(metadata or {})
+  if init_from is not None and not resume:
+    for key in ("observation_size", "hidden", "action_scale"):
+      if init_from["config"].get(key) != config.get(key):
+        raise ValueError(
+          f"init_from: the checkpoint has {key}={init_from['config'].get(key)!r}, this run "
+          f"{config.get(key)!r}"
+        )
+    actor.load_state_dict(init_from["actor"])
+    critic.load_state_dict(init_from["critic"])
+    frames = int(init_from["metadata"]["samples"])
+    wall_seconds = float(init_from["metadata"]["wall_hours"]) * 3600.0
+    metadata["warm_start"] = {
+      key: init_from["metadata"].get(key) for key in ("samples", "wall_hours", "code_version")
+    }
   if resume:
     if not os.path.exists(checkpoint_path):
       raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint_path}")

@@ -49,6 +49,13 @@ flags.DEFINE_bool("resume", False, "Continue from <run_dir>/checkpoint.pt.")
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Collect locally or on a Ray cluster.")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
 flags.DEFINE_integer("ray_collectors", 2, "--backend=ray: remote collector workers.")
+flags.DEFINE_string(
+  "init_from",
+  None,
+  "Start from this checkpoint's weights ('shipped': the packaged template of --motion); "
+  "its samples and hours count towards this run's, and --total_frames/--max_hours are "
+  "cumulative.",
+)
 flags.DEFINE_bool("ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/.")
 
 
@@ -76,6 +83,20 @@ def config_from_flags():
   }
 
 
+def _init_payload():
+  if FLAGS.init_from is None:
+    return None
+  path = FLAGS.init_from
+  if path == "shipped":
+    path = checkpoint.shipped_path(FLAGS.motion)
+  payload = checkpoint.load(path)
+  if payload["config"].get("motion") != FLAGS.motion:
+    raise ValueError(
+      f"--init_from={path} is a {payload['config'].get('motion')!r} template, not {FLAGS.motion!r}"
+    )
+  return payload
+
+
 def main(argv):
   del argv
   torch.set_num_threads(1)
@@ -92,6 +113,7 @@ def main(argv):
     backend=FLAGS.backend,
     ray_address=FLAGS.address,
     ray_collectors=FLAGS.ray_collectors,
+    init_from=_init_payload(),
   )
   if FLAGS.ship:
     shipped = {k: v for k, v in final.items() if k not in ("optimizer", "torch_rng")}
