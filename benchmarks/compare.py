@@ -1,0 +1,532 @@
+r"""The paper's Table 1: training cost and transition success of four strategies.
+
+    python -m benchmarks.compare --strategies=imitation,gating,value_function,tmt \
+        --vocab_schedule=trot+canter,trot+canter+jump --trials=200 --seed=0 \
+        --budget_hours=0.12 --out=benchmarks/results/compare
+    python -m benchmarks.compare --quick --out=out/compare      # end to end in minutes
+
+For each vocabulary step it trains what each strategy needs (`imitation`: one policy on
+the stitched clip, re-trained from scratch; `gating`: a gate over the frozen templates,
+re-trained; `value_function` and `tmt`: nothing, the shipped templates and tensors), each
+trained strategy for `--budget_hours` of wall-clock time per step (resumable: a rerun with
+the same `--out` continues or reuses the checkpoints). Costs are CUMULATIVE over the
+steps: every training run so far, plus the templates' own training (their checkpoints'
+hours) for every strategy that uses templates, plus the tensors' population for TMT.
+Then every ordered transition's success rate is measured with
+`tmt_dmc.tensor.evaluation.evaluate_pairs`, with one set of stability thresholds
+(`transitions.steady_state` of the templates, computed once) shared by all strategies.
+
+Writes `<out>/compare.json` (every cell with its seed, commit, budget and trials),
+`<out>/compare.md` (the table beside the paper's numbers, and forgetting: each step's
+pairs of the previous vocabulary before and after the new motion joined) and
+`<out>/compare.png` (bars: ours; black ticks: the paper's).
+"""
+
+import dataclasses
+import itertools
+import json
+import os
+import time
+
+import numpy as np
+import torch
+from absl import app, flags
+
+from tmt_dmc import motions, templates, utils
+from tmt_dmc.baselines import (
+  STRATEGIES,
+  TRAINED,
+  common,
+  gating,
+  motion_imitation,
+  tmt,
+  value_function,
+)
+from tmt_dmc.templates import checkpoint as template_checkpoint
+from tmt_dmc.tensor import evaluation, storage, transitions
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("strategies", list(STRATEGIES), f"Strategies, of {', '.join(STRATEGIES)}.")
+flags.DEFINE_list(
+  "vocab_schedule", ["trot+canter", "trot+canter+jump"], "Growing vocabularies, '+'-joined."
+)
+flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
+flags.DEFINE_integer("seed", 0, "Seed of training and evaluation.")
+flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
+flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
+flags.DEFINE_string("out", "benchmarks/results/compare", "Output folder (runs/ holds checkpoints).")
+flags.DEFINE_bool("quick", False, "Tiny settings (unless given explicitly): minutes end to end.")
+flags.DEFINE_integer("num_worlds", 256, "Evaluation worlds simulated together.")
+flags.DEFINE_integer("train_worlds", 256, "Training worlds (PPO).")
+flags.DEFINE_integer("steps_per_batch", 32, "PPO control steps per world per iteration.")
+flags.DEFINE_integer("minibatch", 2048, "PPO minibatch.")
+flags.DEFINE_list("hidden", ["256", "256"], "Hidden layers of the trained networks.")
+flags.DEFINE_integer("steady_worlds", 64, "Worlds measuring the templates' steady state.")
+flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+flags.DEFINE_bool("progress", True, "Progress bars.")
+
+# --quick: what it sets, unless the flag is given on the command line.
+QUICK = {
+  "trials": 8,
+  "budget_hours": 0.01,
+  "num_worlds": 48,
+  "train_worlds": 32,
+  "steps_per_batch": 16,
+  "minibatch": 256,
+  "hidden": ["64", "64"],
+  "steady_worlds": 16,
+}
+
+ABBREVIATIONS = {"trot": "T", "canter": "C", "jump": "J"}
+_PAIRS_TCJ = ("trot:canter", "trot:jump", "canter:trot", "canter:jump", "jump:trot", "jump:canter")
+
+
+def _paper(hours_tc, tc, hours_tcj, tcj):
+  return {
+    "trot+canter": {"hours": hours_tc, "success": {"trot:canter": tc[0], "canter:trot": tc[1]}},
+    "trot+canter+jump": {"hours": hours_tcj, "success": dict(zip(_PAIRS_TCJ, tcj, strict=True))},
+  }
+
+
+# Soeseno et al. 2021, Table 1: hours of training, and success per ordered transition.
+PAPER = {
+  "imitation": _paper(155.96, (0.69, 0.94), 300.00, (0.16, 0.0, 0.34, 0.0, 0.56, 0.14)),
+  "gating": _paper(71.21, (1.00, 0.83), 125.26, (0.90, 0.82, 0.57, 0.88, 0.51, 0.74)),
+  "value_function": _paper(47.49, (0.74, 0.38), 62.03, (0.74, 0.72, 0.38, 0.50, 0.49, 0.45)),
+  "tmt": _paper(52.07, (1.00, 0.95), 68.91, (1.00, 0.96, 0.95, 0.94, 0.96, 0.91)),
+}
+TITLES = {
+  "imitation": "Motion Imitation",
+  "gating": "Gating Network",
+  "value_function": "Value Function",
+  "tmt": "TMT",
+}
+
+
+@dataclasses.dataclass
+class Settings:
+  strategies: tuple = STRATEGIES
+  schedule: tuple = (("trot", "canter"), ("trot", "canter", "jump"))
+  trials: int = 200
+  seed: int = 0
+  budget_hours: float = 0.12
+  budget_frames: int | None = None
+  out: str = "benchmarks/results/compare"
+  num_worlds: int = 256
+  train_worlds: int = 256
+  steps_per_batch: int = 32
+  minibatch: int = 2048
+  hidden: tuple = (256, 256)
+  steady_worlds: int = 64
+  threads: int | None = None
+  progress: bool = True
+  # Evaluation protocol (evaluate_pairs' defaults; tests shorten them).
+  warmup_s: float = 1.0
+  settle_s: float = 3.0
+  hold_s: float = 5.0
+
+
+def parse_strategies(names):
+  names = [n.strip() for n in names if n.strip()]
+  if not names:
+    raise ValueError(f"no strategies given; choose from {', '.join(STRATEGIES)}")
+  unknown = [n for n in names if n not in STRATEGIES]
+  if unknown:
+    raise ValueError(f"unknown strategies {unknown}; valid: {', '.join(STRATEGIES)}")
+  if len(set(names)) != len(names):
+    raise ValueError(f"a strategy is listed twice: {names}")
+  return tuple(names)
+
+
+def parse_schedule(steps):
+  """('trot+canter', 'trot+canter+jump') -> (('trot', 'canter'), ('trot', 'canter', 'jump'))."""
+  schedule = []
+  for text in steps:
+    vocabulary = tuple(m.strip() for m in str(text).split("+") if m.strip())
+    unknown = [m for m in vocabulary if m not in motions.MOTIONS]
+    if unknown:
+      raise ValueError(
+        f"vocabulary step {text!r} has unknown motions {unknown}; "
+        f"valid: {', '.join(motions.MOTIONS)}"
+      )
+    try:
+      common.check_vocabulary(vocabulary)
+    except ValueError as error:
+      raise ValueError(f"vocabulary step {text!r}: {error}") from error
+    if schedule and not (set(schedule[-1]) < set(vocabulary)):
+      raise ValueError(
+        f"the schedule must grow: step {text!r} does not hold every motion of "
+        f"{'+'.join(schedule[-1])!r} plus at least one more"
+      )
+    schedule.append(vocabulary)
+  if not schedule:
+    raise ValueError("the vocabulary schedule is empty")
+  return tuple(schedule)
+
+
+def step_key(vocabulary):
+  return "+".join(vocabulary)
+
+
+def pairs_of(vocabulary):
+  return [f"{m}:{n}" for m, n in itertools.permutations(vocabulary, 2)]
+
+
+def _training_overrides(settings):
+  frames_per_batch = settings.train_worlds * settings.steps_per_batch
+  return {
+    "num_worlds": settings.train_worlds,
+    "steps_per_batch": settings.steps_per_batch,
+    "minibatch": min(settings.minibatch, frames_per_batch),
+    "hidden": [int(h) for h in settings.hidden],
+    "seed": settings.seed,
+  }
+
+
+def _check_inputs(settings):
+  """Fails before any training if a strategy's inputs are missing."""
+  needed = sorted(set().union(*settings.schedule))
+  for name in needed:
+    if not os.path.exists(template_checkpoint.shipped_path(name)):
+      raise FileNotFoundError(
+        f"no shipped template for {name!r} (the stability thresholds and the template-based "
+        f"strategies need it); train one with python -m tmt_dmc.templates.train "
+        f"--motion={name} --ship"
+      )
+  if "tmt" in settings.strategies:
+    for vocabulary in settings.schedule:
+      path = storage.default_path(vocabulary)
+      if not os.path.exists(path):
+        raise FileNotFoundError(
+          f"TMT needs the tensor of {step_key(vocabulary)} at {path}; build it with "
+          f"{storage.rebuild_command(vocabulary)}"
+        )
+
+
+def _train(strategy, vocabulary, loaded, settings):
+  run_dir = os.path.join(settings.out, "runs", strategy, step_key(vocabulary))
+  overrides = _training_overrides(settings)
+  common_args = {
+    "budget_hours": settings.budget_hours,
+    "budget_frames": settings.budget_frames,
+    "progress": settings.progress,
+  }
+  if strategy == "imitation":
+    payload = motion_imitation.train(vocabulary, run_dir, **common_args, **overrides)
+    return motion_imitation.controller(payload, seed=settings.seed), payload, run_dir
+  payload = gating.train(loaded, vocabulary, run_dir, **common_args, **overrides)
+  return gating.controller(payload, loaded, seed=settings.seed), payload, run_dir
+
+
+def run(settings):
+  """Trains, evaluates and writes the comparison; returns the JSON-ready result."""
+  settings = dataclasses.replace(
+    settings,
+    strategies=parse_strategies(settings.strategies),
+    schedule=parse_schedule(
+      [step_key(v) if not isinstance(v, str) else v for v in settings.schedule]
+    ),
+  )
+  _check_inputs(settings)
+  torch.set_num_threads(1)
+  commit = utils.code_version()
+  union = tuple(dict.fromkeys(m for vocabulary in settings.schedule for m in vocabulary))
+  loaded = {name: templates.load(name) for name in union}
+  threads = settings.threads or os.cpu_count()
+  # One set of "stable" thresholds for every strategy: the templates' own steady state.
+  steady = transitions.steady_state(
+    loaded, union, num_worlds=settings.steady_worlds, seed=settings.seed, num_threads=threads
+  )
+  trained_so_far = {s: {"hours": 0.0, "samples": 0} for s in settings.strategies}
+  population_so_far = 0.0
+  population_known = True
+  result = {
+    "settings": {
+      **{k: v for k, v in dataclasses.asdict(settings).items() if k != "schedule"},
+      "schedule": [step_key(v) for v in settings.schedule],
+      "commit": commit,
+      "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    },
+    "steady_state": steady,
+    "templates": {
+      m: {"content_hash": t.content_hash, **{k: t.metadata[k] for k in ("samples", "wall_hours")}}
+      for m, t in loaded.items()
+    },
+    "paper": PAPER,
+    "results": {s: {} for s in settings.strategies},
+    "complete": False,
+  }
+  for vocabulary in settings.schedule:
+    key = step_key(vocabulary)
+    template_cost = common.templates_cost(loaded, vocabulary)
+    if "tmt" in settings.strategies:
+      tmt_controller, tmt_cost = tmt.controller(loaded, vocabulary, seed=settings.seed)
+      if tmt_cost["population_hours"] is None:
+        population_known = False
+      else:
+        population_so_far += tmt_cost["population_hours"]
+    for strategy in settings.strategies:
+      started = time.time()
+      run_dir, trained = None, None
+      breakdown = {"templates_hours": 0.0, "templates_samples": 0}
+      if strategy in TRAINED:
+        controller, payload, run_dir = _train(strategy, vocabulary, loaded, settings)
+        spent = payload["metadata"]
+        trained_so_far[strategy]["hours"] += spent["wall_hours"]
+        trained_so_far[strategy]["samples"] += spent["samples"]
+        trained = {"wall_hours": spent["wall_hours"], "samples": spent["samples"]}
+        breakdown.update(
+          training_hours_this_step=spent["wall_hours"],
+          training_samples_this_step=spent["samples"],
+          training_hours_cumulative=trained_so_far[strategy]["hours"],
+          training_samples_cumulative=trained_so_far[strategy]["samples"],
+          retrained="from scratch",
+        )
+      elif strategy == "value_function":
+        controller, _ = value_function.controller(loaded, vocabulary, seed=settings.seed)
+      else:
+        controller = tmt_controller
+        breakdown.update(
+          population_hours_this_step=tmt_cost["population_hours"],
+          population_hours_cumulative=population_so_far if population_known else None,
+          population_source=tmt_cost["breakdown"]["population_source"],
+          tensor=tmt_cost["breakdown"]["tensor"],
+        )
+      if strategy != "imitation":
+        breakdown.update(
+          templates_hours=template_cost["hours"], templates_samples=template_cost["samples"]
+        )
+      training_s = time.time() - started
+      hours = breakdown["templates_hours"] + trained_so_far[strategy]["hours"]
+      if strategy == "tmt":
+        hours = hours + population_so_far if population_known else None
+      samples = breakdown["templates_samples"] + trained_so_far[strategy]["samples"]
+      started = time.time()
+      pairs = evaluation.evaluate_pairs(
+        controller,
+        vocabulary,
+        trials=settings.trials,
+        seed=settings.seed,
+        num_worlds=settings.num_worlds,
+        warmup_s=settings.warmup_s,
+        settle_s=settings.settle_s,
+        hold_s=settings.hold_s,
+        num_threads=threads,
+        progress=settings.progress,
+        steady=steady,
+      )
+      evaluation_s = time.time() - started
+      paper = PAPER.get(strategy, {}).get(key, {})
+      cells = {}
+      for pair, row in pairs.items():
+        cells[pair] = {
+          **row,
+          "paper": paper.get("success", {}).get(pair),
+          "seed": settings.seed,
+          "commit": commit,
+          "budget_hours": settings.budget_hours if strategy in TRAINED else None,
+          "trials_requested": settings.trials,
+          "run": run_dir,
+        }
+      result["results"][strategy][key] = {
+        "hours": hours,
+        "samples": samples,
+        "paper_hours": paper.get("hours"),
+        "cost": breakdown,
+        "trained": trained,
+        "pairs": cells,
+        "setup_s": training_s,
+        "evaluation_s": evaluation_s,
+      }
+      utils.write_json(os.path.join(settings.out, "compare.json"), result)
+  result["forgetting"] = forgetting(result, settings)
+  result["complete"] = True
+  write_outputs(result, settings)
+  return result
+
+
+def forgetting(result, settings):
+  """Success on the previous vocabulary's pairs before and after each new motion joined."""
+  rows = []
+  for before, after in itertools.pairwise(settings.schedule):
+    added = [m for m in after if m not in before]
+    for strategy in settings.strategies:
+      cells = result["results"][strategy]
+      for pair in pairs_of(before):
+        old = cells[step_key(before)]["pairs"][pair]["success_rate"]
+        new = cells[step_key(after)]["pairs"][pair]["success_rate"]
+        rows.append(
+          {
+            "strategy": strategy,
+            "pair": pair,
+            "added": added,
+            "before": old,
+            "after": new,
+            "change": None if old is None or new is None else new - old,
+            "before_step": step_key(before),
+            "after_step": step_key(after),
+          }
+        )
+  return rows
+
+
+def _rate(value):
+  return "-" if value is None else f"{value:.2f}"
+
+
+def _pair_label(pair):
+  m, n = pair.split(":")
+  return f"{ABBREVIATIONS.get(m, m)}→{ABBREVIATIONS.get(n, n)}"
+
+
+def markdown(result, settings):
+  columns = pairs_of(settings.schedule[-1])
+  lines = [
+    "# Table 1: transition success and training cost",
+    "",
+    f"Commit {result['settings']['commit']}, seed {settings.seed}, {settings.trials} trials per "
+    f"ordered pair, training budget {settings.budget_hours} h per trained strategy per "
+    "vocabulary step. Cells: ours (paper). Hours are cumulative wall-clock hours on this "
+    "machine (paper: theirs), templates included where used.",
+    "",
+    "| strategy | motions | hours (paper) | samples | "
+    + " | ".join(_pair_label(p) for p in columns)
+    + " |",
+    "| --- | --- | --- | --- | " + " | ".join("---" for _ in columns) + " |",
+  ]
+  for strategy in settings.strategies:
+    for vocabulary in settings.schedule:
+      row = result["results"][strategy][step_key(vocabulary)]
+      hours = "?" if row["hours"] is None else f"{row['hours']:.2f}"
+      paper_hours = "" if row["paper_hours"] is None else f" ({row['paper_hours']:.2f})"
+      cells = []
+      for pair in columns:
+        cell = row["pairs"].get(pair)
+        if cell is None:
+          cells.append("")
+          continue
+        paper = "" if cell["paper"] is None else f" ({_rate(cell['paper'])})"
+        cells.append(_rate(cell["success_rate"]) + paper)
+      motions_label = "+".join(ABBREVIATIONS.get(m, m) for m in vocabulary)
+      lines.append(
+        f"| {TITLES[strategy]} | {motions_label} | {hours}{paper_hours} | {row['samples']:.3g} | "
+        + " | ".join(cells)
+        + " |"
+      )
+  if result.get("forgetting"):
+    lines += [
+      "",
+      "## Forgetting: the earlier pairs before and after a motion joins",
+      "",
+      "| strategy | pair | added | before | after | change |",
+      "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in result["forgetting"]:
+      change = "-" if row["change"] is None else f"{row['change']:+.2f}"
+      lines.append(
+        f"| {TITLES[row['strategy']]} | {_pair_label(row['pair'])} | {'+'.join(row['added'])} | "
+        f"{_rate(row['before'])} | {_rate(row['after'])} | {change} |"
+      )
+  lines += [
+    "",
+    "Costs: Motion Imitation and the Gating Network are re-trained from scratch at every "
+    "step (their one-hot inputs and the gate's outputs grow), and every step's training "
+    "counts; the Gating Network, the Value Function and TMT add the templates' training "
+    "(checkpoint metadata); TMT adds every step's tensor population (tensor metadata or "
+    "the build log).",
+    "",
+  ]
+  return "\n".join(lines)
+
+
+def plot(result, settings, path):
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  steps = settings.schedule
+  figure, axes = plt.subplots(1, len(steps), figsize=(5 + 2.5 * len(steps), 4), squeeze=False)
+  width = 0.8 / len(settings.strategies)
+  for axis, vocabulary in zip(axes[0], steps, strict=True):
+    columns = pairs_of(vocabulary)
+    x = np.arange(len(columns))
+    for s, strategy in enumerate(settings.strategies):
+      row = result["results"][strategy][step_key(vocabulary)]["pairs"]
+      ours = [row[p]["success_rate"] for p in columns]
+      paper = [row[p]["paper"] for p in columns]
+      offset = x - 0.4 + width * (s + 0.5)
+      values = [np.nan if v is None else v for v in ours]
+      axis.bar(offset, values, width, label=TITLES[strategy])
+      marks = [np.nan if v is None else v for v in paper]
+      axis.scatter(offset, marks, marker="_", color="black", s=120, zorder=3)
+    axis.set_xticks(x, [_pair_label(p) for p in columns])
+    axis.set_ylim(0, 1.05)
+    axis.set_title("+".join(ABBREVIATIONS.get(m, m) for m in vocabulary))
+    axis.set_ylabel("success rate")
+  axes[0][0].legend(fontsize=7, loc="lower left")
+  figure.suptitle(f"Transition success (bars: ours; black ticks: the paper), seed {settings.seed}")
+  figure.tight_layout()
+  with utils.atomic_path(path) as temporary:
+    figure.savefig(temporary, dpi=100)
+  plt.close(figure)
+
+
+def write_outputs(result, settings):
+  os.makedirs(settings.out, exist_ok=True)
+  utils.write_json(os.path.join(settings.out, "compare.json"), result)
+  with utils.atomic_write(os.path.join(settings.out, "compare.md"), "w") as file:
+    file.write(markdown(result, settings))
+  plot(result, settings, os.path.join(settings.out, "compare.png"))
+
+
+def settings_from_flags():
+  values = {
+    name: FLAGS[name].value
+    for name in (
+      "trials",
+      "budget_hours",
+      "num_worlds",
+      "train_worlds",
+      "steps_per_batch",
+      "minibatch",
+      "hidden",
+      "steady_worlds",
+    )
+  }
+  if FLAGS.quick:
+    for name, value in QUICK.items():
+      if not FLAGS[name].present:
+        values[name] = value
+  return Settings(
+    strategies=parse_strategies(FLAGS.strategies),
+    schedule=parse_schedule(FLAGS.vocab_schedule),
+    seed=FLAGS.seed,
+    budget_frames=FLAGS.budget_frames,
+    out=FLAGS.out,
+    threads=FLAGS.threads,
+    progress=FLAGS.progress,
+    trials=values["trials"],
+    budget_hours=values["budget_hours"],
+    num_worlds=values["num_worlds"],
+    train_worlds=values["train_worlds"],
+    steps_per_batch=values["steps_per_batch"],
+    minibatch=values["minibatch"],
+    hidden=tuple(int(h) for h in values["hidden"]),
+    steady_worlds=values["steady_worlds"],
+  )
+
+
+def main(argv):
+  del argv
+  try:
+    settings = settings_from_flags()
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
+  result = run(settings)
+  print(markdown(result, settings))
+  print(json.dumps({"out": settings.out, "complete": result["complete"]}))
+
+
+if __name__ == "__main__":
+  app.run(main)
