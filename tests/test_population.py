@@ -136,6 +136,29 @@ def test_controller_switches_at_the_planned_step(templates):
   worlds.close()
 
 
+def test_waits_restrict_when_the_controller_switches(templates):
+  tensor = _populate(templates)
+  tables = quality(tensor)
+  tables.quality[:] = 0.0
+  tables.quality[0, 1, 1, 1] = 1.0  # best at wait 20 (see above), second best elsewhere
+  tables.quality[0, 0, 1, 0] = 0.5
+  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+  worlds.reset_to_reference([0], 0, 0.0)
+  # Only waits 3 and 5 allowed: both in cell 0, the earliest of the best is taken.
+  controller.request(worlds, 0, "sit", waits=[5, 3])
+  pending = controller.status(worlds, 0)["pending"]
+  assert pending["in_steps"] == 3 and pending["destination_phase"] == 0.0
+  for _ in range(4):
+    worlds.step(controller.act(worlds))
+  assert worlds.names[worlds.active[0]] == "sit"
+  assert abs(controller.switches[-1][4] - 3 * 0.025 / 2.0) < 1e-9
+  worlds.reset_to_reference([0], 0, 0.0)
+  with pytest.raises(ValueError, match="waits must be non-empty control steps within 0..80"):
+    controller.request(worlds, 0, "sit", waits=[81])
+  worlds.close()
+
+
 def test_controller_drives_a_composer_task_the_same_way(templates):
   """One controller, two runners: in Composer it switches at the same step and phase."""
   from tmt_dmc.tasks import imitation

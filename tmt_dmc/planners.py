@@ -6,9 +6,12 @@ phase, and reads the jump's lift-off phase and flight length off the reference m
 and runs on after landing.
 """
 
+import dataclasses
+
 import numpy as np
 
 from tmt_dmc import motions
+from tmt_dmc.sim import observations
 
 
 def flight_of(motion):
@@ -31,12 +34,150 @@ def flight_of(motion):
   return float(lift_phase), float(land_phase), float(x_land - x_lift)
 
 
-# Torso to the hole's edge at lift-off: the forefeet stand ~0.19 m ahead of the torso.
-TAKEOFF_CLEARANCE = 0.3
+@dataclasses.dataclass
+class JumpFootprint:
+  """Where a switch from the run to the jump puts the feet down, measured in simulation.
+
+  Per source phase cell of the run motion: `takeoff`, the last ground contact of any foot
+  before the jump's flight, and `landing`, the first contact after it (m along the
+  heading, relative to the torso at the switch; means over trials), `gap` = landing -
+  takeoff (its `gap_spread` a standard deviation), and `alive`, the fraction of trials
+  that flew and were still up a second after landing. A hole [start, end] is cleared
+  when torso_x(switch) + takeoff < start and torso_x(switch) + landing > end.
+  """
+
+  takeoff: np.ndarray
+  landing: np.ndarray
+  gap_spread: np.ndarray
+  alive: np.ndarray
+  trials: np.ndarray
+  run_speed: float
+  jump_speed: float
+
+  @property
+  def gap(self):
+    return self.landing - self.takeoff
+
+  @property
+  def cells(self):
+    return len(self.takeoff)
+
+
+def measure_jump_footprint(
+  controller,
+  run_motion="canter",
+  jump_motion="jump",
+  run_speed=None,
+  jump_speed=None,
+  omega_range=None,
+  cells=24,
+  worlds=256,
+  seed=0,
+  num_threads=None,
+):
+  """Runs `worlds` flat-ground run->jump switches at random run phases; a JumpFootprint.
+
+  Each world runs `run_motion` for 2 s from a random phase, then switches at once (wait
+  0, the destination phase the controller's table picks within `omega_range`), and its
+  feet are followed through the jump's flight and a second after landing.
+  """
+  from tmt_dmc.sim import rewards
+  from tmt_dmc.sim.switching import SwitchingWorlds
+
+  names = tuple(controller.templates)
+  for name in (run_motion, jump_motion):
+    if name not in names:
+      raise ValueError(f"the controller has no {name!r} template; it has {', '.join(names)}")
+  run, jump = motions.get(run_motion), motions.get(jump_motion)
+  run_speed = run.speed if run_speed is None else float(run_speed)
+  jump_speed = jump.speed if jump_speed is None else float(jump_speed)
+  sim = SwitchingWorlds(names, worlds, seed=seed, num_threads=num_threads)
+  rng = np.random.default_rng(seed)
+  every = np.arange(worlds)
+  saved = dict(controller.pending), controller.steps
+  controller.pending.clear()
+  try:
+    run_id = names.index(run_motion)
+    sim.reset_to_reference(
+      every,
+      np.full(worlds, run_id),
+      rng.random(worlds),
+      np.tile([run_speed, 0.0], (worlds, 1)),
+      0.02,
+    )
+    dt = sim.control_timestep
+    for _ in range(round(2.0 / dt)):
+      sim.step(controller.act(sim))
+    phases = sim.phase.copy()
+    ok = ~np.zeros(worlds, dtype=bool)
+    start_xy = sim.physics.qpos[:, :2].copy()
+    yaw = observations.yaw_of(sim.physics.qpos[:, 3:7])
+    heading = np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    controller.request(
+      sim, every, jump_motion, directive=(jump_speed, 0.0), omega_range=omega_range, waits=[0]
+    )
+    steps = round((jump.period + 1.5) / dt)
+    contacts = np.zeros((steps, worlds, 4), dtype=bool)
+    feet_x = np.zeros((steps, worlds, 4))
+    for step in range(steps):
+      result = sim.step(controller.act(sim))
+      ok &= ~(result["fell"] | result["diverged"])
+      qpos = sim.physics.qpos
+      feet = rewards.foot_positions_in_heading_frame(qpos[:, :7], qpos[:, 7:19])
+      along = np.sum((qpos[:, :2] - start_xy) * heading, axis=-1)
+      contacts[step] = result["contacts"]
+      feet_x[step] = along[:, None] + feet[..., 0]
+  finally:
+    sim.close()
+    controller.pending.clear()
+    controller.pending.update(saved[0])
+    controller.steps = saved[1]
+  takeoff = np.full(worlds, np.nan)
+  landing = np.full(worlds, np.nan)
+  for world in range(worlds):
+    airborne = ~contacts[:, world].any(axis=-1)
+    # The jump's flight: the first run of >= 4 airborne control steps (0.1 s).
+    runs = np.convolve(airborne, np.ones(4), mode="valid") >= 4
+    if not runs.any():
+      ok[world] = False
+      continue
+    first = int(np.flatnonzero(runs)[0])
+    offs, ons = [], []
+    for foot in range(4):
+      down = contacts[:, world, foot]
+      before, after = np.flatnonzero(down[:first]), np.flatnonzero(down[first:]) + first
+      if not len(before) or not len(after):
+        break
+      offs.append(feet_x[before[-1], world, foot])
+      ons.append(feet_x[after[0], world, foot])
+    else:
+      takeoff[world], landing[world] = max(offs), min(ons)
+      continue
+    ok[world] = False
+  cell = np.floor(phases * cells + 0.5).astype(int) % cells
+  out = {key: np.full(cells, np.nan) for key in ("takeoff", "landing", "gap_spread", "alive")}
+  trials = np.bincount(cell, minlength=cells)
+  for c in range(cells):
+    chosen = cell == c
+    good = chosen & ok & np.isfinite(takeoff)
+    if chosen.any():
+      out["alive"][c] = good.sum() / chosen.sum()
+    if good.any():
+      out["takeoff"][c] = takeoff[good].mean()
+      out["landing"][c] = landing[good].mean()
+      out["gap_spread"][c] = (landing[good] - takeoff[good]).std()
+  return JumpFootprint(**out, trials=trials, run_speed=run_speed, jump_speed=jump_speed)
 
 
 class HoleJumpPlanner:
-  """Run, jump each hole of a `HoleJump` task, run on to the goal."""
+  """Run, jump each hole of a `HoleJump` task, run on to the goal.
+
+  The jump is timed from a `JumpFootprint` (measured once per controller in simulation,
+  `measure_jump_footprint`): at every control step of the run-up it predicts, for each
+  wait the controller could switch after, where the torso will be (at the current speed)
+  and so where the feet will leave and meet the ground; it requests the jump at the wait
+  that leaves the most room on both edges of the hole, once that wait is imminent.
+  """
 
   def __init__(
     self,
@@ -46,6 +187,8 @@ class HoleJumpPlanner:
     jump_motion="jump",
     run_speed=None,
     jump_speed=None,
+    footprint=None,
+    min_alive=0.9,
   ):
     self.controller = controller
     self.runner = runner
@@ -56,15 +199,21 @@ class HoleJumpPlanner:
     self.jump_speed = jump.speed if jump_speed is None else jump_speed
     self.lift_phase, self.land_phase, self.flight_length = flight_of(jump)
     self.jump_period = jump.period
+    self.run_period = run.period
+    self.footprint = footprint or footprint_of(
+      controller, run_motion, jump_motion, self.run_speed, self.jump_speed, self.jump_window
+    )
+    self.min_alive = min_alive
     self.reset()
 
   def reset(self):
     self.state = "start"
     self.hole = 0
     self.log = []
+    self.margins = []  # (hole, predicted room at the take-off edge, at the landing edge)
 
-  def _request(self, motion, speed, omega_range=None):
-    self.controller.request(self.runner, 0, motion, directive=(speed, 0.0), omega_range=omega_range)
+  def _request(self, motion, speed, **kwargs):
+    self.controller.request(self.runner, 0, motion, directive=(speed, 0.0), **kwargs)
     self.log.append((self.controller.steps, motion))
 
   @property
@@ -72,16 +221,24 @@ class HoleJumpPlanner:
     """Destination phases from which the jump lifts off within 0.3 of its cycle."""
     return ((self.lift_phase - 0.3) % 1.0, self.lift_phase)
 
-  def predicted_liftoff_x(self, physics):
-    """Torso x at lift-off if the jump were requested now: the current speed held over
-    the wait for the switch and the jump's time from omega* to lift-off."""
-    task = self.runner.task
-    jump_id = self.runner.names.index(self.jump_motion)
-    wait, omega, _ = self.controller.plan(self.runner, 0, jump_id, self.jump_window)
+  def room(self, physics, hole):
+    """Per wait (0 .. the controller's horizon): the predicted room (m) at the take-off
+    edge and at the landing edge of `hole` if the jump switched after that wait."""
+    task, footprint = self.runner.task, self.footprint
+    start, end = hole
     dt = self.runner.control_timestep
-    to_lift = ((self.lift_phase - omega) % 1.0) * self.jump_period
-    speed = float(physics.data.qvel[task._index.root_qvel][0])
-    return task.torso_x(physics) + speed * (wait * dt + to_lift)
+    horizon = int(self.controller.max_wait_s / dt)
+    waits = np.arange(horizon + 1)
+    forward = float(np.dot(physics.data.qvel[task._index.root_qvel][:2], _heading(task, physics)))
+    x = task.torso_x(physics) + forward * waits * dt
+    phases = (task.phase + waits * dt / self.run_period) % 1.0
+    cell = np.floor(phases * footprint.cells + 0.5).astype(int) % footprint.cells
+    before = start - (x + footprint.takeoff[cell])
+    after = (x + footprint.landing[cell]) - end
+    usable = np.nan_to_num(footprint.alive[cell]) >= self.min_alive
+    before = np.where(usable & np.isfinite(before), before, -np.inf)
+    after = np.where(usable & np.isfinite(after), after, -np.inf)
+    return before, after
 
   def step(self, physics):
     """Called once per control step, before `controller.act`."""
@@ -92,11 +249,15 @@ class HoleJumpPlanner:
       self.state = "run"
       return
     if self.state == "run" and self.hole < len(holes) and not self.controller.pending:
-      start, end = holes[self.hole]
-      # Centre the flight on the hole, but lift off before the forefeet reach the edge.
-      target = min(0.5 * (start + end) - 0.5 * self.flight_length, start - TAKEOFF_CLEARANCE)
-      if self.predicted_liftoff_x(physics) >= target:
-        self._request(self.jump_motion, self.jump_speed, self.jump_window)
+      if task.motion.name != self.run_motion:
+        return
+      before, after = self.room(physics, holes[self.hole])
+      room = np.minimum(before, after)
+      best = int(np.argmax(room))
+      # Commit once the best switch is imminent: the prediction is freshest then.
+      if np.isfinite(room[best]) and best <= 1:
+        self.margins.append((self.hole, float(before[best]), float(after[best])))
+        self._request(self.jump_motion, self.jump_speed, omega_range=self.jump_window, waits=[best])
         self.state = "jump"
       return
     if self.state == "jump" and not self.controller.pending:
@@ -107,6 +268,32 @@ class HoleJumpPlanner:
         self.hole += 1
         self._request(self.run_motion, self.run_speed)
         self.state = "run"
+
+
+def _heading(task, physics):
+  yaw = task.heading(physics)
+  return np.array([np.cos(yaw), np.sin(yaw)])
+
+
+_FOOTPRINTS = {}
+
+
+def footprint_of(controller, run_motion, jump_motion, run_speed, jump_speed, omega_range):
+  """`measure_jump_footprint`, once per set of templates and settings in a process."""
+  key = (
+    tuple((name, t.content_hash) for name, t in controller.templates.items()),
+    run_motion,
+    jump_motion,
+    float(run_speed),
+    float(jump_speed),
+    tuple(np.round(omega_range, 6)),
+    id(controller.tables),
+  )
+  if key not in _FOOTPRINTS:
+    _FOOTPRINTS[key] = measure_jump_footprint(
+      controller, run_motion, jump_motion, run_speed, jump_speed, omega_range
+    )
+  return _FOOTPRINTS[key]
 
 
 def run_episode(env, controller, planner, render=None):

@@ -81,11 +81,13 @@ class UnifiedController:
   def _table(self):
     return self.tables.table(self.selection)
 
-  def plan(self, runner, world, destination, omega_range=None):
+  def plan(self, runner, world, destination, omega_range=None, waits=None):
     """(steps to wait, destination phase, score) for switching `world` to `destination`.
 
     omega_range: optional (low, high) cyclic window of destination phases to choose from
     (a task's preference, e.g. a jump that must take off soon after the switch).
+    waits: optional control-step waits to choose among (a task's preference on *when*,
+    e.g. where a jump must take off); each must lie within `max_wait_s`.
     """
     source = int(runner.active[world])
     if self.selection == "random":
@@ -101,6 +103,16 @@ class UnifiedController:
     phases = (runner.phase[world] + step_phase * np.arange(horizon + 1)) % 1.0
     cells = np.floor(phases * self.tables.source_cells + 0.5).astype(int) % self.tables.source_cells
     rows = table[src, cells, dst, :]  # (steps, Q)
+    if waits is not None:
+      waits = np.atleast_1d(np.asarray(waits, dtype=np.int64))
+      if waits.size == 0 or waits.min() < 0 or waits.max() > horizon:
+        raise ValueError(
+          f"waits must be non-empty control steps within 0..{horizon} (max_wait_s="
+          f"{self.max_wait_s}); got {waits.tolist()}"
+        )
+      allowed = np.zeros(len(rows), dtype=bool)
+      allowed[waits] = True
+      rows = np.where(allowed[:, None], rows, -np.inf)
     if omega_range is not None:
       omegas = np.arange(self.tables.destination_cells) / self.tables.destination_cells
       low, high = omega_range
@@ -112,10 +124,12 @@ class UnifiedController:
     omega = best_cell[wait] / self.tables.destination_cells
     return wait, float(omega), float(best[wait])
 
-  def request(self, runner, worlds, motion, directive=None, omega_range=None, _hop=False):
+  def request(
+    self, runner, worlds, motion, directive=None, omega_range=None, waits=None, _hop=False
+  ):
     """Asks `worlds` to move to `motion` (a name), optionally under a new directive.
 
-    omega_range: optional (low, high) window of destination phases (see `plan`).
+    omega_range, waits: optional windows of destination phases and of waits (see `plan`).
     """
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
@@ -140,7 +154,7 @@ class UnifiedController:
         runner.directive[world] = new_directive
         self.pending.pop(world, None)
         continue
-      wait, omega, score = self.plan(runner, world, destination, omega_range)
+      wait, omega, score = self.plan(runner, world, destination, omega_range, waits)
       self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
 
   def cancel(self, worlds):

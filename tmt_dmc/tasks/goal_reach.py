@@ -86,10 +86,6 @@ class GoalReach(Imitation):
     super().initialize_episode(physics, random_state)
     self._resting_steps = 0
 
-  def heading(self, physics):
-    w, x, y, z = physics.data.qpos[self._index.root_qpos][3:7]
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
   def distance(self, physics):
     return float(np.linalg.norm(self.target - self.torso_xy(physics)))
 

@@ -195,6 +195,11 @@ class Imitation(composer.Task):
   def torso_x(self, physics):
     return float(physics.data.qpos[self._index.root_qpos][0])
 
+  def heading(self, physics):
+    """The torso's yaw, rad."""
+    w, x, y, z = physics.data.qpos[self._index.root_qpos][3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
   @property
   def time_s(self):
     return round(self._steps * self.control_timestep, 3)
