@@ -1,0 +1,119 @@
+"""Tests for `python -m benchmarks.compare`: outputs, traceability, costs, bad input."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from benchmarks import compare
+from tmt_dmc import templates
+from tmt_dmc.baselines import tmt
+
+TINY_FLAGS = [
+  "--quick",
+  "--trials=2",
+  "--budget_hours=0.0002",
+  "--num_worlds=12",
+  "--train_worlds=8",
+  "--steps_per_batch=8",
+  "--minibatch=64",
+  "--hidden=16,16",
+  "--steady_worlds=4",
+  "--noprogress",
+  "--seed=3",
+]
+
+
+def run_cli(*flags):
+  env = dict(os.environ, OMP_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "osmesa"))
+  return subprocess.run(
+    [sys.executable, "-m", "benchmarks.compare", *flags],
+    env=env,
+    capture_output=True,
+    text=True,
+    timeout=300,
+    cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+  )
+
+
+def test_quick_run_writes_a_traceable_table(tmp_path):
+  out = tmp_path / "compare"
+  result = run_cli(*TINY_FLAGS, f"--out={out}")
+  assert result.returncode == 0, result.stderr[-3000:]
+  for name in ("compare.json", "compare.md", "compare.png"):
+    assert (out / name).stat().st_size > 0, name
+  assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  table = json.loads((out / "compare.json").read_text())
+  assert table["complete"] and table["settings"]["trials"] == 2
+  commit = table["settings"]["commit"]
+  assert commit and commit != "unknown"
+  tc, tcj = "trot+canter", "trot+canter+jump"
+  assert set(table["results"]) == {"imitation", "gating", "value_function", "tmt"}
+  for strategy, steps in table["results"].items():
+    assert set(steps[tc]["pairs"]) == {"trot:canter", "canter:trot"}
+    assert len(steps[tcj]["pairs"]) == 6
+    for step in steps.values():
+      for cell in step["pairs"].values():
+        assert cell["seed"] == 3 and cell["commit"] == commit
+        assert cell["trials_requested"] == 2 and cell["trials"] + cell["invalid"] == 2
+        trained = strategy in ("imitation", "gating")
+        assert cell["budget_hours"] == (0.0002 if trained else None)
+        assert (cell["run"] is not None) == trained
+        if trained:
+          assert os.path.exists(os.path.join(cell["run"], "checkpoint.pt"))
+  assert table["results"]["tmt"][tcj]["pairs"]["jump:canter"]["paper"] == 0.91
+  assert table["results"]["imitation"][tc]["paper_hours"] == 155.96
+  # Costs are cumulative: every training run so far, templates where used, populations.
+  hours = {m: templates.load(m).metadata["wall_hours"] for m in ("trot", "canter", "jump")}
+  results = table["results"]
+  imitation = [results["imitation"][k]["trained"]["wall_hours"] for k in (tc, tcj)]
+  assert results["imitation"][tcj]["hours"] == pytest.approx(sum(imitation))
+  gate = [results["gating"][k]["trained"]["wall_hours"] for k in (tc, tcj)]
+  assert results["gating"][tcj]["hours"] == pytest.approx(sum(hours.values()) + sum(gate))
+  assert results["value_function"][tc]["hours"] == pytest.approx(hours["trot"] + hours["canter"])
+  loaded = {m: templates.load(m) for m in hours}
+  population = [tmt.controller(loaded, k.split("+"))[1]["population_hours"] for k in (tc, tcj)]
+  assert results["tmt"][tc]["hours"] == pytest.approx(
+    hours["trot"] + hours["canter"] + population[0]
+  )
+  assert results["tmt"][tcj]["hours"] == pytest.approx(sum(hours.values()) + sum(population))
+  # Forgetting: T:C and C:T of every strategy, before and after the jump joined.
+  rows = {(r["strategy"], r["pair"]): r for r in table["forgetting"]}
+  assert len(rows) == 8
+  row = rows[("gating", "canter:trot")]
+  assert row["added"] == ["jump"]
+  assert row["before"] == results["gating"][tc]["pairs"]["canter:trot"]["success_rate"]
+  assert row["after"] == results["gating"][tcj]["pairs"]["canter:trot"]["success_rate"]
+  text = (out / "compare.md").read_text()
+  assert "| TMT | T+C+J |" in text and "(155.96)" in text and "Forgetting" in text
+
+
+def test_bad_input_is_a_clear_error(tmp_path):
+  with pytest.raises(ValueError, match="unknown strategies"):
+    compare.parse_strategies(["tmt", "dagger"])
+  with pytest.raises(ValueError, match="twice"):
+    compare.parse_strategies(["tmt", "tmt"])
+  with pytest.raises(ValueError, match="unknown motions.*gallop"):
+    compare.parse_schedule(["trot+canter", "trot+canter+gallop"])
+  with pytest.raises(ValueError, match="must grow"):
+    compare.parse_schedule(["trot+canter+jump", "trot+canter"])
+  with pytest.raises(ValueError, match="must grow"):
+    compare.parse_schedule(["trot+canter", "canter+trot"])
+  with pytest.raises(ValueError, match="two or more"):
+    compare.parse_schedule(["trot"])
+  assert compare.parse_schedule(["trot+canter", "trot+canter+jump"])[1] == (
+    "trot",
+    "canter",
+    "jump",
+  )
+  # TMT without a tensor for a step fails before anything is trained.
+  settings = compare.Settings(
+    strategies=("imitation", "tmt"), schedule=("trot+stand",), out=str(tmp_path)
+  )
+  with pytest.raises(FileNotFoundError, match="tensor.build --vocab=trot,stand"):
+    compare.run(settings)
+  assert not (tmp_path / "runs").exists()
+  result = run_cli("--strategies=tmt,dagger", f"--out={tmp_path}")
+  assert result.returncode != 0 and "unknown strategies ['dagger']" in result.stderr
