@@ -276,6 +276,34 @@ def _heading(task, physics):
 
 
 _FOOTPRINTS = {}
+_TURN_RATES = {}
+
+
+def achieved_turn_rate(controller, motion, speed, turn, seconds=4.0, worlds=4):
+  """The yaw rate (rad/s) `motion`'s template really turns at under the directive (speed,
+  turn), measured once per process in simulation: templates turn short of the directive
+  (the trot makes 0.33 of 0.5 rad/s), and a planner that believed the directive would
+  aim at targets inside its real turning circle and circle them."""
+  from tmt_dmc.sim.switching import SwitchingWorlds
+
+  template = controller.templates[motion]
+  key = (motion, template.content_hash, round(float(speed), 6), round(float(turn), 6))
+  if key not in _TURN_RATES:
+    sim = SwitchingWorlds((motion,), worlds, seed=0)
+    try:
+      every = np.arange(worlds)
+      sim.reset_to_reference(
+        every, np.zeros(worlds, int), every / worlds, np.tile([speed, turn], (worlds, 1))
+      )
+      start = observations.yaw_of(sim.physics.qpos[:, 3:7])
+      steps = round(seconds / sim.control_timestep)
+      for _ in range(steps):
+        sim.step(template.act(sim.observe()))
+      turned = (observations.yaw_of(sim.physics.qpos[:, 3:7]) - start + np.pi) % (2 * np.pi) - np.pi
+    finally:
+      sim.close()
+    _TURN_RATES[key] = float(np.mean(turned) / (steps * sim.control_timestep))
+  return _TURN_RATES[key]
 
 
 def footprint_of(controller, run_motion, jump_motion, run_speed, jump_speed, omega_range):
@@ -386,7 +414,22 @@ class GoalReachPlanner:
     # Slow down when facing away, so that the turn radius stays small.
     speed = low if abs(error) > 0.6 else min(high, max(low, 0.5 * np.linalg.norm(offset)))
     turn = float(np.clip(self.turn_gain * error, turn_low, turn_high))
+    tight = motion == self.near_motion
+    if tight and self._inside_turning_circle(
+      physics, offset, low, achieved_turn_rate(self.controller, motion, low, turn_high)
+    ):
+      # Turning towards it now would circle it forever: straight on until it is outside.
+      return np.array([low, 0.0])
     return np.array([speed, turn])
+
+  def _inside_turning_circle(self, physics, offset, speed, turn_rate):
+    """True when the target lies inside the tightest circle the walker can turn on
+    (radius speed / turn_rate) on the target's side."""
+    yaw = self.runner.task.heading(physics)
+    ahead = np.cos(yaw) * offset[0] + np.sin(yaw) * offset[1]
+    left = -np.sin(yaw) * offset[0] + np.cos(yaw) * offset[1]
+    radius = 1.1 * speed / max(turn_rate, 1e-6)
+    return bool(np.hypot(ahead, abs(left) - radius) < radius)
 
   def _request(self, motion, directive):
     self.controller.request(self.runner, 0, motion, directive=directive)
@@ -396,7 +439,8 @@ class GoalReachPlanner:
     task = self.runner.task
     distance = task.distance(physics)
     if self.state == "start":
-      motion = self.far_motion if distance > self.far_distance else self.near_motion
+      facing = abs(self._error(physics)) <= 1.0
+      motion = self.far_motion if distance > self.far_distance and facing else self.near_motion
       self._request(motion, self._steer(physics, motion))
       self.state = "move"
       return
@@ -409,7 +453,10 @@ class GoalReachPlanner:
         self._request(self.rest_motion, np.zeros(2))
         self.state = "rest"
         return
-      if active == self.far_motion and distance < self.far_distance:
+      # Far and facing it: the fast gait; near, or turning round: the tight-turning one.
+      if active == self.far_motion and (
+        distance < self.far_distance or abs(self._error(physics)) > 1.0
+      ):
         self._request(self.near_motion, self._steer(physics, self.near_motion))
         return
       if self._escape_steps == 0 and self._circling(distance, self._error(physics)):

@@ -1,0 +1,82 @@
+"""Task planners: the hole jump's footprint timing and the goal reach's turning circle."""
+
+import types
+
+import numpy as np
+import pytest
+
+from tmt_dmc import planners, tasks
+from tmt_dmc.tasks.evaluate import make_controller
+from tmt_dmc.unified import ComposerRunner
+
+
+@pytest.fixture(scope="module")
+def controller():
+  return make_controller()
+
+
+def _footprint(cells=24, takeoff=0.5, landing=1.5, alive=1.0):
+  return planners.JumpFootprint(
+    takeoff=np.full(cells, takeoff),
+    landing=np.full(cells, landing),
+    gap_spread=np.zeros(cells),
+    alive=np.full(cells, alive),
+    trials=np.full(cells, 4),
+    run_speed=1.8,
+    jump_speed=1.5,
+  )
+
+
+def test_room_moves_with_the_torso_and_skips_unsafe_phases(controller):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.6)
+  env.reset()
+  runner = ComposerRunner(env)
+  footprint = _footprint()
+  footprint.alive[::2] = 0.0  # every other run phase falls: never chosen
+  planner = planners.HoleJumpPlanner(controller, runner, footprint=footprint)
+  physics, task = env.physics, env.task
+  hole = task.arena.holes[0]
+  before, after = planner.room(physics, hole)
+  dt = runner.control_timestep
+  speed = float(physics.data.qvel[0])
+  x = task.torso_x(physics) + speed * np.arange(len(before)) * dt
+  phases = (task.phase + np.arange(len(before)) * dt / planner.run_period) % 1.0
+  cell = np.floor(phases * 24 + 0.5).astype(int) % 24
+  safe = cell % 2 == 1
+  np.testing.assert_allclose(before[safe], hole[0] - (x[safe] + 0.5))
+  np.testing.assert_allclose(after[safe], x[safe] + 1.5 - hole[1])
+  assert np.all(np.isneginf(before[~safe])) and np.all(np.isneginf(after[~safe]))
+  env.close()
+
+
+def test_footprint_is_measured_in_simulation(controller):
+  window = planners.HoleJumpPlanner.jump_window.fget(
+    types.SimpleNamespace(lift_phase=planners.flight_of(planners.motions.get("jump"))[0])
+  )
+  footprint = planners.measure_jump_footprint(controller, omega_range=window, cells=4, worlds=16)
+  assert footprint.trials.sum() == 16 and footprint.cells == 4
+  assert np.all((footprint.alive >= 0) & (footprint.alive <= 1))
+  flown = np.isfinite(footprint.takeoff)
+  assert flown.any()
+  # The feet leave the ground ahead of where the torso switched and meet it further on.
+  assert np.all(footprint.landing[flown] > footprint.takeoff[flown])
+  assert np.all(footprint.takeoff[flown] > 0.0)
+  with pytest.raises(ValueError, match="no 'gallop' template"):
+    planners.measure_jump_footprint(controller, run_motion="gallop")
+
+
+def test_turn_rate_is_measured_and_follows_the_directive(controller):
+  left = planners.achieved_turn_rate(controller, "trot", 0.75, 0.5, seconds=2.0, worlds=2)
+  right = planners.achieved_turn_rate(controller, "trot", 0.75, -0.5, seconds=2.0, worlds=2)
+  assert left > 0.05 and right < -0.05
+
+
+def test_a_target_inside_the_turning_circle_is_recognised():
+  task = types.SimpleNamespace(heading=lambda physics: 0.0)
+  planner = planners.GoalReachPlanner.__new__(planners.GoalReachPlanner)
+  planner.runner = types.SimpleNamespace(task=task)
+  # Speed 0.6 m/s at 0.3 rad/s: a 2.2 m circle (with the 10% margin) on either side.
+  assert planner._inside_turning_circle(None, np.array([0.0, 1.0]), 0.6, 0.3)
+  assert planner._inside_turning_circle(None, np.array([0.5, -2.0]), 0.6, 0.3)
+  assert not planner._inside_turning_circle(None, np.array([5.0, 0.0]), 0.6, 0.3)
+  assert not planner._inside_turning_circle(None, np.array([0.0, 4.6]), 0.6, 0.3)
