@@ -391,8 +391,8 @@ def markdown(result, settings):
     "",
     "| strategy | motions | hours (paper) | samples | "
     + " | ".join(_pair_label(p) for p in columns)
-    + " |",
-    "| --- | --- | --- | --- | " + " | ".join("---" for _ in columns) + " |",
+    + " | invalid |",
+    "| --- | --- | --- | --- | " + " | ".join("---" for _ in columns) + " | --- |",
   ]
   for strategy in settings.strategies:
     for vocabulary in settings.schedule:
@@ -408,10 +408,12 @@ def markdown(result, settings):
         paper = "" if cell["paper"] is None else f" ({_rate(cell['paper'])})"
         cells.append(_rate(cell["success_rate"]) + paper)
       motions_label = "+".join(ABBREVIATIONS.get(m, m) for m in vocabulary)
+      invalid = sum(c["invalid"] for c in row["pairs"].values())
+      total = sum(c["invalid"] + c["trials"] for c in row["pairs"].values())
       lines.append(
         f"| {TITLES[strategy]} | {motions_label} | {hours}{paper_hours} | {row['samples']:.3g} | "
         + " | ".join(cells)
-        + " |"
+        + f" | {invalid / max(total, 1):.2f} |"
       )
   if result.get("forgetting"):
     lines += [
@@ -428,6 +430,9 @@ def markdown(result, settings):
         f"{_rate(row['before'])} | {_rate(row['after'])} | {change} |"
       )
   lines += [
+    "",
+    "Invalid: the fraction of trials whose source fell during the warm-up, before the "
+    "request (left out of the success rates; '-' where every trial of a pair was).",
     "",
     "Costs: Motion Imitation and the Gating Network are re-trained from scratch at every "
     "step (their one-hot inputs and the gate's outputs grow), and every step's training "

@@ -42,6 +42,7 @@ PPO_DEFAULTS = {
   "request_interval_s": [1.0, 3.0],
   "init_noise": 0.02,
 }
+FRAMES_PER_HOUR_CAP = 5e7
 # Phases at which a reference is compared with a pose to find the nearest one.
 MATCH_PHASES = 200
 
@@ -300,7 +301,15 @@ def train_policy(
   already spent the budget, is returned as it is. Returns the checkpoint payload.
   """
   path = os.path.join(run_dir, "checkpoint.pt")
-  total_frames = int(budget_frames) if budget_frames else 10**12
+  # Without a frame budget, a cap far above this machine's throughput (1.3-2e7 samples
+  # an hour on 2 cores) so that the hour budget binds; the progress bar and the learning
+  # rate's annealing count towards it.
+  frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
+  if budget_frames:
+    total_frames = int(budget_frames)
+  else:
+    batches = max(1, int(np.ceil(budget_hours * FRAMES_PER_HOUR_CAP / frames_per_batch)))
+    total_frames = batches * frames_per_batch
   if resume and os.path.exists(path):
     state = checkpoint.load(path)
     if state["config"] != config:
