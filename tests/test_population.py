@@ -85,6 +85,8 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path):
   loaded = storage.load(path, expected_templates={n: t.content_hash for n, t in templates.items()})
   np.testing.assert_array_equal(loaded.effort, whole.effort)
   assert set(loaded.metadata["steady_state"]) == set(VOCABULARY)
+  # Its cost adds up over the killed and the resumed run.
+  assert loaded.metadata["population_wall_s"] > partial.metadata["population_wall_s"] > 0.0
 
 
 def test_resume_refuses_other_templates(templates, tmp_path):

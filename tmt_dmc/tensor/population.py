@@ -9,6 +9,7 @@ run, bit for bit.
 """
 
 import os
+import time
 
 import numpy as np
 import torch
@@ -67,6 +68,7 @@ def populate(
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
   hashes = template_hashes(templates, vocabulary)
+  started = time.time()
   if path and resume and os.path.exists(path):
     tensor = storage.load(path, expected_templates=hashes)
     grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
@@ -95,6 +97,8 @@ def populate(
       },
     )
   steady = tensor.metadata["steady_state"]
+  # Wall-clock seconds spent populating, summed over resumed runs: the tensor's cost.
+  spent_before = float(tensor.metadata.get("population_wall_s", 0.0))
   chunks = sample_chunks(tensor, num_worlds, seed)
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
   if max_chunks is not None:
@@ -123,6 +127,7 @@ def populate(
       effort=outcome["effort"][:count],
       accuracy=outcome["accuracy"][:count],
     )
+    tensor.metadata["population_wall_s"] = spent_before + time.time() - started
     if path:
       storage.save(tensor, path)
     bar.update(1)
