@@ -21,7 +21,13 @@ def test_demo_writes_contact_sheet_and_video(tmp_path):
 
   flags.FLAGS.mark_as_parsed()
   with flagsaver.flagsaver(
-    out=str(tmp_path), play=["trot", "sit"], key_poses=3, cycles=1, width=96, height=64
+    task="motions",
+    out=str(tmp_path),
+    play=["trot", "sit"],
+    key_poses=3,
+    cycles=1,
+    width=96,
+    height=64,
   ):
     demo.main([])
   sheet = imageio.imread(tmp_path / "motions.png")
@@ -39,3 +45,26 @@ def test_demo_fails_clearly_without_gl(monkeypatch):
   monkeypatch.delenv("DISPLAY", raising=False)
   with pytest.raises(RuntimeError, match="MUJOCO_GL=osmesa"):
     demo.MotionPlayer(32, 32, "walker/side")
+
+
+@needs_gl
+def test_demo_runs_the_hole_jump_task(tmp_path):
+  """The README's main job: the task episode, its video, timeline and JSON outcome."""
+  import json
+
+  from absl import flags
+
+  flags.FLAGS.mark_as_parsed()
+  out = tmp_path / "outcome.json"
+  with flagsaver.flagsaver(
+    task="hole_jump", hole_width=0.2, out=str(tmp_path), json_out=str(out), width=64, height=48
+  ):
+    demo.main([])
+  outcome = json.loads(out.read_text())
+  assert set(outcome) >= {"success", "time_s", "transitions", "video", "timeline"}
+  # The planner asked for the run, then the jump: the transitions say so, in order.
+  motions = [t[2] for t in outcome["transitions"]]
+  assert motions[:2] == ["canter", "jump"]
+  frames = imageio.mimread(outcome["video"], memtest=False)
+  assert len(frames) == round(outcome["time_s"] / 0.025)
+  assert imageio.imread(outcome["timeline"]).std() > 10

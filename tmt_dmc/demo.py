@@ -1,7 +1,8 @@
 """The README's main job.
 
-    MUJOCO_GL=osmesa python -m tmt_dmc.demo --out=out/demo                  # the motions
-    MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=hole_jump --out=out/demo # a task
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --out=out/demo                  # hole jump
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=goal_reach --out=out/demo
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=motions --out=out/demo   # the motions
 
 `--task=motions` writes `motions.png`, a contact sheet of each motion's key poses (one
 row a motion, one column a phase), and `motions.mp4`, two cycles of each motion played on
@@ -25,10 +26,10 @@ from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("task", "motions", ["motions", "hole_jump", "goal_reach"], "What to show.")
+flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach", "motions"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
 flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
-flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
+flags.DEFINE_float("hole_width", 0.645, "hole_jump: hole width, m (0.645: one body length).")
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")

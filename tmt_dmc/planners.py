@@ -12,6 +12,7 @@ import numpy as np
 
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
+from tmt_dmc.walkers.quadruped import LEGS as _LEGS
 
 
 def flight_of(motion):
@@ -169,6 +170,10 @@ def measure_jump_footprint(
   return JumpFootprint(**out, trials=trials, run_speed=run_speed, jump_speed=jump_speed)
 
 
+# The run template's speed follows a new directive with about this time constant.
+SPEED_LAG_S = 0.5
+
+
 class HoleJumpPlanner:
   """Run, jump each hole of a `HoleJump` task, run on to the goal.
 
@@ -189,6 +194,7 @@ class HoleJumpPlanner:
     jump_speed=None,
     footprint=None,
     min_alive=0.9,
+    land_motion="trot",
   ):
     self.controller = controller
     self.runner = runner
@@ -204,6 +210,7 @@ class HoleJumpPlanner:
       controller, run_motion, jump_motion, self.run_speed, self.jump_speed, self.jump_window
     )
     self.min_alive = min_alive
+    self.land_motion = land_motion
     self.reset()
 
   def reset(self):
@@ -221,16 +228,24 @@ class HoleJumpPlanner:
     """Destination phases from which the jump lifts off within 0.3 of its cycle."""
     return ((self.lift_phase - 0.3) % 1.0, self.lift_phase)
 
-  def room(self, physics, hole):
+  def room(self, physics, hole, speed=None):
     """Per wait (0 .. the controller's horizon): the predicted room (m) at the take-off
-    edge and at the landing edge of `hole` if the jump switched after that wait."""
+    edge and at the landing edge of `hole` if the jump switched after that wait.
+
+    speed: the run's speed directive from now on (default: the current speed held); the
+    torso is predicted to reach it with a first-order lag of `SPEED_LAG_S`.
+    """
     task, footprint = self.runner.task, self.footprint
     start, end = hole
     dt = self.runner.control_timestep
     horizon = int(self.controller.max_wait_s / dt)
     waits = np.arange(horizon + 1)
     forward = float(np.dot(physics.data.qvel[task._index.root_qvel][:2], _heading(task, physics)))
-    x = task.torso_x(physics) + forward * waits * dt
+    t = waits * dt
+    x = task.torso_x(physics) + forward * t
+    if speed is not None:
+      lag = SPEED_LAG_S
+      x += (speed - forward) * (t - lag * (1.0 - np.exp(-t / lag)))
     phases = (task.phase + waits * dt / self.run_period) % 1.0
     cell = np.floor(phases * footprint.cells + 0.5).astype(int) % footprint.cells
     before = start - (x + footprint.takeoff[cell])
@@ -239,6 +254,24 @@ class HoleJumpPlanner:
     before = np.where(usable & np.isfinite(before), before, -np.inf)
     after = np.where(usable & np.isfinite(after), after, -np.inf)
     return before, after
+
+  def _run_up_speed(self, physics, hole):
+    """The run's speed directive (within its range) that leaves the most room at the
+    best switch; the nominal run speed while no switch within the horizon can clear it."""
+    from tmt_dmc.sim.env import directive_range
+
+    low, high = directive_range(motions.get(self.run_motion))
+    speeds = np.linspace(low[0], high[0], 9)
+    best_room = []
+    for speed in speeds:
+      before, after = self.room(physics, hole, speed)
+      best_room.append(np.max(np.minimum(before, after)))
+    best_room = np.array(best_room)
+    if not np.isfinite(best_room.max()) or best_room.max() < -0.5:
+      return self.run_speed
+    # Among the speeds within 2 cm of the best room, the one nearest the nominal speed.
+    near = np.flatnonzero(best_room >= best_room.max() - 0.02)
+    return float(speeds[near[np.argmin(np.abs(speeds[near] - self.run_speed))]])
 
   def step(self, physics):
     """Called once per control step, before `controller.act`."""
@@ -251,7 +284,11 @@ class HoleJumpPlanner:
     if self.state == "run" and self.hole < len(holes) and not self.controller.pending:
       if task.motion.name != self.run_motion:
         return
-      before, after = self.room(physics, holes[self.hole])
+      # Stride adjustment: the run's speed decides where the torso is when the run's
+      # phase next allows a safe switch; choose the speed that leaves the most room.
+      speed = self._run_up_speed(physics, holes[self.hole])
+      self.runner.directive[0] = (speed, 0.0)
+      before, after = self.room(physics, holes[self.hole], speed)
       room = np.minimum(before, after)
       best = int(np.argmax(room))
       # Commit once the best switch is imminent: the prediction is freshest then.
@@ -263,11 +300,28 @@ class HoleJumpPlanner:
     if self.state == "jump" and not self.controller.pending:
       jumping = task.motion.name == self.jump_motion
       _, end = holes[self.hole]
-      landed = jumping and task.torso_x(physics) > end + 0.2 and task.phase >= self.land_phase
+      # Landed: every foot beyond the hole and at least two of them down; run on at once
+      # rather than jump again from the far edge.
+      feet_x, contacts = _feet(task, physics)
+      landed = jumping and feet_x.min() > end + 0.02 and contacts.sum() >= 2
       if landed:
         self.hole += 1
-        self._request(self.run_motion, self.run_speed)
+        # Run on in the gait the tensor lands most reliably in (J->T beats J->C).
+        after = self.land_motion if self.hole >= len(holes) else self.run_motion
+        self._request(after, motions.get(after).speed)
         self.state = "run"
+
+
+def _feet(task, physics):
+  """(x of the four feet's centres, their ground contact flags) of a Composer task."""
+  model = physics.model
+  ids = [model.name2id(f"walker/{leg}_foot", "geom") for leg in _LEGS]
+  contacts = np.zeros(len(ids), dtype=bool)
+  for contact in physics.data.contact[: physics.data.ncon]:
+    for k, geom in enumerate(ids):
+      if geom in (contact.geom1, contact.geom2):
+        contacts[k] = True
+  return physics.data.geom_xpos[ids, 0].copy(), contacts
 
 
 def _heading(task, physics):

@@ -55,6 +55,24 @@ def make_planner(task, controller, runner):
   return planners.GoalReachPlanner(controller, runner, far_motion=far)
 
 
+def footprint_summary(footprint, min_alive):
+  """The jump's measured footprint (`planners.JumpFootprint`) as JSON, with the widest
+  hole it could clear at perfect timing from a run phase that survives `min_alive`."""
+  usable = np.nan_to_num(footprint.alive) >= min_alive
+  gaps = np.where(usable, np.nan_to_num(footprint.gap, nan=-np.inf), -np.inf)
+  return {
+    "widest_clearable_hole_m": float(gaps.max()) if np.isfinite(gaps.max()) else None,
+    "usable_run_phases": int(usable.sum()),
+    "cells": footprint.cells,
+    "alive": np.round(footprint.alive, 3).tolist(),
+    "takeoff_m": np.round(footprint.takeoff, 3).tolist(),
+    "landing_m": np.round(footprint.landing, 3).tolist(),
+    "gap_m": np.round(footprint.gap, 3).tolist(),
+    "run_speed": footprint.run_speed,
+    "jump_speed": footprint.jump_speed,
+  }
+
+
 def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
   """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1."""
   rows = []
@@ -63,10 +81,14 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
   for episode in tqdm(range(episodes), desc=task, disable=not progress):
     env = tasks.load(task, random_state=seed + episode, **task_kwargs)
     runner = ComposerRunner(env)
-    result = planners.run_episode(env, controller, make_planner(task, controller, runner))
+    planner = make_planner(task, controller, runner)
+    result = planners.run_episode(env, controller, planner)
     rows.append(result["metrics"])
     env.close()
   times = [row["time_s"] for row in rows if row["success"]]
+  extra = {}
+  if task == "hole_jump":
+    extra["jump_footprint"] = footprint_summary(planner.footprint, planner.min_alive)
   return {
     "task": task,
     **{k: v for k, v in task_kwargs.items() if k != "vocabulary"},
@@ -74,6 +96,7 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
     "seed": seed,
     "success_rate": float(np.mean([row["success"] for row in rows])),
     "mean_time_s": float(np.mean(times)) if times else None,
+    **extra,
     "episodes_detail": rows,
   }
 
@@ -89,6 +112,9 @@ def main(argv):
     task_kwargs = {"distance_min": FLAGS.distance_min, "distance_max": FLAGS.distance_max}
   result = evaluate_task(controller, FLAGS.task, FLAGS.episodes, FLAGS.seed, **task_kwargs)
   summary = {k: v for k, v in result.items() if k != "episodes_detail"}
+  if "jump_footprint" in summary:
+    footprint = summary.pop("jump_footprint")
+    summary["widest_clearable_hole_m"] = footprint["widest_clearable_hole_m"]
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)
