@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tmt_dmc import planners, tasks
-from tmt_dmc.tasks.evaluate import make_controller
+from tmt_dmc.tasks.evaluation import make_controller
 from tmt_dmc.unified import ComposerRunner
 
 

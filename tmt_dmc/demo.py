@@ -94,7 +94,7 @@ def timeline_plot(path, timeline, transitions, title):
 def run_task(task):
   # Task modules load lazily: the motion gallery needs no templates or tensor.
   from tmt_dmc import planners, tasks
-  from tmt_dmc.tasks import evaluate as task_evaluate
+  from tmt_dmc.tasks import evaluation as task_evaluate
   from tmt_dmc.unified import ComposerRunner
 
   render.check_gl()

@@ -7,16 +7,12 @@
 """
 
 import json
-import os
 
-import numpy as np
 import torch
 from absl import app, flags
-from tqdm import tqdm
 
-from tmt_dmc import planners, tasks, templates, utils
-from tmt_dmc.tensor import storage
-from tmt_dmc.unified import ComposerRunner, UnifiedController
+from tmt_dmc import utils
+from tmt_dmc.tasks.evaluation import VOCABULARIES, evaluate_task, make_controller
 
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach"], "Task to evaluate.")
@@ -28,77 +24,6 @@ flags.DEFINE_float("distance_max", 10.0, "goal_reach: farthest target, m.")
 flags.DEFINE_list("vocab", None, "Motions (default: trot,canter,jump or trot,canter,stand,sit).")
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for the vocabulary).")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
-
-VOCABULARIES = {
-  "hole_jump": ("trot", "canter", "jump"),
-  "goal_reach": ("trot", "canter", "stand", "sit"),
-}
-VOCABULARY = VOCABULARIES["hole_jump"]
-
-
-def make_controller(vocabulary=VOCABULARY, tensor_path=None):
-  loaded = {name: templates.load(name) for name in vocabulary}
-  path = tensor_path or storage.default_path(vocabulary)
-  if not os.path.exists(path):
-    raise FileNotFoundError(
-      f"no transition tensor at {path}; build it with python -m tmt_dmc.tensor.build "
-      f"--vocab={','.join(vocabulary)}"
-    )
-  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
-  return UnifiedController(loaded, tensor)
-
-
-def make_planner(task, controller, runner):
-  if task == "hole_jump":
-    return planners.HoleJumpPlanner(controller, runner)
-  far = "canter" if "canter" in controller.templates else "trot"
-  return planners.GoalReachPlanner(controller, runner, far_motion=far)
-
-
-def footprint_summary(footprint, min_alive):
-  """The jump's measured footprint (`planners.JumpFootprint`) as JSON, with the widest
-  hole it could clear at perfect timing from a run phase that survives `min_alive`."""
-  usable = np.nan_to_num(footprint.alive) >= min_alive
-  gaps = np.where(usable, np.nan_to_num(footprint.gap, nan=-np.inf), -np.inf)
-  return {
-    "widest_clearable_hole_m": float(gaps.max()) if np.isfinite(gaps.max()) else None,
-    "usable_run_phases": int(usable.sum()),
-    "cells": footprint.cells,
-    "alive": np.round(footprint.alive, 3).tolist(),
-    "takeoff_m": np.round(footprint.takeoff, 3).tolist(),
-    "landing_m": np.round(footprint.landing, 3).tolist(),
-    "gap_m": np.round(footprint.gap, 3).tolist(),
-    "run_speed": footprint.run_speed,
-    "jump_speed": footprint.jump_speed,
-  }
-
-
-def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
-  """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1."""
-  rows = []
-  if task == "goal_reach":
-    task_kwargs.setdefault("vocabulary", tuple(controller.templates))
-  for episode in tqdm(range(episodes), desc=task, disable=not progress):
-    env = tasks.load(task, random_state=seed + episode, **task_kwargs)
-    runner = ComposerRunner(env)
-    planner = make_planner(task, controller, runner)
-    result = planners.run_episode(env, controller, planner)
-    rows.append(result["metrics"])
-    env.close()
-  times = [row["time_s"] for row in rows if row["success"]]
-  extra = {}
-  if task == "hole_jump":
-    extra["jump_footprint"] = footprint_summary(planner.footprint, planner.min_alive)
-  return {
-    "task": task,
-    **{k: v for k, v in task_kwargs.items() if k != "vocabulary"},
-    "episodes": episodes,
-    "seed": seed,
-    "success_rate": float(np.mean([row["success"] for row in rows])),
-    "mean_time_s": float(np.mean(times)) if times else None,
-    **extra,
-    "episodes_detail": rows,
-  }
 
 
 def main(argv):
