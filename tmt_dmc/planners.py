@@ -195,6 +195,7 @@ class HoleJumpPlanner:
     footprint=None,
     min_alive=0.9,
     land_motion="trot",
+    settle_cycles=1.0,
   ):
     self.controller = controller
     self.runner = runner
@@ -211,6 +212,7 @@ class HoleJumpPlanner:
     )
     self.min_alive = min_alive
     self.land_motion = land_motion
+    self.settle_cycles = float(settle_cycles)
     self.reset()
 
   def reset(self):
@@ -218,6 +220,7 @@ class HoleJumpPlanner:
     self.hole = 0
     self.log = []
     self.margins = []  # (hole, predicted room at the take-off edge, at the landing edge)
+    self._landed_step = None
 
   def _request(self, motion, speed, **kwargs):
     self.controller.request(self.runner, 0, motion, directive=(speed, 0.0), **kwargs)
@@ -304,7 +307,13 @@ class HoleJumpPlanner:
       # rather than jump again from the far edge.
       feet_x, contacts = _feet(task, physics)
       landed = jumping and feet_x.min() > end + 0.02 and contacts.sum() >= 2
-      if landed:
+      if landed and self._landed_step is None:
+        self._landed_step = self.controller.steps
+      # Then one more jump on the far side before the switch: the tensor's transitions
+      # start from the jump's steady cycle, which the landing after a hole is not.
+      settle = round(self.settle_cycles * self.jump_period / self.runner.control_timestep)
+      if self._landed_step is not None and self.controller.steps - self._landed_step >= settle:
+        self._landed_step = None
         self.hole += 1
         # Run on in the gait the tensor lands most reliably in (J->T beats J->C).
         after = self.land_motion if self.hole >= len(holes) else self.run_motion
