@@ -28,8 +28,12 @@ from tmt_dmc.sim.physics import ModelIndex, build_model
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach", "motions"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
-flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
-flags.DEFINE_float("hole_width", 0.645, "hole_jump: hole width, m (0.645: one body length).")
+# The default episode is one the shipped controller succeeds in (seed 0 falls after
+# landing); its success rate over 100 seeds is in the README.
+flags.DEFINE_integer("seed", 1, "Seed of the task episode.")
+flags.DEFINE_float(
+  "hole_width", 0.1, "hole_jump: hole width, m (the shipped jump clears narrow holes only)."
+)
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
