@@ -26,6 +26,7 @@ import dataclasses
 import itertools
 import json
 import os
+import platform
 import time
 
 import numpy as np
@@ -246,6 +247,7 @@ def run(settings):
       "schedule": [step_key(v) for v in settings.schedule],
       "commit": commit,
       "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+      "machine": machine(),
     },
     "steady_state": steady,
     "templates": {
@@ -379,13 +381,27 @@ def _pair_label(pair):
   return f"{ABBREVIATIONS.get(m, m)}→{ABBREVIATIONS.get(n, n)}"
 
 
+def machine():
+  """Where the run ran, in words: the figures are wall-clock hours on it."""
+  return (
+    f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, {platform.python_version()}"
+  )
+
+
+def _budget_text(settings):
+  if settings.budget_frames is None:
+    return f"{settings.budget_hours} h"
+  return f"{settings.budget_frames:.2g} samples (at most {settings.budget_hours} h)"
+
+
 def markdown(result, settings):
   columns = pairs_of(settings.schedule[-1])
   lines = [
     "# Table 1: transition success and training cost",
     "",
-    f"Commit {result['settings']['commit']}, seed {settings.seed}, {settings.trials} trials per "
-    f"ordered pair, training budget {settings.budget_hours} h per trained strategy per "
+    f"Commit {result['settings']['commit']}, {result['settings'].get('date', '?')} on "
+    f"{result['settings'].get('machine', '?')}; seed {settings.seed}, {settings.trials} trials per "
+    f"ordered pair, training budget {_budget_text(settings)} per trained strategy per "
     "vocabulary step. Cells: ours (paper). Hours are cumulative wall-clock hours on this "
     "machine (paper: theirs), templates included where used.",
     "",
