@@ -47,24 +47,32 @@ from tmt_dmc.templates import checkpoint as template_checkpoint
 from tmt_dmc.tensor import evaluation, storage, transitions
 
 FLAGS = flags.FLAGS
-flags.DEFINE_list("strategies", list(STRATEGIES), f"Strategies, of {', '.join(STRATEGIES)}.")
-flags.DEFINE_list(
-  "vocab_schedule", ["trot+canter", "trot+canter+jump"], "Growing vocabularies, '+'-joined."
-)
-flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
-flags.DEFINE_integer("seed", 0, "Seed of training and evaluation.")
-flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
-flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
-flags.DEFINE_string("out", "benchmarks/results/compare", "Output folder (runs/ holds checkpoints).")
-flags.DEFINE_bool("quick", False, "Tiny settings (unless given explicitly): minutes end to end.")
-flags.DEFINE_integer("num_worlds", 256, "Evaluation worlds simulated together.")
-flags.DEFINE_integer("train_worlds", 256, "Training worlds (PPO).")
-flags.DEFINE_integer("steps_per_batch", 32, "PPO control steps per world per iteration.")
-flags.DEFINE_integer("minibatch", 2048, "PPO minibatch.")
-flags.DEFINE_list("hidden", ["256", "256"], "Hidden layers of the trained networks.")
-flags.DEFINE_integer("steady_worlds", 64, "Worlds measuring the templates' steady state.")
-flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
-flags.DEFINE_bool("progress", True, "Progress bars.")
+
+
+def define_flags():
+  """The command line's flags: defined only when this module runs as a program, so that
+  importing it (the tests do) does not clash with other absl programs' flags."""
+  flags.DEFINE_list("strategies", list(STRATEGIES), f"Strategies, of {', '.join(STRATEGIES)}.")
+  flags.DEFINE_list(
+    "vocab_schedule", ["trot+canter", "trot+canter+jump"], "Growing vocabularies, '+'-joined."
+  )
+  flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
+  flags.DEFINE_integer("seed", 0, "Seed of training and evaluation.")
+  flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
+  flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
+  flags.DEFINE_string(
+    "out", "benchmarks/results/compare", "Output folder (runs/ holds checkpoints)."
+  )
+  flags.DEFINE_bool("quick", False, "Tiny settings (unless given explicitly): minutes end to end.")
+  flags.DEFINE_integer("num_worlds", 256, "Evaluation worlds simulated together.")
+  flags.DEFINE_integer("train_worlds", 256, "Training worlds (PPO).")
+  flags.DEFINE_integer("steps_per_batch", 32, "PPO control steps per world per iteration.")
+  flags.DEFINE_integer("minibatch", 2048, "PPO minibatch.")
+  flags.DEFINE_list("hidden", ["256", "256"], "Hidden layers of the trained networks.")
+  flags.DEFINE_integer("steady_worlds", 64, "Worlds measuring the templates' steady state.")
+  flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+  flags.DEFINE_bool("progress", True, "Progress bars.")
+
 
 # --quick: what it sets, unless the flag is given on the command line.
 QUICK = {
@@ -550,4 +558,5 @@ def main(argv):
 
 
 if __name__ == "__main__":
+  define_flags()
   app.run(main)

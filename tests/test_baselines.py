@@ -2,6 +2,7 @@
 
 import os
 import re
+import types
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from tmt_dmc import motions, templates
 from tmt_dmc.baselines import common, gating, motion_imitation, tmt, value_function
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.switching import SwitchingWorlds
+from tmt_dmc.tensor import storage
 
 VOCABULARY = ("trot", "canter", "jump")
 TINY = {"num_worlds": 8, "steps_per_batch": 8, "minibatch": 64, "hidden": [16, 16]}
@@ -239,18 +241,24 @@ def test_imitation_ppo_improves_the_return(tmp_path):
     )
 
 
-def test_costs_come_from_the_checkpoints_and_the_build_logs(loaded):
+def test_costs_come_from_the_checkpoints_and_the_tensors(loaded):
   _, value_cost = value_function.controller(loaded, ("trot", "canter"))
   expected = loaded["trot"].metadata["wall_hours"] + loaded["canter"].metadata["wall_hours"]
   assert value_cost["hours"] == pytest.approx(expected)
   _, tmt_cost = tmt.controller(loaded, ("trot", "canter"))
-  # The T+C tensor's build log (its metadata has no population time): the summary JSON
-  # that names tmt_dmc/tensor/data/trot_canter.npz (167 s when this was written).
-  source = tmt_cost["breakdown"]["population_source"]
+  # The T+C tensor records its population time in its metadata.
+  tensor = storage.load(storage.default_path(("trot", "canter")))
+  assert tmt_cost["breakdown"]["population_source"] == "tensor metadata['population_wall_s']"
+  seconds = tensor.metadata["population_wall_s"]
+  assert tmt_cost["population_hours"] == pytest.approx(seconds / 3600) and seconds > 60
+  # A tensor without it (built before it was recorded): the build log's summary JSON.
+  hours, source = tmt.population_hours(
+    types.SimpleNamespace(metadata={}), storage.default_path(("trot", "canter"))
+  )
   assert source == os.path.join("benchmarks", "results", "tensor_tc", "build.txt")
   text = open(os.path.join(tmt.REPOSITORY, source)).read()
-  seconds = float(re.search(r'"wall_s_this_run": ([0-9.]+)', text).group(1))
-  assert tmt_cost["population_hours"] == pytest.approx(seconds / 3600) and seconds > 60
+  logged = float(re.search(r'"wall_s_this_run": ([0-9.]+)', text).group(1))
+  assert hours == pytest.approx(logged / 3600)
   assert tmt_cost["hours"] == pytest.approx(expected)
   with pytest.raises(FileNotFoundError, match="tensor.build"):
     tmt.controller(loaded, ("trot", "jump"))
