@@ -335,6 +335,7 @@ def run(settings):
           "seed": settings.seed,
           "commit": commit,
           "budget_hours": settings.budget_hours if strategy in TRAINED else None,
+          "budget_frames": settings.budget_frames if strategy in TRAINED else None,
           "trials_requested": settings.trials,
           "run": run_dir,
         }
