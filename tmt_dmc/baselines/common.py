@@ -13,7 +13,6 @@ import os
 import numpy as np
 import torch
 from tensordict import TensorDict
-from torchrl.collectors import Collector
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
@@ -335,14 +334,7 @@ def train_policy(
       seed=seed,
       num_threads=threads or os.cpu_count(),
     )
-    return Collector(
-      env,
-      actor,
-      frames_per_batch=frames_per_batch,
-      total_frames=remaining,
-      trust_policy=True,
-      auto_register_policy_transforms=False,
-    )
+    return ppo.local_collector(env, actor, frames_per_batch, remaining)
 
   return ppo.optimize(
     config,

@@ -124,14 +124,7 @@ def train(
       seed=seed,
       **env_kwargs,
     )
-    return Collector(
-      env,
-      actor,
-      frames_per_batch=frames_per_batch,
-      total_frames=remaining,
-      trust_policy=True,
-      auto_register_policy_transforms=False,
-    )
+    return local_collector(env, actor, frames_per_batch, remaining)
 
   return optimize(
     config,
@@ -148,6 +141,19 @@ def train(
     name=config["motion"],
     metadata={"motion_hash": checkpoint.motion_hash(motion)},
     init_from=init_from,
+  )
+
+
+def local_collector(env, actor, frames_per_batch, total_frames):
+  """TorchRL's single-process `Collector` as every local PPO run here builds it (the policy
+  is a plain TensorDict module: trusted, no transforms to register)."""
+  return Collector(
+    env,
+    actor,
+    frames_per_batch=frames_per_batch,
+    total_frames=total_frames,
+    trust_policy=True,
+    auto_register_policy_transforms=False,
   )
 
 
