@@ -80,3 +80,17 @@ def test_a_target_inside_the_turning_circle_is_recognised():
   assert planner._inside_turning_circle(None, np.array([0.5, -2.0]), 0.6, 0.3)
   assert not planner._inside_turning_circle(None, np.array([5.0, 0.0]), 0.6, 0.3)
   assert not planner._inside_turning_circle(None, np.array([0.0, 4.6]), 0.6, 0.3)
+
+
+def test_leap_statistics_measure_the_shipped_jump():
+  """The figure that bounds the hole jump: the shipped jump moves forward and leaps a gap
+  far shorter than its reference's 1.10 m (the README's explanation, kept honest)."""
+  from benchmarks.jump_leap import reference_gap
+  from tmt_dmc import templates
+  from tmt_dmc.templates.evaluation import leap_statistics
+
+  jump = templates.load("jump")
+  (row,) = leap_statistics(jump, [1.5], worlds=4, seconds=2.5)
+  assert row["flights"] > 0 and row["mean_forward_speed"] > 0.8
+  assert 0.0 < row["gap_m"] < 0.6
+  assert abs(reference_gap(jump.motion) - 1.10) < 0.01

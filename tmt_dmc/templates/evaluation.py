@@ -160,3 +160,73 @@ def evaluate(
     "checkpoint": template.metadata,
   }
   return result
+
+
+def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
+  """How far a template with a flight phase really leaps, per speed directive.
+
+  Unpushed worlds from random phases of the reference; for every flight (>= 4 control
+  steps with no foot down) after the first second: the gap along the heading between the
+  last foot to leave the ground and the first to meet it again (what a hole must be
+  narrower than), and the mean forward speed. The jump's reference leaves 1.10 m.
+  """
+  from tmt_dmc.sim import rewards
+  from tmt_dmc.sim.switching import SwitchingWorlds
+
+  motion = template.motion
+  rows = []
+  for speed in speeds:
+    sim = SwitchingWorlds((motion.name,), worlds, seed=seed)
+    try:
+      every = np.arange(worlds)
+      rng = np.random.default_rng(seed)
+      directive = np.tile([float(speed), 0.0], (worlds, 1))
+      sim.reset_to_reference(every, np.zeros(worlds, int), rng.random(worlds), directive, 0.02)
+      start_xy = sim.physics.qpos[:, :2].copy()
+      yaw = observations.yaw_of(sim.physics.qpos[:, 3:7])
+      heading = np.stack([np.cos(yaw), np.sin(yaw)], -1)
+      steps = round(seconds / sim.control_timestep)
+      contacts = np.zeros((steps, worlds, 4), dtype=bool)
+      feet_x = np.zeros((steps, worlds, 4))
+      forward = np.zeros((steps, worlds))
+      fell = np.zeros(worlds, dtype=bool)
+      for step in range(steps):
+        result = sim.step(template.act(sim.observe()))
+        fell |= result["fell"] | result["diverged"]
+        qpos = sim.physics.qpos
+        along = np.sum((qpos[:, :2] - start_xy) * heading, axis=-1)
+        feet = rewards.foot_positions_in_heading_frame(qpos[:, :7], qpos[:, 7:19])
+        contacts[step] = result["contacts"]
+        feet_x[step] = along[:, None] + feet[..., 0]
+        forward[step] = np.sum(sim.physics.qvel[:, :2] * heading, axis=-1)
+    finally:
+      sim.close()
+    first_second = round(1.0 / sim.control_timestep)
+    gaps = []
+    for world in np.flatnonzero(~fell):
+      airborne = ~contacts[:, world].any(axis=-1)
+      runs = np.convolve(airborne, np.ones(4), mode="valid") >= 4
+      starts = np.flatnonzero(runs[1:] & ~runs[:-1]) + 1
+      for begin in starts[starts > first_second]:
+        offs, ons = [], []
+        for foot in range(4):
+          down = contacts[:, world, foot]
+          before, after = np.flatnonzero(down[:begin]), np.flatnonzero(down[begin:]) + begin
+          if len(before) and len(after):
+            offs.append(feet_x[before[-1], world, foot])
+            ons.append(feet_x[after[0], world, foot])
+        if len(offs) == 4:
+          gaps.append(min(ons) - max(offs))
+    alive = ~fell
+    rows.append(
+      {
+        "speed_directive": float(speed),
+        "alive_rate": float(alive.mean()),
+        "mean_forward_speed": float(forward[first_second:, alive].mean()) if alive.any() else None,
+        "flights": len(gaps),
+        "gap_m": float(np.mean(gaps)) if gaps else None,
+        "gap_p10_m": float(np.percentile(gaps, 10)) if gaps else None,
+        "gap_p90_m": float(np.percentile(gaps, 90)) if gaps else None,
+      }
+    )
+  return rows
