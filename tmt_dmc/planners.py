@@ -12,6 +12,7 @@ import numpy as np
 
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
+from tmt_dmc.templates.evaluation import flight_edges
 from tmt_dmc.walkers.quadruped import LEGS as _LEGS
 
 
@@ -143,18 +144,11 @@ def measure_jump_footprint(
       ok[world] = False
       continue
     first = int(np.flatnonzero(runs)[0])
-    offs, ons = [], []
-    for foot in range(4):
-      down = contacts[:, world, foot]
-      before, after = np.flatnonzero(down[:first]), np.flatnonzero(down[first:]) + first
-      if not len(before) or not len(after):
-        break
-      offs.append(feet_x[before[-1], world, foot])
-      ons.append(feet_x[after[0], world, foot])
+    edges = flight_edges(contacts[:, world], feet_x[:, world], first)
+    if edges is None:
+      ok[world] = False
     else:
-      takeoff[world], landing[world] = max(offs), min(ons)
-      continue
-    ok[world] = False
+      takeoff[world], landing[world] = edges
   cell = np.floor(phases * cells + 0.5).astype(int) % cells
   out = {key: np.full(cells, np.nan) for key in ("takeoff", "landing", "gap_spread", "alive")}
   trials = np.bincount(cell, minlength=cells)

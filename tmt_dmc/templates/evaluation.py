@@ -162,6 +162,21 @@ def evaluate(
   return result
 
 
+def flight_edges(contacts, feet_x, begin):
+  """(x of the last foot to leave the ground, x of the first to meet it again) around the
+  flight that starts at step `begin`, from one world's (T, 4) contacts and foot x; None
+  when some foot has no contact before or after it."""
+  offs, ons = [], []
+  for foot in range(contacts.shape[1]):
+    down = contacts[:, foot]
+    before, after = np.flatnonzero(down[:begin]), np.flatnonzero(down[begin:]) + begin
+    if not len(before) or not len(after):
+      return None
+    offs.append(feet_x[before[-1], foot])
+    ons.append(feet_x[after[0], foot])
+  return max(offs), min(ons)
+
+
 def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
   """How far a template with a flight phase really leaps, per speed directive.
 
@@ -208,15 +223,9 @@ def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
       runs = np.convolve(airborne, np.ones(4), mode="valid") >= 4
       starts = np.flatnonzero(runs[1:] & ~runs[:-1]) + 1
       for begin in starts[starts > first_second]:
-        offs, ons = [], []
-        for foot in range(4):
-          down = contacts[:, world, foot]
-          before, after = np.flatnonzero(down[:begin]), np.flatnonzero(down[begin:]) + begin
-          if len(before) and len(after):
-            offs.append(feet_x[before[-1], world, foot])
-            ons.append(feet_x[after[0], world, foot])
-        if len(offs) == 4:
-          gaps.append(min(ons) - max(offs))
+        edges = flight_edges(contacts[:, world], feet_x[:, world], begin)
+        if edges is not None:
+          gaps.append(edges[1] - edges[0])
     alive = ~fell
     rows.append(
       {
