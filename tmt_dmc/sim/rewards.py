@@ -14,6 +14,9 @@ from tmt_dmc.walkers import quadruped
 
 WEIGHTS = {"pose": 0.45, "velocity": 0.05, "end_effector": 0.15, "root": 0.15, "directive": 0.2}
 SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "directive": 2.0}
+# (m/s)^2 of vertical root velocity error weighs like this many m^2 of height error: a
+# 1 m/s short takeoff costs the root term as much as 0.22 m of height.
+VERTICAL_VELOCITY_WEIGHT = 0.05
 
 
 def foot_positions_in_heading_frame(root_qpos, joint_qpos):
@@ -53,14 +56,18 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
   velocity_error = np.sum((joint_qvel - motion.joint_velocities(phase)) ** 2, axis=-1)
   feet = foot_positions_in_heading_frame(root_qpos, joint_qpos)
   feet_error = np.sum((feet - motion.foot_positions(phase)) ** 2, axis=(-1, -2))
-  # Root: height and the torso's tilt (gravity seen in the torso frame) against the
-  # reference's.
+  # Root: height, vertical velocity and the torso's tilt (gravity seen in the torso
+  # frame) against the reference's. The vertical velocity pays for the push itself: a
+  # jump that takes off weakly loses only centimetres of apex height, which the height
+  # error barely sees.
   gravity = observations.quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
   reference_gravity = observations.quat_rotate_inverse(
     motion.root_orientation(phase), np.array([0.0, 0.0, -1.0])
   )
-  root_error = (root_qpos[:, 2] - motion.root_height(phase)) ** 2 + np.sum(
-    (gravity - reference_gravity) ** 2, axis=-1
+  root_error = (
+    (root_qpos[:, 2] - motion.root_height(phase)) ** 2
+    + VERTICAL_VELOCITY_WEIGHT * (root_qvel[:, 2] - motion.root_velocity(phase)[:, 2]) ** 2
+    + np.sum((gravity - reference_gravity) ** 2, axis=-1)
   )
   # Directive: forward speed along the heading and turning rate about world z.
   yaw = observations.yaw_of(quat)
