@@ -44,7 +44,13 @@ from tmt_dmc.walkers import quadruped
 flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
 flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
 flags.DEFINE_integer("threads", None, "Physics threads. Defaults to os.cpu_count().")
-flags.DEFINE_integer("num_worlds", 64, "Worlds stepped together (limit and batched).")
+flags.DEFINE_integer(
+  "num_worlds",
+  None,
+  "Worlds stepped together (limit and batched). Default: 64, or for --workload=tensor "
+  "population's own default batch (256).",
+)
+flags.DEFINE_integer("rounds", 3, "--workload=tensor: alternating limit/population rounds.")
 flags.DEFINE_enum("workload", "env", ["env", "tensor"], "What the batched path runs.")
 flags.DEFINE_bool("include_naive", True, "Also measure the naive Composer + Collector path.")
 
@@ -54,6 +60,8 @@ PHYSICS_TIMESTEP = 0.005
 CONTROL_TIMESTEP = 0.025
 PHYSICS_STEPS_PER_FRAME = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
 HIDDEN_SIZES = (256, 256)
+# Transition samples simulated together: `tmt_dmc.tensor.build`'s default.
+POPULATION_WORLDS = 256
 STAND_ACTION = np.tile(quadruped.STAND_JOINTS, len(quadruped.LEGS))
 # Simulated seconds before timing: lets the suite quadruped land after its reset drop,
 # so both models are timed in steady contact with the ground.
@@ -403,67 +411,117 @@ def machine_info():
   }
 
 
-def measure_population(vocabulary, num_worlds, threads, chunks=2):
-  """Tensor population throughput in physics steps/s, with the shipped templates.
+class Population:
+  """Tensor population in physics steps/s, with the shipped templates.
 
-  Simulates `chunks` batches of transition samples exactly as population does (warm-up,
-  switch, horizon: `tmt_dmc.tensor.transitions.simulate`), counting every physics step
-  of every world.
+  Each `measure()` simulates a round of chunks of the default grid's transition
+  samples through population's own local runner (`population.LocalWorkers`: one chunk
+  per worker thread, warm-up, switch, horizon), counting every physics step of every world.
+  Templates and the steady-state statistics are built once, outside the timing.
   """
-  from tmt_dmc import templates as template_library
-  from tmt_dmc.sim.switching import SwitchingWorlds
-  from tmt_dmc.tensor import transitions
 
-  loaded = {name: template_library.load(name) for name in vocabulary}
-  steady = transitions.steady_state(loaded, vocabulary, num_worlds=16, seconds=2.5)
-  worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=threads, seed=0)
-  rng = np.random.default_rng(0)
-  periods = worlds.periods
-  steps = 0
-  start = time.perf_counter()
-  for _ in range(chunks):
-    source = rng.integers(len(vocabulary), size=num_worlds)
-    destination = (source + 1 + rng.integers(len(vocabulary) - 1, size=num_worlds)) % len(
-      vocabulary
-    )
-    transitions.simulate(
-      worlds, loaded, source, rng.random(num_worlds), destination, rng.random(num_worlds), steady
-    )
-    warmup = int(np.ceil(max(1.0, 2.0 * periods[source].max()) / worlds.control_timestep))
-    steps += (warmup + int(round(5.0 / worlds.control_timestep))) * num_worlds
-  elapsed = time.perf_counter() - start
-  worlds.close()
-  return {
-    "population_steps_per_s": steps * PHYSICS_STEPS_PER_FRAME / elapsed,
-    "population_samples_per_s": chunks * num_worlds / elapsed,
-    "population_vocabulary": list(vocabulary),
-  }
+  def __init__(self, vocabulary, num_worlds, threads, seed=0):
+    from tmt_dmc import templates as template_library
+    from tmt_dmc.tensor import population, transitions
+    from tmt_dmc.tensor.outcomes import TransitionTensor
+
+    self.vocabulary = list(vocabulary)
+    self.threads = threads
+    self.templates = {name: template_library.load(name) for name in vocabulary}
+    steady = transitions.steady_state(self.templates, vocabulary, num_worlds=16, seconds=2.5)
+    grid = TransitionTensor.empty(vocabulary, 24, 24, 4)
+    self.chunks = population.sample_chunks(grid, num_worlds, seed)
+    self.settings = {
+      "num_worlds": num_worlds,
+      "seed": seed,
+      "warmup_s": 1.0,
+      "horizon_s": 5.0,
+      "steady": steady,
+      "vocabulary": tuple(vocabulary),
+      "source_phases": grid.source_phases,
+      "destination_phases": grid.destination_phases,
+    }
+    self.periods = np.array([self.templates[name].period for name in vocabulary])
+    self.next_chunk = 0
+    self.workers = population.LocalWorkers(vocabulary, num_worlds, seed, threads)
+
+  def measure(self):
+    """(physics steps/s, samples/s) over one chunk per core."""
+    todo = list(range(self.next_chunk, self.next_chunk + self.workers.workers))
+    self.next_chunk = todo[-1] + 1
+    start = time.perf_counter()
+    for _ in self.workers.run(self.templates, self.chunks, todo, self.settings):
+      pass
+    elapsed = time.perf_counter() - start
+    dt = CONTROL_TIMESTEP
+    steps = samples = 0
+    for k in todo:
+      chunk = np.resize(self.chunks[k], (self.settings["num_worlds"], 5))
+      warmup = int(np.ceil(max(1.0, 2.0 * self.periods[chunk[:, 0]].max()) / dt))
+      steps += (warmup + int(round(self.settings["horizon_s"] / dt))) * len(chunk)
+      samples += len(self.chunks[k])
+    return steps * PHYSICS_STEPS_PER_FRAME / elapsed, samples / elapsed
+
+  def close(self):
+    self.workers.close()
 
 
-def run_tensor_benchmark(seconds, threads, num_worlds, vocabulary=("trot", "canter", "jump")):
-  """`--workload=tensor`: population throughput beside raw rollout on the same cores."""
+def run_tensor_benchmark(
+  seconds, threads, num_worlds, rounds=3, vocabulary=("trot", "canter", "jump")
+):
+  """`--workload=tensor`: population throughput beside raw rollout on the same cores.
+
+  The two alternate for `rounds` rounds (limit, then one population batch) and each
+  round gives a ratio; the reported ratio is the median round's. On a shared machine a
+  neighbour's burst then spoils one round, not the figure.
+  """
   walker = walker_model()
-  results = {"limit_steps_per_s": measure_rollout(*walker, num_worlds, threads, seconds)}
-  results.update(measure_population(vocabulary, num_worlds, threads))
-  results["ratio_population_to_limit"] = _ratio(
-    results["population_steps_per_s"], results["limit_steps_per_s"]
-  )
+  population = Population(vocabulary, num_worlds, threads)
+  limits, rates, samples = [], [], []
+  try:
+    for _ in range(rounds):
+      limits.append(measure_rollout(*walker, num_worlds, threads, seconds))
+      rate, sample_rate = population.measure()
+      rates.append(rate)
+      samples.append(sample_rate)
+  finally:
+    population.close()
+  ratios = [rate / limit for rate, limit in zip(rates, limits, strict=True)]
+  median = int(np.argsort(ratios)[len(ratios) // 2])
+  results = {
+    "limit_steps_per_s": limits[median],
+    "population_steps_per_s": rates[median],
+    "population_samples_per_s": samples[median],
+    "population_vocabulary": list(vocabulary),
+    "ratio_population_to_limit": ratios[median],
+    "rounds": {
+      "limit_steps_per_s": limits,
+      "population_steps_per_s": rates,
+      "ratio_population_to_limit": ratios,
+    },
+  }
   results["targets"] = {"ratio_population_to_limit": ">= 0.7"}
   results["config"] = {
     "threads": threads,
     "num_worlds": num_worlds,
     "workload": "tensor",
     "seconds": seconds,
+    "rounds": rounds,
   }
   results["machine"] = machine_info()
   return results
 
 
-def run_benchmark(seconds=5.0, threads=None, num_worlds=64, workload="env", include_naive=True):
+def run_benchmark(
+  seconds=5.0, threads=None, num_worlds=None, workload="env", include_naive=True, rounds=3
+):
   """Runs every measurement and returns the results as a JSON-ready dict."""
   if workload == "tensor":
     torch.set_num_threads(1)
-    return run_tensor_benchmark(seconds, threads or os.cpu_count() or 1, num_worlds)
+    return run_tensor_benchmark(
+      seconds, threads or os.cpu_count() or 1, num_worlds or POPULATION_WORLDS, rounds=rounds
+    )
+  num_worlds = num_worlds or 64
   if workload != "env":
     raise app.UsageError(f"Unknown --workload={workload!r}.")
   threads = threads or os.cpu_count() or 1
@@ -588,6 +646,7 @@ def main(argv):
     num_worlds=FLAGS.num_worlds,
     workload=FLAGS.workload,
     include_naive=FLAGS.include_naive,
+    rounds=FLAGS.rounds,
   )
   if FLAGS.workload == "tensor":
     print(json.dumps(results, indent=2))

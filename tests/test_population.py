@@ -89,6 +89,16 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path):
   assert loaded.metadata["population_wall_s"] > partial.metadata["population_wall_s"] > 0.0
 
 
+def test_worker_threads_give_the_same_tensor(templates):
+  # Chunks run concurrently on two worker threads, finishing in any order: the tensor
+  # must be the one a single worker makes.
+  single = _populate(templates, workers=1, num_threads=1)
+  threaded = _populate(templates, workers=2, num_threads=2)
+  assert threaded.is_complete()
+  for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    np.testing.assert_array_equal(getattr(threaded, field), getattr(single, field), err_msg=field)
+
+
 def test_resume_refuses_other_templates(templates, tmp_path):
   path = str(tmp_path / "tensor.npz")
   _populate(templates, path=path, max_chunks=1)

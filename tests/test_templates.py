@@ -104,6 +104,23 @@ def test_training_improves_the_reward(tmp_path):
   assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.01, rewards
 
 
+def test_fast_deterministic_action_is_the_actors_own():
+  # act() skips TorchRL's TensorDict plumbing for deterministic actions: it must give
+  # the ProbabilisticActor's deterministic sample exactly, on a trained template with
+  # actions far from zero.
+  from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+  template = TemplateController(checkpoint.load(checkpoint.shipped_path("jump")))
+  obs = torch.as_tensor(
+    np.random.default_rng(0).normal(size=(64, observations.SIZE)), dtype=torch.float32
+  )
+  with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    expected = template.actor(TensorDict({"observation": obs}, batch_size=[64]))["action"]
+  fast = template.act(obs.numpy())
+  assert np.abs(fast).max() > 0.5
+  np.testing.assert_array_equal(fast, expected.numpy())
+
+
 def test_checkpoint_round_trip_and_controller(tmp_path):
   config = tiny_config()
   payload = train.train(config, str(tmp_path), total_frames=256, max_hours=1, progress=False)

@@ -83,9 +83,11 @@ def test_json_records_machine_and_config(results):
 def test_tensor_workload_reports_population_throughput(tmp_path):
   out = tmp_path / "tensor.json"
   completed = _run_benchmark(
-    "--workload=tensor", "--seconds=0.2", "--num_worlds=4", f"--json_out={out}"
+    "--workload=tensor", "--seconds=0.2", "--num_worlds=4", "--rounds=2", f"--json_out={out}"
   )
   assert completed.returncode == 0, completed.stderr[-2000:]
   results = json.loads(out.read_text())
   assert results["population_steps_per_s"] > 0 and results["limit_steps_per_s"] > 0
   assert 0 < results["ratio_population_to_limit"]
+  rounds = results["rounds"]["ratio_population_to_limit"]
+  assert len(rounds) == 2 and results["ratio_population_to_limit"] in rounds

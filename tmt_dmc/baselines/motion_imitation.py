@@ -66,7 +66,8 @@ class _Reference:
   The directive's target speed follows the reference's speed profile (see
   `rewards.target_forward_speed`, linear in the directive's speed): `root_velocity`
   carries the stitched profile, the target speed per unit of directive speed, and
-  `speed` is 1, so the target is the profile times the directive's speed.
+  `speed` is 1, so the target is the profile times the directive's speed; its vertical
+  component is the reference's vertical velocity (the root term's).
   """
 
   speed = 1.0
@@ -91,7 +92,8 @@ class _Reference:
 
   def root_velocity(self, phase):
     profile = self._state["speed_profile"]
-    return np.stack([profile, np.zeros_like(profile), np.zeros_like(profile)], axis=-1)
+    vertical = self._state["vertical_velocity"]
+    return np.stack([profile, np.zeros_like(profile), vertical], axis=-1)
 
 
 def speed_profile(motion, phase):
@@ -237,6 +239,7 @@ class StitchedReference:
       ("root_height", ()),
       ("foot_contacts", (4,)),
       ("speed_profile", ()),
+      ("vertical_velocity", ()),
     ):
       out[key] = np.zeros((len(index), *shape), dtype=bool if key == "foot_contacts" else float)
     beta = self.blend()[index]
@@ -245,6 +248,7 @@ class StitchedReference:
       if len(chosen):
         state = motion.state(self.phase[index[chosen]])
         state["speed_profile"] = speed_profile(motion, self.phase[index[chosen]])
+        state["vertical_velocity"] = state["root_velocity"][:, 2]
         for key in out:
           out[key][chosen] = state[key]
     fading = np.flatnonzero(self.fading()[index])
@@ -254,9 +258,10 @@ class StitchedReference:
         continue
       source = motion.state(self.fade_phase[index[chosen]])
       source["speed_profile"] = speed_profile(motion, self.fade_phase[index[chosen]])
+      source["vertical_velocity"] = source["root_velocity"][:, 2]
       weight = beta[chosen]
       blended = ("joint_angles", "joint_velocities", "foot_positions", "root_height")
-      for key in (*blended, "speed_profile"):
+      for key in (*blended, "speed_profile", "vertical_velocity"):
         w = weight.reshape(-1, *([1] * (out[key].ndim - 1)))
         out[key][chosen] = (1.0 - w) * source[key] + w * out[key][chosen]
       quat_source = source["root_orientation"]

@@ -49,6 +49,21 @@ def target_forward_speed(motion, phase, directive):
   return motion.root_velocity(phase)[:, 0] * (directive[:, 0] / motion.speed)
 
 
+def _directive_error(motion, phase, directive, quat, root_qvel):
+  # Forward speed along the heading and turning rate about world z.
+  yaw = observations.yaw_of(quat)
+  forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
+  yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
+  target = target_forward_speed(motion, phase, directive)
+  return (forward_speed - target) ** 2 + 0.25 * (yaw_rate - directive[:, 1]) ** 2
+
+
+def directive_term(motion, phase, directive, root_qpos, root_qvel):
+  """The directive term alone, (N,) in [0, 1]: the transition tensor's control reward."""
+  error = _directive_error(motion, phase, directive, root_qpos[:, 3:7], root_qvel)
+  return np.exp(-SCALES["directive"] * error)
+
+
 def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, joint_qvel):
   """Each term of the reward, a dict of (N,) arrays in [0, 1]."""
   quat = root_qpos[:, 3:7]
@@ -69,13 +84,7 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
     + VERTICAL_VELOCITY_WEIGHT * (root_qvel[:, 2] - motion.root_velocity(phase)[:, 2]) ** 2
     + np.sum((gravity - reference_gravity) ** 2, axis=-1)
   )
-  # Directive: forward speed along the heading and turning rate about world z.
-  yaw = observations.yaw_of(quat)
-  forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
-  yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
-  directive_error = (forward_speed - target_forward_speed(motion, phase, directive)) ** 2 + 0.25 * (
-    yaw_rate - directive[:, 1]
-  ) ** 2
+  directive_error = _directive_error(motion, phase, directive, quat, root_qvel)
   errors = {
     "pose": pose_error,
     "velocity": velocity_error,

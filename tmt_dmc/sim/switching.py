@@ -126,14 +126,18 @@ class SwitchingWorlds:
       self.physics, self.index, self.previous_action, self.phase, self.directive
     )
 
-  def step(self, action, xfrc_applied=None):
+  def step(self, action, xfrc_applied=None, measure="reward"):
     """One control period for every world under residual `action` (N, 12).
 
     Returns a dict of (N,) arrays: `fell`, `diverged`, `effort` (sum over substeps and
-    joints of |torque| dt, N m s), `reward` and `control_reward` (the directive term of
-    the imitation reward, in [0, 1]), `pose_error` (RMS joint error to the reference,
-    rad), and `contacts` (N, 4).
+    joints of |torque| dt, N m s), `contacts` (N, 4), and what `measure` asks for.
+    "reward": `reward` (the imitation reward), `control_reward` (its directive term, in
+    [0, 1]) and `pose_error` (RMS joint error to the reference, rad); "transition":
+    `control_reward` and `pose_error` (what a transition's outcome needs); "none":
+    neither (a warm-up, where only falls count).
     """
+    if measure not in ("reward", "transition", "none"):
+      raise ValueError(f"measure must be 'reward', 'transition' or 'none'; got {measure!r}")
     action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     ctrl = np.zeros((self.num_worlds, self.model.nu))
     ctrl[:, self.index.actuators] = np.clip(
@@ -144,36 +148,48 @@ class SwitchingWorlds:
     sensors, diverged = self.physics.step(ctrl, xfrc_applied)
     self.previous_action = action
     self.phase = (self.phase + self.control_timestep / self.periods[self.active]) % 1.0
-    fell = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=(1, 2))
-    fell |= self.physics.qpos[:, self.index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
+    index = self.index
+    fell = np.any(sensors[:, :, index.fall_touch] > 0.0, axis=(1, 2))
+    fell |= self.physics.qpos[:, index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
     fell &= ~diverged
-    effort = np.abs(sensors[:, :, self.index.actuator_force]).sum(axis=(1, 2))
+    effort = np.abs(sensors[:, :, index.actuator_force]).sum(axis=(1, 2))
     effort *= self.physics_timestep
-    reward = np.zeros(self.num_worlds)
-    control_reward = np.zeros(self.num_worlds)
-    pose_error = np.zeros(self.num_worlds)
-    qpos, qvel, index = self.physics.qpos, self.physics.qvel, self.index
-    for _, motion, worlds in self.groups():
-      terms = rewards.imitation_terms(
-        motion,
-        self.phase[worlds],
-        self.directive[worlds],
-        qpos[worlds][:, index.root_qpos],
-        qvel[worlds][:, index.root_qvel],
-        qpos[worlds][:, index.joint_qpos],
-        qvel[worlds][:, index.joint_qvel],
-      )
-      reward[worlds] = sum(rewards.WEIGHTS[name] * value for name, value in terms.items())
-      control_reward[worlds] = terms["directive"]
-      joints = qpos[worlds][:, index.joint_qpos]
-      reference = motion.joint_angles(self.phase[worlds])
-      pose_error[worlds] = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
-    return {
+    result = {
       "fell": fell,
       "diverged": diverged,
       "effort": effort,
-      "reward": reward,
-      "control_reward": control_reward,
-      "pose_error": pose_error,
       "contacts": self.physics.sensordata[:, index.foot_touch] > 0.0,
     }
+    if measure == "none":
+      return result
+    qpos, qvel = self.physics.qpos, self.physics.qvel
+    root_qpos, root_qvel = qpos[:, index.root_qpos], qvel[:, index.root_qvel]
+    joint_qpos = qpos[:, index.joint_qpos]
+    control_reward = np.zeros(self.num_worlds)
+    pose_error = np.zeros(self.num_worlds)
+    reward = np.zeros(self.num_worlds)
+    for _, motion, worlds in self.groups():
+      phase, directive = self.phase[worlds], self.directive[worlds]
+      if measure == "reward":
+        terms = rewards.imitation_terms(
+          motion,
+          phase,
+          directive,
+          root_qpos[worlds],
+          root_qvel[worlds],
+          joint_qpos[worlds],
+          qvel[worlds][:, index.joint_qvel],
+        )
+        reward[worlds] = sum(rewards.WEIGHTS[name] * value for name, value in terms.items())
+        control_reward[worlds] = terms["directive"]
+      else:
+        control_reward[worlds] = rewards.directive_term(
+          motion, phase, directive, root_qpos[worlds], root_qvel[worlds]
+        )
+      reference = motion.joint_angles(phase)
+      pose_error[worlds] = np.sqrt(np.mean((joint_qpos[worlds] - reference) ** 2, axis=-1))
+    result["control_reward"] = control_reward
+    result["pose_error"] = pose_error
+    if measure == "reward":
+      result["reward"] = reward
+    return result

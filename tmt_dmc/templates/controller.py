@@ -68,6 +68,11 @@ class TemplateController:
     self.critic.load_state_dict(payload["critic"])
     self.actor.eval()
     self.critic.eval()
+    # The normalized MLP that gives the TanhNormal's loc: a deterministic action is
+    # tanh(loc) (TorchRL's `deterministic_sample` for low=-1, high=1, bit for bit), and
+    # calling the plain module skips the TensorDict and distribution plumbing, which
+    # costs several times the MLP at the batch sizes a population uses.
+    self._loc_module = self.actor.module[0].module[0]
 
   @property
   def period(self):
@@ -81,10 +86,12 @@ class TemplateController:
   def act(self, observation, deterministic=True):
     """Residual actions (N, 12) for observations (N, SIZE) or (SIZE,)."""
     obs = self._as_tensor(observation)
-    td = TensorDict({"observation": obs}, batch_size=obs.shape[:1])
-    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-    with set_exploration_type(mode):
-      action = self.actor(td)["action"]
+    if deterministic:
+      action = torch.tanh(self._loc_module(obs))
+    else:
+      td = TensorDict({"observation": obs}, batch_size=obs.shape[:1])
+      with set_exploration_type(ExplorationType.RANDOM):
+        action = self.actor(td)["action"]
     action = action.numpy()
     return action[0] if np.ndim(observation) == 1 else action
 

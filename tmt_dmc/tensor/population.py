@@ -8,7 +8,10 @@ is simulated exactly as it would have been, the result is the same as an uninter
 run, bit for bit.
 """
 
+import concurrent.futures
+import itertools
 import os
+import queue
 import time
 
 import numpy as np
@@ -50,6 +53,7 @@ def populate(
   warmup_s=1.0,
   horizon_s=5.0,
   num_threads=None,
+  workers=None,
   max_chunks=None,
   backend="local",
   ray_address=None,
@@ -57,7 +61,9 @@ def populate(
 ):
   """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.
 
-  backend: "local" simulates the chunks here; "ray" sends each chunk (a shard: samples
+  backend: "local" simulates the chunks here, `workers` chunks at a time (default: one
+  per core), each worker thread with its own worlds on num_threads // workers physics
+  threads; "ray" sends each chunk (a shard: samples
   of several pairs and phase cells) to the Ray cluster at `ray_address` (a new local
   instance when None), where a shard whose worker dies is retried. Both give the same
   tensor, bit for bit. `_fail_once` (tests only) names a file whose absence makes the
@@ -144,12 +150,13 @@ def populate(
   }
   try:
     if backend == "local":
-      worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
+      workers = min(workers or num_threads or os.cpu_count() or 1, max(len(todo), 1))
+      local = LocalWorkers(vocabulary, num_worlds, seed, num_threads, workers)
       try:
-        for k in todo:
-          record(k, simulate_chunk(worlds, templates, chunks[k], k, settings))
+        for k, outcome in local.run(templates, chunks, todo, settings):
+          record(k, outcome)
       finally:
-        worlds.close()
+        local.close()
     elif backend == "ray":
       from tmt_dmc.tensor import ray_backend
 
@@ -164,13 +171,74 @@ def populate(
   return tensor
 
 
+class LocalWorkers:
+  """Worker threads that simulate chunks, each stepping its own worlds.
+
+  MuJoCo's rollout and torch's kernels release the GIL, so while one worker is in
+  Python bookkeeping or a policy call, the other's physics keeps its core busy; with
+  all cores on one batch's physics, every policy call would leave all but one idle. A
+  chunk's outcome does not depend on the worker or the order (its generator is seeded
+  by the chunk, its worlds reset), so the tensor is the same for any number of workers.
+  """
+
+  def __init__(self, vocabulary, num_worlds, seed=0, num_threads=None, workers=None):
+    cores = num_threads or os.cpu_count() or 1
+    self.workers = max(1, workers or cores)
+    self._free = queue.SimpleQueue()
+    for _ in range(self.workers):
+      self._free.put(
+        SwitchingWorlds(
+          vocabulary, num_worlds, num_threads=max(1, cores // self.workers), seed=seed
+        )
+      )
+
+  def run(self, templates, chunks, todo, settings):
+    """Yields (k, outcome) for the chunks `todo`, in the order they finish."""
+
+    def simulate(k):
+      worlds = self._free.get()
+      try:
+        return k, simulate_chunk(worlds, templates, chunks[k], k, settings)
+      finally:
+        self._free.put(worlds)
+
+    threads = torch.get_num_threads()
+    # One torch thread everywhere, so that a chunk's policy arithmetic (and so its
+    # outcomes) is the same on any backend and machine.
+    torch.set_num_threads(1)
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=self.workers)
+    remaining = iter(todo)
+    pending = {pool.submit(simulate, k) for k in itertools.islice(remaining, self.workers)}
+    try:
+      while pending:
+        done, pending = concurrent.futures.wait(
+          pending, return_when=concurrent.futures.FIRST_COMPLETED
+        )
+        for future in done:
+          yield future.result()
+          for k in remaining:
+            pending.add(pool.submit(simulate, k))
+            break
+    finally:
+      # On an error or a kill, chunks in flight are lost; every recorded one is saved.
+      for future in pending:
+        future.cancel()
+      pool.shutdown(wait=True)
+      torch.set_num_threads(threads)
+
+  def close(self):
+    for _ in range(self.workers):
+      self._free.get().close()
+
+
 def simulate_chunk(worlds, templates, chunk, k, settings):
   """The outcomes (a dict of arrays) of chunk `k`, simulated exactly as population does."""
   num_worlds = settings["num_worlds"]
   # One torch thread everywhere, so that a shard's policy arithmetic (and so its
   # outcomes) is the same on any backend and machine.
   threads = torch.get_num_threads()
-  torch.set_num_threads(1)
+  if threads != 1:
+    torch.set_num_threads(1)
   # The last chunk is padded by repeating samples; the copies are discarded by `record`.
   padded = np.resize(chunk, (num_worlds, 5))
   m, i, n, j, _ = padded.T
@@ -186,7 +254,8 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
     warmup_s=settings["warmup_s"],
     horizon_s=settings["horizon_s"],
   )
-  torch.set_num_threads(threads)
+  if threads != 1:
+    torch.set_num_threads(threads)
   return {
     "alive": outcome.alive,
     "diverged": outcome.diverged,

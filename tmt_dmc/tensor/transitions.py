@@ -122,7 +122,7 @@ def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_
       errors, agreements = [], []
       motion = worlds.motions[k]
       for step in range(steps):
-        result = worlds.step(act_all(worlds, templates, worlds.observe()))
+        result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="transition")
         alive &= ~(result["fell"] | result["diverged"])
         if step >= settle:
           total += result["effort"]
@@ -182,7 +182,7 @@ def simulate(
   # transition: such samples are marked invalid (`diverged`) and left out of statistics.
   invalid = np.zeros(count, dtype=bool)
   for _ in range(warmup_steps):
-    result = worlds.step(act_all(worlds, templates, worlds.observe()))
+    result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="none")
     invalid |= result["diverged"] | result["fell"]
   alive = np.ones(count, dtype=bool)
   diverged = invalid.copy()
@@ -196,7 +196,7 @@ def simulate(
   effort = np.zeros((horizon, count))
   control_reward = np.zeros((horizon, count))
   for step in range(horizon):
-    result = worlds.step(act_all(worlds, templates, worlds.observe()))
+    result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="transition")
     alive &= ~result["fell"]
     diverged |= result["diverged"]
     pose_error[step] = np.where(alive, result["pose_error"], np.inf)
