@@ -408,6 +408,7 @@ def machine_info():
     "torch_num_threads": torch.get_num_threads(),
     "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
     "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    "code_version": utils.code_version(),
   }
 
 
