@@ -141,6 +141,7 @@ def train(
     name=config["motion"],
     metadata={"motion_hash": checkpoint.motion_hash(motion)},
     init_from=init_from,
+    update_threads=threads or os.cpu_count(),
   )
 
 
@@ -180,6 +181,7 @@ def optimize(
   name="ppo",
   metadata=None,
   init_from=None,
+  update_threads=None,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
@@ -188,7 +190,8 @@ def optimize(
   needs the PPO settings (`seed`, `num_worlds`, `steps_per_batch`, `epochs`,
   `minibatch`, `learning_rate`, `gamma`, `lmbda`, `clip_epsilon`, `entropy_coef`) and is
   stored in the checkpoint, whose `metadata` gets `samples`, `wall_hours` and the extra
-  `metadata` given. Returns the final checkpoint payload (also in run_dir/checkpoint.pt).
+  `metadata` given. update_threads: torch threads for the update (default: the
+  caller's). Returns the final checkpoint payload (also in run_dir/checkpoint.pt).
   """
   loss_module = ClipPPOLoss(
     actor_network=actor,
@@ -274,9 +277,14 @@ def optimize(
   started = time.time() - wall_seconds
   timings = {}
   tick = time.time()
+  collect_threads = torch.get_num_threads()
   for batch in collector:
     timings["collect"] = time.time() - tick
     tick = time.time()
+    # The update is plain torch on an idle machine (the physics threads wait): all cores.
+    # The collection keeps its own count, so that its policy calls stay off the cores
+    # the physics threads use.
+    torch.set_num_threads(update_threads or collect_threads)
     normalizer.update(batch["observation"])
     with torch.no_grad():
       batch = advantage(batch)
@@ -295,6 +303,7 @@ def optimize(
         optimizer.step()
         losses.append(loss.detach().select("loss_objective", "loss_critic"))
     collector.update_policy_weights_()
+    torch.set_num_threads(collect_threads)
     timings["update"] = time.time() - tick
 
     frames += batch.numel()
