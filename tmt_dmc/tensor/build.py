@@ -26,6 +26,9 @@ flags.DEFINE_integer("repetitions", 4, "Samples per (phi, omega) cell.")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+flags.DEFINE_integer(
+  "workers", None, "--backend=local: chunks simulated at once, on threads (default: one per core)."
+)
 flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
@@ -52,6 +55,7 @@ def main(argv):
     path=path,
     resume=FLAGS.resume,
     num_threads=FLAGS.threads,
+    workers=FLAGS.workers,
     backend=FLAGS.backend,
     ray_address=FLAGS.address,
   )
