@@ -18,15 +18,12 @@ import os
 # chose otherwise (the physics threads are the ones under test).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import datetime
 import json
-import platform
 import time
 
 import mujoco
 import numpy as np
 import torch
-import torchrl
 from absl import app, flags
 from dm_control import composer, mjcf, suite
 from dm_control.locomotion.arenas import floors
@@ -384,34 +381,6 @@ def _ratio(numerator, denominator):
   return numerator / denominator
 
 
-def _cpu_model():
-  try:
-    with open("/proc/cpuinfo") as cpuinfo:
-      for line in cpuinfo:
-        if line.startswith("model name"):
-          return line.split(":", 1)[1].strip()
-  except OSError:
-    pass
-  return platform.processor() or platform.machine()
-
-
-def machine_info():
-  return {
-    "cpu_count": os.cpu_count(),
-    "cpu_affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-    "cpu_model": _cpu_model(),
-    "platform": platform.platform(),
-    "python": platform.python_version(),
-    "torch": torch.__version__,
-    "torchrl": torchrl.__version__,
-    "mujoco": mujoco.__version__,
-    "torch_num_threads": torch.get_num_threads(),
-    "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-    "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-    "code_version": utils.code_version(),
-  }
-
-
 class Population:
   """Tensor population in physics steps/s, with the shipped templates.
 
@@ -509,7 +478,7 @@ def run_tensor_benchmark(
     "seconds": seconds,
     "rounds": rounds,
   }
-  results["machine"] = machine_info()
+  results["machine"] = utils.machine_info()
   return results
 
 
@@ -574,7 +543,7 @@ def run_benchmark(
     "physics_steps_per_frame": PHYSICS_STEPS_PER_FRAME,
     "policy": f"MLP {'x'.join(map(str, HIDDEN_SIZES))}, tanh output",
   }
-  results["machine"] = machine_info()
+  results["machine"] = utils.machine_info()
   return results
 
 

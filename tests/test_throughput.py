@@ -91,3 +91,35 @@ def test_tensor_workload_reports_population_throughput(tmp_path):
   assert 0 < results["ratio_population_to_limit"]
   rounds = results["rounds"]["ratio_population_to_limit"]
   assert len(rounds) == 2 and results["ratio_population_to_limit"] in rounds
+
+
+def test_training_benchmark_reports_samples_per_hour(tmp_path):
+  out = tmp_path / "training.json"
+  completed = subprocess.run(
+    [
+      sys.executable,
+      "-m",
+      "benchmarks.training",
+      "--motion=trot",
+      "--num_worlds=8",
+      "--steps_per_batch=8",
+      "--epochs=1",
+      "--minibatch=32",
+      "--threads=2",
+      "--seconds=3",
+      f"--json_out={out}",
+    ],
+    cwd=REPO_ROOT,
+    env=dict(os.environ, OMP_NUM_THREADS="1"),
+    capture_output=True,
+    text=True,
+    timeout=180,
+  )
+  assert completed.returncode == 0, completed.stderr[-2000:]
+  results = json.loads(out.read_text())
+  # One run with the update on one thread, one on both cores, side by side.
+  assert [run["update_threads"] for run in results["runs"]] == [1, 2]
+  for run in results["runs"]:
+    assert run["samples"] >= 64 and run["samples_per_hour"] > 0
+    assert run["collect_s_median"] > 0 and run["update_s_median"] > 0
+  assert results["ratio_all_cores_to_one_thread_update"] > 0

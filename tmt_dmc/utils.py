@@ -1,8 +1,10 @@
 """Small shared helpers: atomic file writes, JSON output, the code version."""
 
 import contextlib
+import datetime
 import json
 import os
+import platform
 import subprocess
 import tempfile
 
@@ -69,3 +71,36 @@ def code_version():
     ).stdout.strip()
   except (OSError, subprocess.CalledProcessError):
     return "unknown"
+
+
+def _cpu_model():
+  try:
+    with open("/proc/cpuinfo") as cpuinfo:
+      for line in cpuinfo:
+        if line.startswith("model name"):
+          return line.split(":", 1)[1].strip()
+  except OSError:
+    pass
+  return platform.processor() or platform.machine()
+
+
+def machine_info():
+  """The machine and library versions a benchmark figure was measured with."""
+  import mujoco
+  import torch
+  import torchrl
+
+  return {
+    "cpu_count": os.cpu_count(),
+    "cpu_affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+    "cpu_model": _cpu_model(),
+    "platform": platform.platform(),
+    "python": platform.python_version(),
+    "torch": torch.__version__,
+    "torchrl": torchrl.__version__,
+    "mujoco": mujoco.__version__,
+    "torch_num_threads": torch.get_num_threads(),
+    "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+    "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    "code_version": code_version(),
+  }

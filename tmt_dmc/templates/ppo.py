@@ -77,8 +77,11 @@ def train(
   ray_address=None,
   ray_collectors=2,
   init_from=None,
+  update_threads=None,
 ):
   """Runs PPO; returns the final checkpoint payload (also written to run_dir).
+
+  update_threads: torch threads for the PPO update (default: `threads`, or all cores).
 
   init_from: a checkpoint payload (e.g. a shipped template) to start from instead of
   random weights; its samples and hours count towards this run's (the cost of a
@@ -141,7 +144,7 @@ def train(
     name=config["motion"],
     metadata={"motion_hash": checkpoint.motion_hash(motion)},
     init_from=init_from,
-    update_threads=threads or os.cpu_count(),
+    update_threads=update_threads or threads or os.cpu_count(),
   )
 
 

@@ -1,0 +1,104 @@
+r"""Template training throughput: PPO samples per hour, updates included, on this machine.
+
+Trains a template from scratch for `--seconds` with `tmt_dmc.templates.train`'s own
+settings (its flags apply: --motion, --num_worlds, --epochs, --minibatch, ...), twice side
+by side: the update on one torch thread, then on all cores (the default since the update
+runs while the physics threads wait). Reports samples/h over the whole run (start-up
+included) and per iteration (the median), with the collect/update split. Target: 3e7
+samples/h here.
+
+Usage:
+  python -m benchmarks.training --motion=trot --seconds=120 --json_out=benchmarks/results/templates/training_throughput.json
+"""
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import csv
+import json
+import tempfile
+
+import numpy as np
+import torch
+from absl import app, flags
+
+from tmt_dmc import utils
+from tmt_dmc.templates import ppo
+from tmt_dmc.templates import train as train_cli
+
+FLAGS = flags.FLAGS
+flags.DEFINE_float("seconds", 120.0, "Wall-clock seconds of training per setting.")
+flags.DEFINE_string("json_out", None, "Where to write the results as JSON.")
+
+TARGET_SAMPLES_PER_HOUR = 3e7
+
+
+def _column(run_dir, name, key):
+  with open(os.path.join(run_dir, name, "scalars", f"{key}.csv")) as f:
+    return np.array([float(row[1]) for row in csv.reader(f)])
+
+
+def measure(config, seconds, threads, update_threads):
+  """Trains for `seconds`; returns the figures of that run."""
+  with tempfile.TemporaryDirectory() as run_dir:
+    payload = ppo.train(
+      config,
+      run_dir,
+      total_frames=10**12,
+      max_hours=seconds / 3600.0,
+      threads=threads,
+      progress=False,
+      update_threads=update_threads,
+    )
+    collect = _column(run_dir, config["motion"], "time_collect_s")
+    update = _column(run_dir, config["motion"], "time_update_s")
+  frames_per_iteration = config["num_worlds"] * config["steps_per_batch"]
+  # The first iteration pays for start-up (model compile, thread pools): left out of the
+  # per-iteration figure, kept in the whole-run one.
+  steady = slice(1, None) if len(collect) > 1 else slice(None)
+  collect, update = collect[steady], update[steady]
+  per_iteration = frames_per_iteration / (collect + update)
+  metadata = payload["metadata"]
+  return {
+    "update_threads": update_threads,
+    "samples": int(metadata["samples"]),
+    "wall_s": float(metadata["wall_hours"]) * 3600.0,
+    "samples_per_hour": float(metadata["samples_per_hour"]),
+    "samples_per_hour_per_iteration_median": float(np.median(per_iteration) * 3600.0),
+    "collect_s_median": float(np.median(collect)),
+    "update_s_median": float(np.median(update)),
+    "iterations": int(metadata["samples"]) // frames_per_iteration,
+  }
+
+
+def main(argv):
+  if len(argv) > 1:
+    raise app.UsageError(f"Unexpected arguments: {argv[1:]}")
+  torch.set_num_threads(1)
+  config = train_cli.config_from_flags()
+  cores = FLAGS.threads or os.cpu_count() or 1
+  runs = [measure(config, FLAGS.seconds, FLAGS.threads, n) for n in sorted({1, cores})]
+  best = max(run["samples_per_hour_per_iteration_median"] for run in runs)
+  results = {
+    "motion": config["motion"],
+    "config": config,
+    "seconds_per_run": FLAGS.seconds,
+    "runs": runs,
+    "ratio_all_cores_to_one_thread_update": (
+      runs[-1]["samples_per_hour_per_iteration_median"]
+      / runs[0]["samples_per_hour_per_iteration_median"]
+    ),
+    "targets": {"samples_per_hour": f">= {TARGET_SAMPLES_PER_HOUR:.0e}"},
+    "meets_target": bool(best >= TARGET_SAMPLES_PER_HOUR),
+    "machine": utils.machine_info(),
+    "code_version": utils.code_version(),
+  }
+  print(json.dumps(results, indent=2))
+  if FLAGS.json_out:
+    utils.write_json(FLAGS.json_out, results)
+    print(f"\nwrote {FLAGS.json_out}")
+
+
+if __name__ == "__main__":
+  app.run(main)
