@@ -395,8 +395,6 @@ class Population:
     from tmt_dmc.tensor import population, transitions
     from tmt_dmc.tensor.outcomes import TransitionTensor
 
-    self.vocabulary = list(vocabulary)
-    self.threads = threads
     self.templates = {name: template_library.load(name) for name in vocabulary}
     steady = transitions.steady_state(self.templates, vocabulary, num_worlds=16, seconds=2.5)
     grid = TransitionTensor.empty(vocabulary, 24, 24, 4)
