@@ -44,23 +44,28 @@ def target_forward_speed(motion, phase, directive):
   exactly that: 1.3 m/s at any directive, 0.3 m between the forefeet's take-off and the
   hind feet's landing instead of the reference's 1.1 m).
   """
+  return _target_speed(motion, motion.root_velocity(phase), directive)
+
+
+def _target_speed(motion, reference_velocity, directive):
   if motion.speed <= 0.0:
     return directive[:, 0]
-  return motion.root_velocity(phase)[:, 0] * (directive[:, 0] / motion.speed)
+  return reference_velocity[:, 0] * (directive[:, 0] / motion.speed)
 
 
-def _directive_error(motion, phase, directive, quat, root_qvel):
+def _directive_error(motion, reference_velocity, directive, quat, root_qvel):
   # Forward speed along the heading and turning rate about world z.
   yaw = observations.yaw_of(quat)
   forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
   yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
-  target = target_forward_speed(motion, phase, directive)
+  target = _target_speed(motion, reference_velocity, directive)
   return (forward_speed - target) ** 2 + 0.25 * (yaw_rate - directive[:, 1]) ** 2
 
 
 def directive_term(motion, phase, directive, root_qpos, root_qvel):
   """The directive term alone, (N,) in [0, 1]: the transition tensor's control reward."""
-  error = _directive_error(motion, phase, directive, root_qpos[:, 3:7], root_qvel)
+  reference_velocity = motion.root_velocity(phase)
+  error = _directive_error(motion, reference_velocity, directive, root_qpos[:, 3:7], root_qvel)
   return np.exp(-SCALES["directive"] * error)
 
 
@@ -79,12 +84,14 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
   reference_gravity = observations.quat_rotate_inverse(
     motion.root_orientation(phase), np.array([0.0, 0.0, -1.0])
   )
+  # One interpolation of the reference's root velocity serves the root and directive terms.
+  reference_velocity = motion.root_velocity(phase)
   root_error = (
     (root_qpos[:, 2] - motion.root_height(phase)) ** 2
-    + VERTICAL_VELOCITY_WEIGHT * (root_qvel[:, 2] - motion.root_velocity(phase)[:, 2]) ** 2
+    + VERTICAL_VELOCITY_WEIGHT * (root_qvel[:, 2] - reference_velocity[:, 2]) ** 2
     + np.sum((gravity - reference_gravity) ** 2, axis=-1)
   )
-  directive_error = _directive_error(motion, phase, directive, quat, root_qvel)
+  directive_error = _directive_error(motion, reference_velocity, directive, quat, root_qvel)
   errors = {
     "pose": pose_error,
     "velocity": velocity_error,

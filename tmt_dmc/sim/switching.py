@@ -167,7 +167,7 @@ class SwitchingWorlds:
     joint_qpos = qpos[:, index.joint_qpos]
     control_reward = np.zeros(self.num_worlds)
     pose_error = np.zeros(self.num_worlds)
-    reward = np.zeros(self.num_worlds)
+    reward = np.zeros(self.num_worlds) if measure == "reward" else None
     for _, motion, worlds in self.groups():
       phase, directive = self.phase[worlds], self.directive[worlds]
       if measure == "reward":

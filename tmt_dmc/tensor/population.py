@@ -63,11 +63,11 @@ def populate(
 
   backend: "local" simulates the chunks here, `workers` chunks at a time (default: one
   per core), each worker thread with its own worlds on num_threads // workers physics
-  threads; "ray" sends each chunk (a shard: samples
-  of several pairs and phase cells) to the Ray cluster at `ray_address` (a new local
-  instance when None), where a shard whose worker dies is retried. Both give the same
-  tensor, bit for bit. `_fail_once` (tests only) names a file whose absence makes the
-  first Ray worker to see it die mid-shard.
+  threads; "ray" sends each chunk (a shard: samples of several pairs and phase cells)
+  to the Ray cluster at `ray_address` (a new local instance when None), where a shard
+  whose worker dies is retried. Both give the same tensor, bit for bit. `_fail_once`
+  (tests only) names a file whose absence makes the first Ray worker to see it die
+  mid-shard.
   """
   vocabulary = tuple(vocabulary)
   missing = [name for name in vocabulary if name not in templates]
@@ -216,9 +216,7 @@ class LocalWorkers:
         )
         for future in done:
           yield future.result()
-          for k in remaining:
-            pending.add(pool.submit(simulate, k))
-            break
+          pending.update(pool.submit(simulate, k) for k in itertools.islice(remaining, 1))
     finally:
       # On an error or a kill, chunks in flight are lost; every recorded one is saved.
       for future in pending:
