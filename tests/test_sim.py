@@ -8,6 +8,7 @@ from torchrl.envs.utils import check_env_specs
 from tmt_dmc import tasks
 from tmt_dmc.sim import BatchedPhysics, BatchedQuadrupedEnv, observations, rewards
 from tmt_dmc.sim import env as batched_env
+from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS
 
 
 @pytest.fixture(scope="module")
@@ -167,11 +168,15 @@ def test_fall_terminates():
   state[:, qpos] = flipped
   environment.set_state(state)
   terminated = False
+  torso_touched = np.zeros(2, dtype=bool)
   for _ in range(20):
     td["action"] = torch.zeros(2, 12)
     td = environment.step(td)["next"]
     terminated = terminated or bool(td["terminated"].all())
-  assert terminated
+    # What touched is recorded per step: on its back, the torso, and never a foot.
+    assert environment.fall_touches.shape == (2, len(FALL_TOUCH_SENSORS))
+    torso_touched |= environment.fall_touches[:, FALL_TOUCH_SENSORS.index("torso_touch")]
+  assert terminated and torso_touched.all()
   environment.close()
 
 

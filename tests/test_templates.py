@@ -247,6 +247,12 @@ def test_evaluate_reports_the_figures(tmp_path):
   assert 0.0 <= result["alive_rate"] <= 1.0 and 0.0 <= result["recovery_rate"] <= 1.0
   assert result["pushes"] == 4 * 2
   assert result["reference_footfalls"]["flight"] == 0.0
+  # Every fall is counted once in the phase histogram and names at least one cause.
+  falls = round(4 * (1.0 - result["alive_rate"]))
+  assert sum(result["fall_phases"]) == falls
+  assert (sum(result["fall_causes"].values()) >= falls) and (not result["fall_causes"]) == (
+    falls == 0
+  )
 
 
 def test_footfall_summary_recognizes_gaits():

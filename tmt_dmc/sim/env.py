@@ -91,6 +91,8 @@ class BatchedQuadrupedEnv(EnvBase):
     self._xfrc = np.zeros((num_worlds, self.model.nbody, 6))
     self.divergence_count = 0
     self.fall_count = 0
+    # FALL_TOUCH_SENSORS order (torso, head, then thigh and calf per leg).
+    self.fall_touches = np.zeros((num_worlds, len(self.index.fall_touch)), dtype=bool)
 
     self.observation_spec = Composite(
       observation=Unbounded(shape=(num_worlds, observations.SIZE), dtype=torch.float32),
@@ -237,7 +239,9 @@ class BatchedQuadrupedEnv(EnvBase):
     self.episode_steps += 1
     self.phase = (self.phase + self.control_timestep / self.motion.period) % 1.0
 
-    fell = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=(1, 2))
+    # Per world, which non-foot bodies touched during the step: what a fall was.
+    self.fall_touches = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=1)
+    fell = self.fall_touches.any(axis=1)
     fell |= self.physics.qpos[:, self.index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
     fell &= ~diverged
     reward = rewards.imitation_reward(self)

@@ -21,13 +21,18 @@ over 0.1 s. Figures:
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
   contact state, beside the reference motion's own values.
+- `fall_causes`, `fall_phases`: which bodies touched the ground in the falls, and when in
+  the cycle they happened.
 """
+
+import collections
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS
 
 PAIRS = {
   "diagonal": ((0, 3), (1, 2)),  # front_left + hind_right, front_right + hind_left
@@ -104,11 +109,18 @@ def evaluate(
   window = min(2 * round(motion.period / env.control_timestep), push_steps - push_length)
   cycle_steps = max(1, min(round(motion.period / env.control_timestep), window // 2))
   per_step_error = np.zeros((steps, episodes))
+  fall_causes = collections.Counter()
+  fall_phases = []
   for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
     obs = td["observation"].numpy()
     td["action"] = torch.from_numpy(template.act(obs))
     td = env.step(td)["next"]
     fell = td["terminated"].numpy().reshape(-1)
+    for world in np.flatnonzero(fell & alive):
+      touched = np.flatnonzero(env.fall_touches[world])
+      names = [FALL_TOUCH_SENSORS[k].removesuffix("_touch") for k in touched]
+      fall_causes.update(names or ["torso_low"])
+      fall_phases.append(float(env.phase[world]))
     alive &= ~fell
     joints = env.physics.qpos[:, env.index.joint_qpos]
     rms = np.sqrt(np.mean((joints - motion.joint_angles(env.phase)) ** 2, axis=-1))
@@ -155,6 +167,11 @@ def evaluate(
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
     "speed_error": speed_error,
     "turn_error": turn_error,
+    # Per body, the falls it touched the ground in (one fall may count several bodies;
+    # torso_low: the torso sank below its minimum height without touching), and the
+    # phases of the clock the falls happened at, in tenths of the cycle.
+    "fall_causes": dict(fall_causes.most_common()),
+    "fall_phases": np.histogram(fall_phases, bins=10, range=(0.0, 1.0))[0].tolist(),
     "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "checkpoint": template.metadata,
