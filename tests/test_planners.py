@@ -84,7 +84,7 @@ def test_a_target_inside_the_turning_circle_is_recognised():
 
 def test_leap_statistics_measure_the_shipped_jump():
   """The figure that bounds the hole jump: the shipped jump moves forward and leaps a gap
-  far shorter than its reference's 1.10 m (the README's explanation, kept honest)."""
+  far shorter than its reference's 1.18 m (the README's explanation, kept honest)."""
   from benchmarks.jump_leap import reference_gap
   from tmt_dmc import templates
   from tmt_dmc.templates.evaluation import leap_statistics
@@ -92,5 +92,5 @@ def test_leap_statistics_measure_the_shipped_jump():
   jump = templates.load("jump")
   (row,) = leap_statistics(jump, [1.5], worlds=4, seconds=2.5)
   assert row["flights"] > 0 and row["mean_forward_speed"] > 0.8
-  assert 0.0 < row["gap_m"] < 0.6
-  assert abs(reference_gap(jump.motion) - 1.10) < 0.01
+  assert 0.0 < row["gap_m"] < 0.8
+  assert abs(reference_gap(jump.motion) - 1.18) < 0.01

@@ -101,13 +101,15 @@ def _canter():
 # crouch. Phases below are written from the hind feet's takeoff and shifted so that
 # phase 0 falls in the middle of the crouch.
 #
-# A 0.93 s cycle at 1.5 m/s covers 1.4 m, and a pair of feet can stay down for only
-# about 0.3 m of body travel, so the leap carries most of it: the body flies at about
-# 2.3 m/s, brakes to a tenth of that on the forefeet, crouches, and the hind legs
-# accelerate it again.
+# A 0.93 s cycle at 1.5 m/s covers 1.4 m, and the leap carries most of it: the body flies
+# at 2.0 m/s, brakes to a third of that on the forefeet, crouches, and the hind legs
+# accelerate it again. A deeper brake (the first version slowed to a tenth, 0.24 m/s)
+# asks the hind legs for a 2.2 m/s push in 0.17 s, more than the hips' 23.7 N m give:
+# its templates learned to run through the crouch and leap 0.3 m instead of 1.1 m. A
+# shallower one keeps the feet down over more travel than the knees' range allows.
 JUMP_PERIOD = 0.93
 JUMP_SPEED = 1.5
-JUMP_FLIGHT = 0.41  # phase fraction in the air: 0.381 s, an apex 0.18 m above takeoff
+JUMP_FLIGHT = 0.45  # phase fraction in the air: 0.42 s, an apex 0.21 m above takeoff
 JUMP_BRAKE = 0.20  # landing to crouch speed, on the forefeet
 JUMP_PUSH = 0.18  # crouch speed to takeoff speed, on the hind feet
 JUMP_CROUCH = 1.0 - JUMP_FLIGHT - JUMP_BRAKE - JUMP_PUSH  # all four feet down, slow
@@ -116,10 +118,15 @@ JUMP_HIND_LAG = JUMP_BRAKE  # hind feet land as the braking ends
 JUMP_TAKEOFF_HEIGHT = 0.30
 JUMP_LANDING_HEIGHT = 0.30
 JUMP_CROUCH_HEIGHT = 0.18
+JUMP_CROUCH_SPEED = 0.35  # of the flight speed
 JUMP_CROUCH_PITCH = 0.05  # slightly nose down: the folded hind knees stay off the ground
 # The hind feet plant behind their hips: a backward knee over a forward foot would touch
 # the ground in the crouch.
 JUMP_HIND_FOOT_OFFSET = -0.13
+# And the forefeet 7 cm behind theirs: landed ahead of a hip that sinks into the brake,
+# a foreleg folds its knee to 2.8 cm above the ground (the knee's capsule 1.4 cm clear),
+# and a template's small deviations touch it: a fall. Planted further back, 8 cm.
+JUMP_FRONT_FOOT_OFFSET = -0.07
 JUMP_SHIFT = JUMP_PUSH + 0.5 * JUMP_CROUCH  # takeoff phase: phase 0 mid-crouch
 
 
@@ -174,7 +181,7 @@ def _jump():
   # crouch, pushed by the hind feet. The braking and the push follow the vertical
   # ground force (m (g + z'')), so that the force's forward tilt, the friction it needs,
   # stays constant through each.
-  slow = 0.1
+  slow = JUMP_CROUCH_SPEED
   height = PeriodicHermite(sorted(height_knots), JUMP_PERIOD)
   speed_knots = _force_shaped_speeds(height, at(landing), JUMP_BRAKE, 1.0, slow)
   speed_knots += _force_shaped_speeds(height, at(-JUMP_PUSH), JUMP_PUSH, slow, 1.0)
@@ -201,8 +208,8 @@ def _jump():
     swing_height=0.05,
     swing_follow=1.0,
     foot_offsets={
-      "front_left": (0.0, 0.0),
-      "front_right": (0.0, 0.0),
+      "front_left": (JUMP_FRONT_FOOT_OFFSET, 0.0),
+      "front_right": (JUMP_FRONT_FOOT_OFFSET, 0.0),
       "hind_left": (JUMP_HIND_FOOT_OFFSET, 0.0),
       "hind_right": (JUMP_HIND_FOOT_OFFSET, 0.0),
     },

@@ -15,8 +15,8 @@ over 0.1 s. Figures:
   tracking error stays below `--recovered_pose_error` (rad).
 - `pose_error`: mean RMS joint tracking error (rad) over alive steps.
 - `speed_error`: mean |v - v_target| (m/s) of the forward speed averaged over one cycle
-  (a gait's speed is its mean over a cycle: a jump's reference itself brakes to 0.24 and
-  flies at 2.4 m/s for its 1.5), over the alive whole-cycle windows after the first
+  (a gait's speed is its mean over a cycle: a jump's reference itself brakes to 0.7 and
+  flies at 2.0 m/s for its 1.5), over the alive whole-cycle windows after the first
   cycle, for the locomotion motions; `turn_error` the same for the turning rate (rad/s).
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
@@ -200,7 +200,7 @@ def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
   Unpushed worlds from random phases of the reference; for every flight (>= 4 control
   steps with no foot down) after the first second: the gap along the heading between the
   last foot to leave the ground and the first to meet it again (what a hole must be
-  narrower than), and the mean forward speed. The jump's reference leaves 1.10 m.
+  narrower than), and the mean forward speed. The jump's reference leaves 1.18 m.
   """
   from tmt_dmc.sim import rewards
   from tmt_dmc.sim.switching import SwitchingWorlds
