@@ -69,7 +69,8 @@ class TemplateController:
     self.actor.eval()
     self.critic.eval()
     # The normalized MLP that gives the TanhNormal's loc: a deterministic action is
-    # tanh(loc) (TorchRL's `deterministic_sample` for low=-1, high=1, bit for bit), and
+    # tanh(loc) clamped 1e-6 inside +-1 (TorchRL's `deterministic_sample` for low=-1,
+    # high=1, its safe tanh, bit for bit; the clamp binds on saturated joints), and
     # calling the plain module skips the TensorDict and distribution plumbing, which
     # costs several times the MLP at the batch sizes a population uses.
     self._loc_module = self.actor.module[0].module[0]
@@ -87,7 +88,9 @@ class TemplateController:
     """Residual actions (N, 12) for observations (N, SIZE) or (SIZE,)."""
     obs = self._as_tensor(observation)
     if deterministic:
-      action = torch.tanh(self._loc_module(obs))
+      loc = self._loc_module(obs)
+      limit = 1.0 - torch.finfo(loc.dtype).resolution
+      action = torch.tanh(loc).clamp(-limit, limit)
     else:
       td = TensorDict({"observation": obs}, batch_size=obs.shape[:1])
       with set_exploration_type(ExplorationType.RANDOM):
