@@ -242,9 +242,10 @@ def test_evaluate_reports_the_figures(tmp_path):
     push_interval=1.0,
     progress=False,
   )
-  for key in ("alive_rate", "recovery_rate", "pose_error", "footfalls"):
+  for key in ("alive_rate", "recovery_rate", "recovery_rate_every_step", "pose_error", "footfalls"):
     assert key in result
   assert 0.0 <= result["alive_rate"] <= 1.0 and 0.0 <= result["recovery_rate"] <= 1.0
+  assert result["recovery_rate_every_step"] <= result["recovery_rate"]
   assert result["pushes"] == 4 * 2
   assert result["reference_footfalls"]["flight"] == 0.0
   # Every fall is counted once in the phase histogram and names at least one cause.
@@ -253,6 +254,29 @@ def test_evaluate_reports_the_figures(tmp_path):
   assert (sum(result["fall_causes"].values()) >= falls) and (not result["fall_causes"]) == (
     falls == 0
   )
+
+
+def test_recovery_takes_the_error_over_a_whole_cycle():
+  cycle = 10
+  calm = np.full(30, 0.05)
+  spike = calm.copy()
+  spike[3::cycle] = 0.5  # one landing step per cycle off the reference, as a jump's
+  drift = np.full(30, 0.25)  # never back in the cycle
+  fallen = calm.copy()
+  fallen[12:] = np.inf
+  recovered_late = np.concatenate([np.full(20, 0.4), np.full(10, 0.05)])
+  errors = np.stack([calm, spike, drift, fallen, recovered_late], 1)
+  over_cycle = evaluate.recovered_in_window(errors, cycle, 0.2)
+  every_step = evaluate.recovered_in_window(errors, cycle, 0.2, every_step=True)
+  # A fall after a calm cycle still shows that cycle; the caller asks the walker to survive.
+  np.testing.assert_array_equal(over_cycle, [True, True, False, True, True])
+  np.testing.assert_array_equal(every_step, [True, False, False, True, True])
+  # The calm stretch must last a whole cycle: one calm cycle minus a step is not enough.
+  short = np.concatenate([np.full(21, 0.4), np.full(9, 0.05)])[:, None]
+  assert not evaluate.recovered_in_window(short, cycle, 0.2, every_step=True)[0]
+  # Over a cycle, the threshold is on the RMS: just under passes, just over fails.
+  assert evaluate.recovered_in_window(np.full((30, 1), 0.199), cycle, 0.2)[0]
+  assert not evaluate.recovered_in_window(np.full((30, 1), 0.201), cycle, 0.2)[0]
 
 
 def test_footfall_summary_recognizes_gaits():

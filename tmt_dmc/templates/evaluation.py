@@ -12,7 +12,9 @@ over 0.1 s. Figures:
 - `recovery_rate`: pushes after which the walker is back in its cycle within two cycles
   (or before the next push, if sooner): alive, and over some whole-cycle stretch inside
   that window (half the window for the long stand and sit cycles) the RMS joint
-  tracking error stays below `--recovered_pose_error` (rad).
+  tracking error, taken over the stretch, is below `--recovered_pose_error` (rad).
+  `recovery_rate_every_step` asks it of every step of the stretch (stricter; an unpushed
+  jump fails it on its own landings).
 - `pose_error`: mean RMS joint tracking error (rad) over alive steps.
 - `speed_error`: mean |v - v_target| (m/s) of the forward speed averaged over one cycle
   (a gait's speed is its mean over a cycle: a jump's reference itself brakes to 0.7 and
@@ -140,18 +142,21 @@ def evaluate(
   env.close()
 
   # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
-  recovered, pushes = 0, 0
+  recovered, recovered_every_step, pushes = 0, 0, 0
   for start in range(push_steps - 1, steps, push_steps):
     begin, end = start + push_length, start + push_length + window
     if end > steps:
       break
     errors = per_step_error[begin:end]  # (window, episodes)
-    # Back in the cycle: some whole-cycle window whose every step tracks closely.
-    kernel = np.ones(cycle_steps)
-    below = (errors < recovered_pose_error).astype(float)
-    full = np.stack([np.convolve(below[:, i], kernel, mode="valid") for i in range(episodes)], 1)
-    ok = (full >= cycle_steps).any(axis=0) & np.isfinite(per_step_error[end - 1])
-    recovered += int(ok.sum())
+    survived = np.isfinite(per_step_error[end - 1])
+    recovered += int(
+      (recovered_in_window(errors, cycle_steps, recovered_pose_error) & survived).sum()
+    )
+    recovered_every_step += int(
+      (
+        recovered_in_window(errors, cycle_steps, recovered_pose_error, every_step=True) & survived
+      ).sum()
+    )
     pushes += episodes
   period_steps = max(1, round(motion.period / env.control_timestep))
   speed_error = _cycle_mean_error(speed_offsets[period_steps:], period_steps)
@@ -163,6 +168,7 @@ def evaluate(
     "push_dv": push_dv,
     "alive_rate": float(alive.mean()),
     "recovery_rate": recovered / max(pushes, 1),
+    "recovery_rate_every_step": recovered_every_step / max(pushes, 1),
     "pushes": pushes,
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
     "speed_error": speed_error,
@@ -177,6 +183,29 @@ def evaluate(
     "checkpoint": template.metadata,
   }
   return result
+
+
+def recovered_in_window(errors, cycle_steps, threshold, every_step=False):
+  """Per episode, whether some whole-cycle stretch of `errors` ((window, episodes) RMS
+  joint errors in rad, inf once fallen) tracks the reference within `threshold`: its RMS
+  over the cycle, or with `every_step` each of its steps. The RMS over a cycle is the
+  test: a jump's own landing exceeds 0.2 rad for a few steps of every cycle, pushed or
+  not, so the every-step test fails it even without a push."""
+  kernel = np.ones(cycle_steps)
+  if every_step:
+    below = (errors < threshold).astype(float)
+    full = np.stack(
+      [np.convolve(below[:, i], kernel, mode="valid") for i in range(errors.shape[1])], 1
+    )
+    return (full >= cycle_steps).any(axis=0)
+  squared = np.where(np.isfinite(errors), errors**2, np.inf)
+  mean = np.stack(
+    [
+      np.convolve(squared[:, i], kernel, mode="valid") / cycle_steps for i in range(errors.shape[1])
+    ],
+    1,
+  )
+  return (np.sqrt(mean) < threshold).any(axis=0)
 
 
 def flight_edges(contacts, feet_x, begin):
