@@ -75,6 +75,8 @@ def report(
       result = evaluation.evaluate(template, episodes, seed, seconds, push_dv, progress=False)
     if result is not None:
       row.update({k: result[k] for k in ("alive_rate", "recovery_rate", "pose_error")})
+      # Older evaluations predate the every-step figure.
+      row["recovery_rate_every_step"] = result.get("recovery_rate_every_step")
       row["speed_error"] = result["speed_error"] if template.motion.speed > 0 else None
       row["footfalls"] = result["footfalls"]
       row["reference_footfalls"] = result["reference_footfalls"]
@@ -84,11 +86,14 @@ def report(
 
 
 def markdown(rows):
-  head = "| motion | alive | recovery | pose err (rad) | speed err (m/s) | train min | samples/h |"
-  lines = [head, "|" + "---|" * 7]
+  head = (
+    "| motion | alive | recovery | recovery, every step | pose err (rad) | speed err (m/s) "
+    "| train min | samples/h |"
+  )
+  lines = [head, "|" + "---|" * 8]
   for name, row in rows.items():
     if not row["shipped"]:
-      lines.append(f"| {name} | not trained yet | | | | | |")
+      lines.append(f"| {name} | not trained yet | | | | | | |")
       continue
 
     def cell(key, fmt, row=row):
@@ -100,11 +105,16 @@ def markdown(rows):
 
     lines.append(
       f"| {name} | {cell('alive_rate', '.3f')} | {cell('recovery_rate', '.3f')} | "
+      f"{cell('recovery_rate_every_step', '.3f')} | "
       f"{cell('pose_error', '.3f')} | {cell('speed_error', '.3f')} | "
       f"{cell('train_minutes', '.1f')} | {cell('samples_per_hour', '.3g')} |"
     )
   bars = ", ".join(f"{k} {op} {b:g}" for k, (op, b) in BARS.items())
-  lines.append(f"\nBars: {bars}. ✗ marks a figure that misses its bar.")
+  lines.append(
+    f"\nBars: {bars}. ✗ marks a figure that misses its bar. Recovery: the RMS joint error "
+    "over some whole cycle within two cycles of a push below 0.2 rad; every step: each step "
+    "of that cycle below it (reported, no bar)."
+  )
   return "\n".join(lines)
 
 

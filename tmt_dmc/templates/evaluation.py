@@ -25,6 +25,9 @@ over 0.1 s. Figures:
   contact state, beside the reference motion's own values.
 - `fall_causes`, `fall_phases`: which bodies touched the ground in the falls, and when in
   the cycle they happened.
+- `action_saturation`: how often each joint's residual action sits at the end of its range
+  (|a| > 0.98), and in which tenth of the cycle: where the template asks for more than the
+  residual range gives.
 """
 
 import collections
@@ -34,7 +37,9 @@ import torch
 from tqdm import tqdm
 
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
-from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS
+from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES
+
+SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
 
 PAIRS = {
   "diagonal": ((0, 3), (1, 2)),  # front_left + hind_right, front_right + hind_left
@@ -113,9 +118,19 @@ def evaluate(
   per_step_error = np.zeros((steps, episodes))
   fall_causes = collections.Counter()
   fall_phases = []
+  # Saturated actions (|a| > 0.98 of the residual range), per joint and per tenth of the cycle.
+  saturated = np.zeros(len(JOINT_NAMES))
+  saturated_by_phase, steps_by_phase, alive_steps = np.zeros(10), np.zeros(10), 0
   for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
     obs = td["observation"].numpy()
-    td["action"] = torch.from_numpy(template.act(obs))
+    action = template.act(obs)
+    tenth = np.minimum((env.phase[alive] * 10).astype(int), 9)
+    hits = np.abs(action[alive]) > SATURATED
+    saturated += hits.sum(0)
+    np.add.at(saturated_by_phase, tenth, hits.mean(1))
+    np.add.at(steps_by_phase, tenth, 1)
+    alive_steps += int(alive.sum())
+    td["action"] = torch.from_numpy(action)
     td = env.step(td)["next"]
     fell = td["terminated"].numpy().reshape(-1)
     for world in np.flatnonzero(fell & alive):
@@ -178,6 +193,14 @@ def evaluate(
     # phases of the clock the falls happened at, in tenths of the cycle.
     "fall_causes": dict(fall_causes.most_common()),
     "fall_phases": np.histogram(fall_phases, bins=10, range=(0.0, 1.0))[0].tolist(),
+    # Where the residual range binds: the fraction of alive steps each joint's action is
+    # saturated, and of joint actions saturated in each tenth of the cycle.
+    "action_saturation": {
+      "per_joint": dict(
+        zip(JOINT_NAMES, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True)
+      ),
+      "per_phase": (saturated_by_phase / np.maximum(steps_by_phase, 1)).round(4).tolist(),
+    },
     "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "checkpoint": template.metadata,
