@@ -279,6 +279,19 @@ def test_recovery_takes_the_error_over_a_whole_cycle():
   assert not evaluate.recovered_in_window(np.full((30, 1), 0.201), cycle, 0.2)[0]
 
 
+def test_speed_error_by_directive_finds_where_a_template_lags():
+  # Ten episodes: directives 1.0-2.0 m/s; the fast half runs 0.3 m/s slow, the rest on target.
+  directives = np.linspace(1.0, 2.0, 10)
+  offsets = np.zeros((40, 10))
+  offsets[:, 5:] = -0.3
+  offsets[30:, 0] = np.nan  # a fall: its windows are left out
+  rows = evaluate.speed_error_by_directive(offsets, directives, window=10, bins=2)
+  assert [row["episodes"] for row in rows] == [5, 5]
+  assert rows[0]["directive"] == [1.0, 1.5] and rows[1]["directive"] == [1.5, 2.0]
+  assert rows[0]["speed_error"] == 0.0 and rows[1]["speed_error"] == pytest.approx(0.3)
+  assert rows[1]["bias"] == pytest.approx(-0.3)
+
+
 def test_footfall_summary_recognizes_gaits():
   trot = evaluate.reference_footfalls(motions.get("trot"))
   pace = evaluate.reference_footfalls(motions.get("pace"))

@@ -19,7 +19,9 @@ over 0.1 s. Figures:
 - `speed_error`: mean |v - v_target| (m/s) of the forward speed averaged over one cycle
   (a gait's speed is its mean over a cycle: a jump's reference itself brakes to 0.7 and
   flies at 2.0 m/s for its 1.5), over the alive whole-cycle windows after the first
-  cycle, for the locomotion motions; `turn_error` the same for the turning rate (rad/s).
+  cycle, for the locomotion motions; `turn_error` the same for the turning rate (rad/s);
+  `speed_error_by_directive` splits the speed error, with its bias, over five bins of the
+  directive: where in its range a template lags.
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
   contact state, beside the reference motion's own values.
@@ -68,17 +70,40 @@ def reference_footfalls(motion):
   return footfall_summary(motion.foot_contacts(phases))
 
 
-def _cycle_mean_error(offsets, window):
-  """Mean |moving average over `window` steps| of (steps, episodes) offsets; windows that
-  reach past a fall (NaN) are left out. None when there is none."""
-  if len(offsets) < window:
+def _cycle_mean_error(offsets, window, signed=False):
+  """Mean |moving average over `window` steps| of (steps, episodes) offsets (with `signed`,
+  the mean of the moving averages themselves: the bias); windows that reach past a fall
+  (NaN) are left out. None when there is none."""
+  if len(offsets) < window or offsets.shape[1] == 0:
     return None
   kernel = np.ones(window) / window
   means = np.stack(
     [np.convolve(offsets[:, i], kernel, mode="valid") for i in range(offsets.shape[1])], 1
   )
   means = means[np.isfinite(means)]
-  return float(np.mean(np.abs(means))) if means.size else None
+  if not means.size:
+    return None
+  return float(np.mean(means if signed else np.abs(means)))
+
+
+def speed_error_by_directive(offsets, directives, window, bins=5):
+  """Rows of (directive range, episodes, speed error, bias = mean v - v_target) for equal
+  bins of the (episodes,) forward-speed directives: where in its range a template lags."""
+  edges = np.linspace(directives.min(), directives.max(), bins + 1)
+  rows = []
+  for k in range(bins):
+    inside = (directives >= edges[k]) & (
+      (directives <= edges[k + 1]) if k == bins - 1 else (directives < edges[k + 1])
+    )
+    rows.append(
+      {
+        "directive": [round(float(edges[k]), 3), round(float(edges[k + 1]), 3)],
+        "episodes": int(inside.sum()),
+        "speed_error": _cycle_mean_error(offsets[:, inside], window),
+        "bias": _cycle_mean_error(offsets[:, inside], window, signed=True),
+      }
+    )
+  return rows
 
 
 def evaluate(
@@ -104,6 +129,7 @@ def evaluate(
     push_interval=push_interval,
   )
   td = env.reset()
+  directives = env.directive.copy()  # each episode's, for the whole episode
   alive = np.ones(episodes, dtype=bool)
   pose_errors, contacts = [], []
   # Per step forward-speed and turn-rate errors (NaN once fallen), cycle-averaged below.
@@ -188,6 +214,11 @@ def evaluate(
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
     "speed_error": speed_error,
     "turn_error": turn_error,
+    "speed_error_by_directive": (
+      speed_error_by_directive(speed_offsets[period_steps:], directives[:, 0], period_steps)
+      if motion.speed > 0
+      else None
+    ),
     # Per body, the falls it touched the ground in (one fall may count several bodies;
     # torso_low: the torso sank below its minimum height without touching), and the
     # phases of the clock the falls happened at, in tenths of the cycle.
