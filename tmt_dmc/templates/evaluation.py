@@ -24,7 +24,8 @@ over 0.1 s. Figures:
   directive: where in its range a template lags.
 - `footfalls`: per foot, the fraction of time in contact (duty), the fraction of time
   with no foot down (flight), and for each leg pair the fraction of time both share a
-  contact state, beside the reference motion's own values.
+  contact state, beside the reference motion's own values; `contacts_by_phase` the same
+  per twentieth of the cycle, averaged over the episodes.
 - `fall_causes`, `fall_phases`: which bodies touched the ground in the falls, and when in
   the cycle they happened.
 - `action_saturation`: how often each joint's residual action sits at the end of its range
@@ -68,6 +69,22 @@ def footfall_summary(contacts):
 def reference_footfalls(motion):
   phases = np.linspace(0.0, 1.0, 400, endpoint=False)
   return footfall_summary(motion.foot_contacts(phases))
+
+
+def contacts_by_phase(motion, contacts, phases, bins=20):
+  """Per twentieth of the cycle, the fraction of alive steps each foot is down, beside the
+  reference's schedule: a gait diagram averaged over every episode ((bins, 4) lists)."""
+  tenth = np.minimum((phases * bins).astype(int), bins - 1)
+  counts = np.maximum(np.bincount(tenth, minlength=bins), 1)[:, None]
+  template = np.stack([np.bincount(tenth, contacts[:, f], minlength=bins) for f in range(4)], 1)
+  centres = (np.arange(bins) + 0.5) / bins
+  fine = (centres[:, None] + (np.arange(8) / 8 - 0.5 + 1 / 16) / bins).reshape(-1) % 1.0
+  reference = motion.foot_contacts(fine).reshape(bins, 8, 4).mean(1)
+  return {
+    "feet": ["front_left", "front_right", "hind_left", "hind_right"],
+    "template": (template / counts).round(3).tolist(),
+    "reference": np.asarray(reference, float).round(3).tolist(),
+  }
 
 
 def _cycle_mean_error(offsets, window, signed=False):
@@ -131,7 +148,7 @@ def evaluate(
   td = env.reset()
   directives = env.directive.copy()  # each episode's, for the whole episode
   alive = np.ones(episodes, dtype=bool)
-  pose_errors, contacts = [], []
+  pose_errors, contacts, contact_phases = [], [], []
   # Per step forward-speed and turn-rate errors (NaN once fallen), cycle-averaged below.
   speed_offsets = np.full((steps, episodes), np.nan)
   turn_offsets = np.full((steps, episodes), np.nan)
@@ -172,6 +189,7 @@ def evaluate(
     if np.any(alive):
       pose_errors.append(rms[alive])
       contacts.append(td["observation"].numpy()[alive][:, observations.SLICES["foot_contacts"]])
+      contact_phases.append(env.phase[alive].copy())
       if motion.speed > 0:
         root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
         root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
@@ -234,6 +252,11 @@ def evaluate(
     },
     "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
+    "contacts_by_phase": (
+      contacts_by_phase(motion, np.concatenate(contacts), np.concatenate(contact_phases))
+      if contacts
+      else None
+    ),
     "checkpoint": template.metadata,
   }
   return result
