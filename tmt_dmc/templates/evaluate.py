@@ -59,6 +59,10 @@ def main(argv):
       seed=FLAGS.seed,
     )
     result["video"] = {"path": FLAGS.video_out, "footfalls": diagram, "fallen": episode["fallen"]}
+    if result["contacts_by_phase"] is not None:
+      by_phase = os.path.splitext(FLAGS.video_out)[0] + "_contacts_by_phase.png"
+      video.contacts_by_phase_plot(by_phase, result["contacts_by_phase"], template.motion)
+      result["video"]["contacts_by_phase"] = by_phase
   text = json.dumps(result, indent=2)
   print(text)
   if FLAGS.json_out:

@@ -99,6 +99,42 @@ def footfall_diagram(path, episode, motion, cycles=4):
   plt.close(figure)
 
 
+def contacts_by_phase_plot(path, by_phase, motion):
+  """The phase-averaged gait diagram (`evaluation.contacts_by_phase`): per foot, the
+  fraction of episodes with the foot down in each twentieth of the cycle, over the
+  reference's schedule."""
+  template, reference = np.asarray(by_phase["template"]), np.asarray(by_phase["reference"])
+  bins = len(template)
+  figure, ax = plt.subplots(figsize=(8, 2.8))
+  edges = np.arange(bins + 1) / bins
+  for leg in range(4):
+    ax.bar(
+      edges[:-1],
+      0.8 * template[:, leg],
+      width=1 / bins,
+      bottom=leg - 0.4,
+      align="edge",
+      color="#7a4a1e",
+      label="simulated, fraction down" if leg == 0 else None,
+    )
+    ax.step(
+      edges,
+      leg - 0.4 + 0.8 * np.append(reference[:, leg], reference[-1, leg]),
+      where="post",
+      color="#1f77b4",
+      label="reference" if leg == 0 else None,
+    )
+  ax.set_yticks(range(4), [name.replace("_", " ") for name in by_phase["feet"]])
+  ax.set_xlim(0, 1)
+  ax.set_ylim(-0.6, 4.2)
+  ax.set_xlabel("phase")
+  ax.legend(loc="upper right", ncol=2, fontsize=8, frameon=False)
+  ax.set_title(f"{motion.name}: foot contacts by phase, all pushed episodes", fontsize=9)
+  figure.tight_layout()
+  figure.savefig(path, dpi=110)
+  plt.close(figure)
+
+
 def write_video(template, video_path, diagram_path=None, **kwargs):
   """Runs an episode, writes its video (and gait diagram); returns the episode record."""
   episode = run_episode(template, **kwargs)
