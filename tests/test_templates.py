@@ -292,6 +292,19 @@ def test_speed_error_by_directive_finds_where_a_template_lags():
   assert rows[1]["bias"] == pytest.approx(-0.3)
 
 
+def test_contacts_by_phase_matches_the_reference_schedule(tmp_path):
+  # Contacts taken from the jump's own reference reproduce its schedule, and plot.
+  from tmt_dmc.templates import video
+
+  jump = motions.get("jump")
+  phases = np.random.default_rng(0).random(4000)
+  by_phase = evaluate.contacts_by_phase(jump, jump.foot_contacts(phases).astype(float), phases)
+  np.testing.assert_allclose(by_phase["template"], by_phase["reference"], atol=0.2)
+  assert np.asarray(by_phase["reference"])[9].sum() == 0.0  # mid-flight: every foot up
+  video.contacts_by_phase_plot(str(tmp_path / "jump.png"), by_phase, jump)
+  assert (tmp_path / "jump.png").stat().st_size > 1000
+
+
 def test_footfall_summary_recognizes_gaits():
   trot = evaluate.reference_footfalls(motions.get("trot"))
   pace = evaluate.reference_footfalls(motions.get("pace"))
