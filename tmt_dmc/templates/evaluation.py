@@ -40,7 +40,7 @@ import torch
 from tqdm import tqdm
 
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
-from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES
+from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES, LEGS
 
 SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
 
@@ -74,14 +74,14 @@ def reference_footfalls(motion):
 def contacts_by_phase(motion, contacts, phases, bins=20):
   """Per twentieth of the cycle, the fraction of alive steps each foot is down, beside the
   reference's schedule: a gait diagram averaged over every episode ((bins, 4) lists)."""
-  tenth = np.minimum((phases * bins).astype(int), bins - 1)
-  counts = np.maximum(np.bincount(tenth, minlength=bins), 1)[:, None]
-  template = np.stack([np.bincount(tenth, contacts[:, f], minlength=bins) for f in range(4)], 1)
+  bin_of = np.minimum((phases * bins).astype(int), bins - 1)
+  counts = np.maximum(np.bincount(bin_of, minlength=bins), 1)[:, None]
+  template = np.stack([np.bincount(bin_of, contacts[:, f], minlength=bins) for f in range(4)], 1)
   centres = (np.arange(bins) + 0.5) / bins
   fine = (centres[:, None] + (np.arange(8) / 8 - 0.5 + 1 / 16) / bins).reshape(-1) % 1.0
   reference = motion.foot_contacts(fine).reshape(bins, 8, 4).mean(1)
   return {
-    "feet": ["front_left", "front_right", "hind_left", "hind_right"],
+    "feet": list(LEGS),
     "template": (template / counts).round(3).tolist(),
     "reference": np.asarray(reference, float).round(3).tolist(),
   }
@@ -268,21 +268,11 @@ def recovered_in_window(errors, cycle_steps, threshold, every_step=False):
   over the cycle, or with `every_step` each of its steps. The RMS over a cycle is the
   test: a jump's own landing exceeds 0.2 rad for a few steps of every cycle, pushed or
   not, so the every-step test fails it even without a push."""
-  kernel = np.ones(cycle_steps)
+  # (stretches, episodes, cycle_steps): every whole-cycle stretch of each episode.
+  stretches = np.lib.stride_tricks.sliding_window_view(errors, cycle_steps, axis=0)
   if every_step:
-    below = (errors < threshold).astype(float)
-    full = np.stack(
-      [np.convolve(below[:, i], kernel, mode="valid") for i in range(errors.shape[1])], 1
-    )
-    return (full >= cycle_steps).any(axis=0)
-  squared = np.where(np.isfinite(errors), errors**2, np.inf)
-  mean = np.stack(
-    [
-      np.convolve(squared[:, i], kernel, mode="valid") / cycle_steps for i in range(errors.shape[1])
-    ],
-    1,
-  )
-  return (np.sqrt(mean) < threshold).any(axis=0)
+    return (stretches < threshold).all(axis=-1).any(axis=0)
+  return (np.sqrt(np.mean(stretches**2, axis=-1)) < threshold).any(axis=0)
 
 
 def flight_edges(contacts, feet_x, begin):

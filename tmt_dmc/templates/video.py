@@ -129,7 +129,7 @@ def contacts_by_phase_plot(path, by_phase, motion):
   ax.set_ylim(-0.6, 4.2)
   ax.set_xlabel("phase")
   ax.legend(loc="upper right", ncol=2, fontsize=8, frameon=False)
-  ax.set_title(f"{motion.name}: foot contacts by phase, all pushed episodes", fontsize=9)
+  ax.set_title(f"{motion.name}: foot contacts by phase, all evaluated episodes", fontsize=9)
   figure.tight_layout()
   figure.savefig(path, dpi=110)
   plt.close(figure)
