@@ -15,7 +15,7 @@ def controller():
   return make_controller()
 
 
-def _footprint(cells=24, takeoff=0.5, landing=1.5, alive=1.0):
+def _footprint(cells=24, takeoff=0.5, landing=1.5, alive=1.0, switch_speed=1.8, **kwargs):
   return planners.JumpFootprint(
     takeoff=np.full(cells, takeoff),
     landing=np.full(cells, landing),
@@ -23,7 +23,9 @@ def _footprint(cells=24, takeoff=0.5, landing=1.5, alive=1.0):
     alive=np.full(cells, alive),
     trials=np.full(cells, 4),
     run_speed=1.8,
-    jump_speed=1.5,
+    jump_speed=kwargs.pop("jump_speed", 1.5),
+    switch_speed=switch_speed,
+    **kwargs,
   )
 
 
@@ -43,9 +45,45 @@ def test_room_moves_with_the_torso_and_skips_unsafe_phases(controller):
   phases = (task.phase + np.arange(len(before)) * dt / planner.run_period) % 1.0
   cell = np.floor(phases * 24 + 0.5).astype(int) % 24
   safe = cell % 2 == 1
-  np.testing.assert_allclose(before[safe], hole[0] - (x[safe] + 0.5))
-  np.testing.assert_allclose(after[safe], x[safe] + 1.5 - hole[1])
+  takeoff_clear, landing_clear = planner.takeoff_clearance_m, planner.landing_clearance_m
+  assert takeoff_clear > 0 and landing_clear > 0
+  np.testing.assert_allclose(before[safe], hole[0] - (x[safe] + 0.5) - takeoff_clear)
+  np.testing.assert_allclose(after[safe], x[safe] + 1.5 - hole[1] - landing_clear)
   assert np.all(np.isneginf(before[~safe])) and np.all(np.isneginf(after[~safe]))
+  env.close()
+
+
+def test_footprints_are_interpolated_by_the_speed_at_the_switch():
+  slow = _footprint(takeoff=0.3, landing=1.0, switch_speed=1.5)
+  fast = _footprint(takeoff=0.5, landing=1.4, alive=0.8, switch_speed=2.0)
+  fast.alive[3] = np.nan  # never measured: as unsafe as a fall
+  cell = np.array([0, 0, 0, 0, 3])
+  speed = np.array([1.0, 1.5, 1.75, 2.5, 1.75])
+  takeoff, landing, alive = planners._interpolate_by_speed([slow, fast], cell, speed)
+  np.testing.assert_allclose(takeoff, [0.3, 0.3, 0.4, 0.5, 0.4])  # held at either end
+  np.testing.assert_allclose(landing, [1.0, 1.0, 1.2, 1.4, 1.2])
+  np.testing.assert_allclose(alive, [0.8, 0.8, 0.8, 0.8, 0.0])  # the lower of the two
+
+
+def test_each_hole_gets_the_first_plan_that_clears_it(controller):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.2)
+  env.reset()
+  short, long = planners.JumpPlan(1.5, 1), planners.JumpPlan(2.0, 2)
+  planner = planners.HoleJumpPlanner(
+    controller,
+    ComposerRunner(env),
+    footprints={
+      short: _footprint(takeoff=0.3, landing=0.9),  # a 0.6 m gap
+      long: [_footprint(takeoff=0.3, landing=1.2, jump_speed=2.0, flight=2)],  # 0.9 m
+    },
+  )
+  assert planner.plans == (short, long)
+  clearances = planner.takeoff_clearance_m + planner.landing_clearance_m + 2 * planner.min_room_m
+  assert planner.widest_hole(short) == pytest.approx(0.6 - clearances)
+  assert planner.plan_for((6.0, 6.2)) == short
+  assert planner.plan_for((6.0, 6.0 + 0.6 - clearances + 0.01)) == long
+  # Wider than any plan clears: the widest-reaching one is still tried.
+  assert planner.plan_for((6.0, 7.5)) == long
   env.close()
 
 
@@ -61,8 +99,17 @@ def test_footprint_is_measured_in_simulation(controller):
   # The feet leave the ground ahead of where the torso switched and meet it further on.
   assert np.all(footprint.landing[flown] > footprint.takeoff[flown])
   assert np.all(footprint.takeoff[flown] > 0.0)
+  assert footprint.flight == 1 and 0.5 < footprint.switch_speed < 3.0
   with pytest.raises(ValueError, match="no 'gallop' template"):
     planners.measure_jump_footprint(controller, run_motion="gallop")
+  with pytest.raises(ValueError, match="counts the jump's flights from 1"):
+    planners.measure_jump_footprint(controller, flight=0)
+  # The second flight after the switch starts further on than the first.
+  second = planners.measure_jump_footprint(
+    controller, omega_range=window, cells=1, worlds=16, flight=2
+  )
+  assert second.flight == 2
+  assert second.takeoff[0] > np.nanmean(footprint.takeoff) + 0.3
 
 
 def test_turn_rate_is_measured_and_follows_the_directive(controller):

@@ -9,6 +9,7 @@ and runs on after landing.
 import dataclasses
 
 import numpy as np
+from absl import logging
 
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
@@ -45,8 +46,13 @@ class JumpFootprint:
   heading, relative to the torso at the switch; means over trials), `gap` = landing -
   takeoff (its `gap_spread` a standard deviation), and `alive`, the fraction of trials
   that flew and were still up a second after landing. A hole [start, end] is cleared
-  when torso_x(switch) + takeoff < start and torso_x(switch) + landing > end.
+  when torso_x(switch) + takeoff < start and torso_x(switch) + landing > end. `flight`
+  says which of the jump's flights after the switch crosses (1: the first).
   """
+
+  def __post_init__(self):
+    if self.switch_speed is None:
+      self.switch_speed = float(self.run_speed)
 
   takeoff: np.ndarray
   landing: np.ndarray
@@ -55,6 +61,8 @@ class JumpFootprint:
   trials: np.ndarray
   run_speed: float
   jump_speed: float
+  flight: int = 1
+  switch_speed: float = None  # the torso's mean forward speed at the switch, m/s
 
   @property
   def gap(self):
@@ -76,12 +84,14 @@ def measure_jump_footprint(
   worlds=256,
   seed=0,
   num_threads=None,
+  flight=1,
 ):
   """Runs `worlds` flat-ground run->jump switches at random run phases; a JumpFootprint.
 
   Each world runs `run_motion` for 2 s from a random phase, then switches at once (wait
   0, the destination phase the controller's table picks within `omega_range`), and its
-  feet are followed through the jump's flight and a second after landing.
+  feet are followed through the jump's `flight`-th flight after the switch (1: the first)
+  and a second after its landing.
   """
   from tmt_dmc.sim import rewards
   from tmt_dmc.sim.switching import SwitchingWorlds
@@ -91,6 +101,10 @@ def measure_jump_footprint(
     if name not in names:
       raise ValueError(f"the controller has no {name!r} template; it has {', '.join(names)}")
   run, jump = motions.get(run_motion), motions.get(jump_motion)
+  if int(flight) < 1:
+    raise ValueError(
+      f"flight counts the jump's flights from 1 (the first after the switch); got {flight}"
+    )
   run_speed = run.speed if run_speed is None else float(run_speed)
   jump_speed = jump.speed if jump_speed is None else float(jump_speed)
   sim = SwitchingWorlds(names, worlds, seed=seed, num_threads=num_threads)
@@ -115,10 +129,11 @@ def measure_jump_footprint(
     start_xy = sim.physics.qpos[:, :2].copy()
     yaw = observations.yaw_of(sim.physics.qpos[:, 3:7])
     heading = np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    forward = np.sum(sim.physics.qvel[:, :2] * heading, axis=-1)
     controller.request(
       sim, every, jump_motion, directive=(jump_speed, 0.0), omega_range=omega_range, waits=[0]
     )
-    steps = round((jump.period + 1.5) / dt)
+    steps = round((int(flight) * jump.period + 1.5) / dt)
     contacts = np.zeros((steps, worlds, 4), dtype=bool)
     feet_x = np.zeros((steps, worlds, 4))
     for step in range(steps):
@@ -138,13 +153,14 @@ def measure_jump_footprint(
   landing = np.full(worlds, np.nan)
   for world in range(worlds):
     airborne = ~contacts[:, world].any(axis=-1)
-    # The jump's flight: the first run of >= 4 airborne control steps (0.1 s).
+    # A flight: a run of >= 4 airborne control steps (0.1 s); take the flight-th.
     runs = np.convolve(airborne, np.ones(4), mode="valid") >= 4
-    if not runs.any():
+    begins = np.flatnonzero(runs & ~np.concatenate([[False], runs[:-1]]))
+    if len(begins) < int(flight):
       ok[world] = False
       continue
-    first = int(np.flatnonzero(runs)[0])
-    edges = flight_edges(contacts[:, world], feet_x[:, world], first)
+    begin = int(begins[int(flight) - 1])
+    edges = flight_edges(contacts[:, world], feet_x[:, world], begin)
     if edges is None:
       ok[world] = False
     else:
@@ -161,21 +177,68 @@ def measure_jump_footprint(
       out["takeoff"][c] = takeoff[good].mean()
       out["landing"][c] = landing[good].mean()
       out["gap_spread"][c] = (landing[good] - takeoff[good]).std()
-  return JumpFootprint(**out, trials=trials, run_speed=run_speed, jump_speed=jump_speed)
+  return JumpFootprint(
+    **out,
+    trials=trials,
+    run_speed=run_speed,
+    jump_speed=jump_speed,
+    flight=int(flight),
+    switch_speed=float(forward.mean()),
+  )
 
 
 # The run template's speed follows a new directive with about this time constant.
 SPEED_LAG_S = 0.5
 
 
+@dataclasses.dataclass(frozen=True)
+class JumpPlan:
+  """How a hole is jumped: the jump's speed directive (None: the jump's nominal speed)
+  and which of its flights after the switch crosses the hole (1: the first; 2 lets one
+  leap of run-in bring the jump up to its own speed first)."""
+
+  jump_speed: float = None
+  flight: int = 1
+  run_speed: float = None  # the run-up's preferred speed (None: the planner's run_speed)
+
+
+# In order of preference; the planner takes the first that clears a hole with room.
+# Measured with the shipped templates (canter at 2.25 m/s into the jump): the first flight
+# at the nominal 2.4 m/s clears at most 0.68 m, the second flight at 3.0 m/s 0.85 m.
+DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(3.0, 2))
+
+
+def _interpolate_by_speed(footprints, cell, speed):
+  """(takeoff, landing, alive) per wait, interpolated between `footprints` (sorted by
+  switch speed) at the predicted switch `speed`; alive is the lower of the two ends."""
+  speeds = np.array([f.switch_speed for f in footprints])
+  takeoff = np.stack([f.takeoff for f in footprints])[:, cell]
+  landing = np.stack([f.landing for f in footprints])[:, cell]
+  alive = np.nan_to_num(np.stack([f.alive for f in footprints])[:, cell])
+  if len(footprints) == 1:
+    return takeoff[0], landing[0], alive[0]
+  upper = np.clip(np.searchsorted(speeds, speed), 1, len(speeds) - 1)
+  lower = upper - 1
+  weight = np.clip((speed - speeds[lower]) / (speeds[upper] - speeds[lower]), 0.0, 1.0)
+  columns = np.arange(len(cell))
+
+  def blend(values):
+    low, high = values[lower, columns], values[upper, columns]
+    return low + weight * (high - low)
+
+  return blend(takeoff), blend(landing), np.minimum(alive[lower, columns], alive[upper, columns])
+
+
 class HoleJumpPlanner:
   """Run, jump each hole of a `HoleJump` task, run on to the goal.
 
-  The jump is timed from a `JumpFootprint` (measured once per controller in simulation,
-  `measure_jump_footprint`): at every control step of the run-up it predicts, for each
-  wait the controller could switch after, where the torso will be (at the current speed)
-  and so where the feet will leave and meet the ground; it requests the jump at the wait
-  that leaves the most room on both edges of the hole, once that wait is imminent.
+  The jump is timed from `JumpFootprint`s (measured once per controller in simulation,
+  `measure_jump_footprint`, at the low, nominal and top run speeds): at every control
+  step of the run-up it predicts, for each wait the controller could switch after, where
+  the torso will be and how fast it will run, so where the feet will leave and meet the
+  ground (interpolated between the footprints by that speed); it requests the jump at the
+  wait that leaves the most room on both edges of the hole, once that wait is imminent.
+  Per hole it takes the first of `plans` whose footprints clear the hole with room.
   """
 
   def __init__(
@@ -192,33 +255,122 @@ class HoleJumpPlanner:
     settle_cycles=1.0,
     turn_gain=1.5,
     lookahead_m=1.0,
+    landing_clearance_m=0.07,
+    takeoff_clearance_m=0.03,
+    plans=DEFAULT_PLANS,
+    min_room_m=0.05,
+    footprints=None,
   ):
+    """footprint: a `JumpFootprint` or a list of them, for a single plan; footprints: a
+    {JumpPlan: footprint or list} mapping, for several (both for tests and studies: by
+    default the footprints are measured per plan). jump_speed: overrides every plan's."""
+    from tmt_dmc.sim.env import directive_range
+
     self.controller = controller
     self.turn_gain = float(turn_gain)
     self.lookahead_m = float(lookahead_m)
+    self.landing_clearance_m = float(landing_clearance_m)
+    self.takeoff_clearance_m = float(takeoff_clearance_m)
+    self.min_room_m = float(min_room_m)
     self.runner = runner
     self.run_motion = run_motion
     self.jump_motion = jump_motion
     run, jump = motions.get(run_motion), motions.get(jump_motion)
     self.run_speed = run.speed if run_speed is None else run_speed
-    self.jump_speed = jump.speed if jump_speed is None else jump_speed
     self.lift_phase, self.land_phase, self.flight_length = flight_of(jump)
     self.jump_period = jump.period
     self.run_period = run.period
-    self.footprint = footprint or footprint_of(
-      controller, run_motion, jump_motion, self.run_speed, self.jump_speed, self.jump_window
-    )
     self.min_alive = min_alive
     self.land_motion = land_motion
     self.settle_cycles = float(settle_cycles)
+
+    def resolve(plan):
+      if jump_speed is not None:
+        return dataclasses.replace(plan, jump_speed=float(jump_speed))
+      if plan.jump_speed is None:
+        return dataclasses.replace(plan, jump_speed=float(jump.speed))
+      return plan
+
+    def as_list(given):
+      given = [given] if isinstance(given, JumpFootprint) else list(given)
+      return sorted(given, key=lambda f: f.switch_speed)
+
+    self._footprints = {}
+    if footprint is not None:
+      given = as_list(footprint)
+      footprints = {JumpPlan(given[0].jump_speed, given[0].flight): given}
+    if footprints is not None:
+      plans = tuple(resolve(plan) for plan in footprints)
+      self._footprints = {resolve(plan): as_list(v) for plan, v in footprints.items()}
+    if not plans:
+      raise ValueError("plans must hold at least one JumpPlan")
+    self.plans = tuple(resolve(plan) for plan in plans)
+    low, high = directive_range(run)
+    self.footprint_run_speeds = (float(low[0]), float(self.run_speed), float(high[0]))
+    self._warned = set()
     self.reset()
+
+  def footprints(self, plan):
+    """The plan's footprints, sorted by switch speed (measured on first use)."""
+    if plan not in self._footprints:
+      measured = [
+        footprint_of(
+          self.controller,
+          self.run_motion,
+          self.jump_motion,
+          speed,
+          plan.jump_speed,
+          self.jump_window,
+          plan.flight,
+        )
+        for speed in sorted(set(self.footprint_run_speeds))
+      ]
+      self._footprints[plan] = sorted(measured, key=lambda f: f.switch_speed)
+    return self._footprints[plan]
+
+  def widest_hole(self, plan):
+    """The widest hole the plan's footprints clear (at the best measured run phase and
+    speed, with the clearances and `min_room_m` on both edges), m."""
+    widest = -np.inf
+    for footprint in self.footprints(plan):
+      usable = np.nan_to_num(footprint.alive) >= self.min_alive
+      gaps = np.where(usable, np.nan_to_num(footprint.gap, nan=-np.inf), -np.inf)
+      widest = max(widest, float(gaps.max()))
+    clearances = self.landing_clearance_m + self.takeoff_clearance_m + 2 * self.min_room_m
+    return widest - clearances
+
+  def plan_for(self, hole):
+    """The first plan that clears `hole` (`widest_hole`); the widest-reaching plan, with
+    a warning, when none does (the attempt is still made)."""
+    width = hole[1] - hole[0]
+    for plan in self.plans:
+      if self.widest_hole(plan) >= width:
+        return plan
+    best = max(self.plans, key=self.widest_hole)
+    if best not in self._warned:
+      self._warned.add(best)
+      logging.warning(
+        "no jump plan clears a %.3f m hole: the widest, %s, clears %.3f m",
+        width,
+        best,
+        self.widest_hole(best),
+      )
+    return best
+
+  @property
+  def footprint(self):
+    """The footprint of the current hole's plan at the nominal run speed."""
+    footprints = self.footprints(self.plan)
+    return min(footprints, key=lambda f: abs(f.run_speed - self.run_speed))
 
   def reset(self):
     self.state = "start"
     self.hole = 0
     self.log = []
     self.margins = []  # (hole, predicted room at the take-off edge, at the landing edge)
+    self.chosen_plans = []
     self._landed_step = None
+    self.plan = self.plans[0]
 
   def _request(self, motion, speed, **kwargs):
     self.controller.request(self.runner, 0, motion, directive=(speed, 0.0), **kwargs)
@@ -231,12 +383,14 @@ class HoleJumpPlanner:
 
   def room(self, physics, hole, speed=None):
     """Per wait (0 .. the controller's horizon): the predicted room (m) at the take-off
-    edge and at the landing edge of `hole` if the jump switched after that wait.
+    edge and at the landing edge of `hole` (less `landing_clearance_m`) if the jump
+    switched after that wait, under the current plan.
 
     speed: the run's speed directive from now on (default: the current speed held); the
     torso is predicted to reach it with a first-order lag of `SPEED_LAG_S`.
     """
-    task, footprint = self.runner.task, self.footprint
+    task = self.runner.task
+    footprints = self.footprints(self.plan)
     start, end = hole
     dt = self.runner.control_timestep
     horizon = int(self.controller.max_wait_s / dt)
@@ -244,14 +398,21 @@ class HoleJumpPlanner:
     forward = float(np.dot(physics.data.qvel[task._index.root_qvel][:2], _heading(task, physics)))
     t = waits * dt
     x = task.torso_x(physics) + forward * t
+    at_switch = np.full(len(waits), forward)
     if speed is not None:
       lag = SPEED_LAG_S
       x += (speed - forward) * (t - lag * (1.0 - np.exp(-t / lag)))
+      at_switch += (speed - forward) * (1.0 - np.exp(-t / lag))
     phases = (task.phase + waits * dt / self.run_period) % 1.0
-    cell = np.floor(phases * footprint.cells + 0.5).astype(int) % footprint.cells
-    before = start - (x + footprint.takeoff[cell])
-    after = (x + footprint.landing[cell]) - end
-    usable = np.nan_to_num(footprint.alive[cell]) >= self.min_alive
+    cells = footprints[0].cells
+    cell = np.floor(phases * cells + 0.5).astype(int) % cells
+    takeoff, landing, alive = _interpolate_by_speed(footprints, cell, at_switch)
+    before = start - (x + takeoff) - self.takeoff_clearance_m
+    # Clearances, because a calf on an edge is a fall: the hind calves slope back from
+    # the feet (falls were seen with the hind feet landing 6.5 to 7.5 cm beyond the far
+    # edge), and a forefoot on the near edge slips in on the last stance before the flight.
+    after = (x + landing) - end - self.landing_clearance_m
+    usable = alive >= self.min_alive
     before = np.where(usable & np.isfinite(before), before, -np.inf)
     after = np.where(usable & np.isfinite(after), after, -np.inf)
     return before, after
@@ -269,10 +430,16 @@ class HoleJumpPlanner:
       best_room.append(np.max(np.minimum(before, after)))
     best_room = np.array(best_room)
     if not np.isfinite(best_room.max()) or best_room.max() < -0.5:
-      return self.run_speed
+      return self.preferred_run_speed
     # Among the speeds within 2 cm of the best room, the one nearest the nominal speed.
     near = np.flatnonzero(best_room >= best_room.max() - 0.02)
-    return float(speeds[near[np.argmin(np.abs(speeds[near] - self.run_speed))]])
+    preferred = self.preferred_run_speed
+    return float(speeds[near[np.argmin(np.abs(speeds[near] - preferred))]])
+
+  @property
+  def preferred_run_speed(self):
+    """The run-up speed the current plan prefers when timing leaves a choice."""
+    return self.run_speed if self.plan.run_speed is None else float(self.plan.run_speed)
 
   def lane_turn(self, physics):
     """The turning-rate directive (within the active motion's range) that steers back
@@ -293,7 +460,9 @@ class HoleJumpPlanner:
     task = self.runner.task
     holes = task.arena.holes
     if self.state == "start":
-      self._request(self.run_motion, self.run_speed)
+      self.plan = self.plan_for(holes[0])
+      self.chosen_plans.append(self.plan)
+      self._request(self.run_motion, self.preferred_run_speed)
       self.state = "run"
       return
     self.runner.directive[0, 1] = self.lane_turn(physics)
@@ -310,7 +479,9 @@ class HoleJumpPlanner:
       # Commit once the best switch is imminent: the prediction is freshest then.
       if np.isfinite(room[best]) and best <= 1:
         self.margins.append((self.hole, float(before[best]), float(after[best])))
-        self._request(self.jump_motion, self.jump_speed, omega_range=self.jump_window, waits=[best])
+        self._request(
+          self.jump_motion, self.plan.jump_speed, omega_range=self.jump_window, waits=[best]
+        )
         self.state = "jump"
       return
     if self.state == "jump" and not self.controller.pending:
@@ -330,7 +501,11 @@ class HoleJumpPlanner:
         self.hole += 1
         # Run on in the gait the tensor lands most reliably in (J->T beats J->C).
         after = self.land_motion if self.hole >= len(holes) else self.run_motion
-        self._request(after, motions.get(after).speed)
+        if self.hole < len(holes):
+          self.plan = self.plan_for(holes[self.hole])
+          self.chosen_plans.append(self.plan)
+        speed = self.preferred_run_speed if after == self.run_motion else motions.get(after).speed
+        self._request(after, speed)
         self.state = "run"
 
 
@@ -382,7 +557,9 @@ def achieved_turn_rate(controller, motion, speed, turn, seconds=4.0, worlds=4):
   return _TURN_RATES[key]
 
 
-def footprint_of(controller, run_motion, jump_motion, run_speed, jump_speed, omega_range):
+def footprint_of(
+  controller, run_motion, jump_motion, run_speed, jump_speed, omega_range, flight=1, worlds=512
+):
   """`measure_jump_footprint`, once per set of templates and settings in a process."""
   key = (
     tuple((name, t.content_hash) for name, t in controller.templates.items()),
@@ -391,11 +568,20 @@ def footprint_of(controller, run_motion, jump_motion, run_speed, jump_speed, ome
     float(run_speed),
     float(jump_speed),
     tuple(np.round(omega_range, 6)),
+    int(flight),
+    int(worlds),
     id(controller.tables),
   )
   if key not in _FOOTPRINTS:
     _FOOTPRINTS[key] = measure_jump_footprint(
-      controller, run_motion, jump_motion, run_speed, jump_speed, omega_range
+      controller,
+      run_motion,
+      jump_motion,
+      run_speed,
+      jump_speed,
+      omega_range,
+      flight=flight,
+      worlds=worlds,
     )
   return _FOOTPRINTS[key]
 

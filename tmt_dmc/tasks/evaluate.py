@@ -36,10 +36,7 @@ def main(argv):
   else:
     task_kwargs = {"distance_min": FLAGS.distance_min, "distance_max": FLAGS.distance_max}
   result = evaluate_task(controller, FLAGS.task, FLAGS.episodes, FLAGS.seed, **task_kwargs)
-  summary = {k: v for k, v in result.items() if k != "episodes_detail"}
-  if "jump_footprint" in summary:
-    footprint = summary.pop("jump_footprint")
-    summary["widest_clearable_hole_m"] = footprint["widest_clearable_hole_m"]
+  summary = {k: v for k, v in result.items() if k not in ("episodes_detail", "jump_plans")}
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)

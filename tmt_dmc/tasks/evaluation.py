@@ -5,6 +5,7 @@ the demo: the shipped controller for a task's vocabulary, its planner, and the s
 rate of episodes one seed each.
 """
 
+import dataclasses
 import os
 
 import numpy as np
@@ -41,12 +42,12 @@ def make_planner(task, controller, runner):
 
 
 def footprint_summary(footprint, min_alive):
-  """The jump's measured footprint (`planners.JumpFootprint`) as JSON, with the widest
-  hole it could clear at perfect timing from a run phase that survives `min_alive`."""
+  """A measured jump footprint (`planners.JumpFootprint`) as JSON, with its widest gap
+  (feet off to feet down) from a run phase that survives `min_alive`."""
   usable = np.nan_to_num(footprint.alive) >= min_alive
   gaps = np.where(usable, np.nan_to_num(footprint.gap, nan=-np.inf), -np.inf)
   return {
-    "widest_clearable_hole_m": float(gaps.max()) if np.isfinite(gaps.max()) else None,
+    "widest_gap_m": float(gaps.max()) if np.isfinite(gaps.max()) else None,
     "usable_run_phases": int(usable.sum()),
     "cells": footprint.cells,
     "alive": np.round(footprint.alive, 3).tolist(),
@@ -54,8 +55,27 @@ def footprint_summary(footprint, min_alive):
     "landing_m": np.round(footprint.landing, 3).tolist(),
     "gap_m": np.round(footprint.gap, 3).tolist(),
     "run_speed": footprint.run_speed,
+    "switch_speed": round(footprint.switch_speed, 3),
     "jump_speed": footprint.jump_speed,
+    "flight": footprint.flight,
   }
+
+
+def plans_summary(planner):
+  """The hole-jump planner's jump plans as JSON: per plan the widest hole it clears and
+  its footprints, one per measured run speed."""
+  rows = []
+  for plan in planner.plans:
+    widest = planner.widest_hole(plan)
+    rows.append(
+      {
+        "jump_speed": plan.jump_speed,
+        "flight": plan.flight,
+        "widest_clearable_hole_m": round(widest, 3) if np.isfinite(widest) else None,
+        "footprints": [footprint_summary(f, planner.min_alive) for f in planner.footprints(plan)],
+      }
+    )
+  return rows
 
 
 def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
@@ -73,7 +93,13 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
   times = [row["time_s"] for row in rows if row["success"]]
   extra = {}
   if task == "hole_jump":
-    extra["jump_footprint"] = footprint_summary(planner.footprint, planner.min_alive)
+    plans = plans_summary(planner)
+    extra["widest_clearable_hole_m"] = max(
+      (p["widest_clearable_hole_m"] for p in plans if p["widest_clearable_hole_m"] is not None),
+      default=None,
+    )
+    extra["plan"] = dataclasses.asdict(planner.chosen_plans[0]) if planner.chosen_plans else None
+    extra["jump_plans"] = plans
   return {
     "task": task,
     **{k: v for k, v in task_kwargs.items() if k != "vocabulary"},
