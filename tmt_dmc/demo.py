@@ -28,11 +28,13 @@ from tmt_dmc.sim.physics import ModelIndex, build_model
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach", "motions"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
-# The default episode is one the shipped controller succeeds in (at 0.4 m, seed 0 falls
-# after landing; 91 of 100 seeds succeed, the README's table).
-flags.DEFINE_integer("seed", 1, "Seed of the task episode.")
+# The default: a hole one body length wide, which the shipped controller clears in 95 of
+# 100 seeds (the README's table; seed 0 is one of them).
+flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_float(
-  "hole_width", 0.4, "hole_jump: hole width, m (the shipped jump clears up to about 0.6 m)."
+  "hole_width",
+  0.645,
+  "hole_jump: hole width, m (the shipped jump's plans clear up to about 0.65 m).",
 )
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
