@@ -22,6 +22,11 @@ def test_hole_corridor_geometry():
     assert end - start == pytest.approx(0.6)
   assert arena.goal_x > arena.holes[-1][1]
   env.close()
+  # The platform between holes is the next hole's run-up, as long as asked.
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.6, holes=2, platform_length=6.0)
+  (_, first_end), (second_start, _) = env.task.arena.holes
+  assert second_start - first_end == pytest.approx(6.0)
+  env.close()
 
 
 def test_hole_is_deadly():

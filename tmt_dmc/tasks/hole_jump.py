@@ -99,9 +99,14 @@ class HoleJump(Imitation):
     hole_width=0.5,
     holes=1,
     run_up=6.0,
+    platform_length=4.0,
     **kwargs,
   ):
-    arena = HoleCorridor(hole_width=hole_width, holes=holes, run_up=run_up)
+    """run_up: the first platform's length before the first hole, m; platform_length: the
+    length of each platform after a hole (the run-up to the next hole, and the run-out)."""
+    arena = HoleCorridor(
+      hole_width=hole_width, holes=holes, run_up=run_up, platform_length=platform_length
+    )
     # Each seed starts the trot at its own phase: the run-up and take-off timing vary.
     kwargs.setdefault("start_phase", None)
     kwargs.setdefault("directive", (1.0, 0.0))
