@@ -2,6 +2,7 @@
 
     python -m tmt_dmc.tasks.evaluate --task=hole_jump --episodes=100 --seed=0 \
         --hole_width=0.6 --json_out=out/hole_jump.json
+    python -m tmt_dmc.tasks.evaluate --task=hole_jump --holes=2 --platform_length=6 ...
     python -m tmt_dmc.tasks.evaluate --task=goal_reach --episodes=100 --seed=0 \
         --distance_min=3 --distance_max=10 --json_out=out/goal_reach.json
 """
@@ -19,6 +20,8 @@ flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach"], "Task to eva
 flags.DEFINE_integer("episodes", 100, "Episodes (one seed each).")
 flags.DEFINE_integer("seed", 0, "First seed.")
 flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
+flags.DEFINE_integer("holes", 1, "hole_jump: number of holes.")
+flags.DEFINE_float("platform_length", 4.0, "hole_jump: platform length after each hole, m.")
 flags.DEFINE_float("distance_min", 3.0, "goal_reach: nearest target, m.")
 flags.DEFINE_float("distance_max", 10.0, "goal_reach: farthest target, m.")
 flags.DEFINE_list("vocab", None, "Motions (default: trot,canter,jump or trot,canter,stand,sit).")
@@ -33,6 +36,8 @@ def main(argv):
   controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
   if FLAGS.task == "hole_jump":
     task_kwargs = {"hole_width": FLAGS.hole_width}
+    if FLAGS.holes != 1 or FLAGS.platform_length != 4.0:
+      task_kwargs.update(holes=FLAGS.holes, platform_length=FLAGS.platform_length)
   else:
     task_kwargs = {"distance_min": FLAGS.distance_min, "distance_max": FLAGS.distance_max}
   result = evaluate_task(controller, FLAGS.task, FLAGS.episodes, FLAGS.seed, **task_kwargs)
