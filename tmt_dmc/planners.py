@@ -288,7 +288,7 @@ class HoleJumpPlanner:
       if jump_speed is not None:
         return dataclasses.replace(plan, jump_speed=float(jump_speed))
       if plan.jump_speed is None:
-        return dataclasses.replace(plan, jump_speed=float(jump.speed))
+        return dataclasses.replace(plan, jump_speed=round(float(jump.speed), 6))
       return plan
 
     def as_list(given):
