@@ -23,7 +23,7 @@ def _footprint(cells=24, takeoff=0.5, landing=1.5, alive=1.0, switch_speed=1.8, 
     alive=np.full(cells, alive),
     trials=np.full(cells, 4),
     run_speed=1.8,
-    jump_speed=kwargs.pop("jump_speed", 1.5),
+    jump_speed=kwargs.pop("jump_speed", 2.4),
     switch_speed=switch_speed,
     **kwargs,
   )
@@ -68,13 +68,13 @@ def test_footprints_are_interpolated_by_the_speed_at_the_switch():
 def test_each_hole_gets_the_first_plan_that_clears_it(controller):
   env = tasks.load("hole_jump", random_state=0, hole_width=0.2)
   env.reset()
-  short, long = planners.JumpPlan(1.5, 1), planners.JumpPlan(2.0, 2)
+  short, long = planners.JumpPlan(2.4, 1), planners.JumpPlan(3.0, 2)
   planner = planners.HoleJumpPlanner(
     controller,
     ComposerRunner(env),
     footprints={
       short: _footprint(takeoff=0.3, landing=0.9),  # a 0.6 m gap
-      long: [_footprint(takeoff=0.3, landing=1.2, jump_speed=2.0, flight=2)],  # 0.9 m
+      long: [_footprint(takeoff=0.3, landing=1.2, jump_speed=3.0, flight=2)],  # 0.9 m
     },
   )
   assert planner.plans == (short, long)
@@ -84,6 +84,22 @@ def test_each_hole_gets_the_first_plan_that_clears_it(controller):
   assert planner.plan_for((6.0, 6.0 + 0.6 - clearances + 0.01)) == long
   # Wider than any plan clears: the widest-reaching one is still tried.
   assert planner.plan_for((6.0, 7.5)) == long
+  env.close()
+
+
+def test_bad_plans_are_clear_errors(controller):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.2)
+  runner = ComposerRunner(env)
+  with pytest.raises(TypeError, match="JumpPlan"):
+    planners.HoleJumpPlanner(controller, runner, plans=((3.0, 2),))
+  with pytest.raises(
+    ValueError, match=r"outside the jump template's directive range \[1.80, 3.00\]"
+  ):
+    planners.HoleJumpPlanner(controller, runner, plans=(planners.JumpPlan(4.0, 2),))
+  with pytest.raises(ValueError, match="counts the jump's flights from 1"):
+    planners.JumpPlan(3.0, 0)
+  with pytest.raises(ValueError, match="at least one"):
+    planners.HoleJumpPlanner(controller, runner, plans=())
   env.close()
 
 

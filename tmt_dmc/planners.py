@@ -201,10 +201,15 @@ class JumpPlan:
   flight: int = 1
   run_speed: float = None  # the run-up's preferred speed (None: the planner's run_speed)
 
+  def __post_init__(self):
+    if int(self.flight) != self.flight or self.flight < 1:
+      raise ValueError(f"JumpPlan.flight counts the jump's flights from 1; got {self.flight}")
+
 
 # In order of preference; the planner takes the first that clears a hole with room.
-# Measured with the shipped templates (canter at 2.25 m/s into the jump): the first flight
-# at the nominal 2.4 m/s clears at most 0.68 m, the second flight at 3.0 m/s 0.85 m.
+# Measured with the shipped templates (`python -m benchmarks.jump_plans`, the canter at 1.5
+# to 2.1 m/s at the switch): the first flight at the nominal 2.4 m/s leaves gaps of at most
+# 0.57 to 0.68 m, the second flight at 3.0 m/s 0.83 to 0.85 m.
 DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(3.0, 2))
 
 
@@ -284,7 +289,17 @@ class HoleJumpPlanner:
     self.land_motion = land_motion
     self.settle_cycles = float(settle_cycles)
 
+    jump_low, jump_high = directive_range(jump)
+
     def resolve(plan):
+      if not isinstance(plan, JumpPlan):
+        raise TypeError(f"plans must be JumpPlan(jump_speed, flight) values; got {plan!r}")
+      speed = plan.jump_speed if jump_speed is None else jump_speed
+      if speed is not None and not jump_low[0] - 1e-6 <= float(speed) <= jump_high[0] + 1e-6:
+        raise ValueError(
+          f"jump speed {speed} m/s is outside the {jump_motion} template's directive range "
+          f"[{jump_low[0]:.2f}, {jump_high[0]:.2f}] m/s"
+        )
       if jump_speed is not None:
         return dataclasses.replace(plan, jump_speed=float(jump_speed))
       if plan.jump_speed is None:
