@@ -65,6 +65,8 @@ def test_demo_runs_the_hole_jump_task(tmp_path):
   # The planner asked for the run, then the jump: the transitions say so, in order.
   motions = [t[2] for t in outcome["transitions"]]
   assert motions[:2] == ["canter", "jump"]
+  # A 0.2 m hole takes the first plan: the jump's first flight at its nominal speed.
+  assert outcome["plans"] == [{"jump_speed": 2.4, "flight": 1, "run_speed": None}]
   frames = imageio.mimread(outcome["video"], memtest=False)
   assert len(frames) == round(outcome["time_s"] / 0.025)
   assert imageio.imread(outcome["timeline"]).std() > 10

@@ -14,6 +14,7 @@ writes `<task>.mp4`, `<task>_timeline.png` (the active motion, its phase and the
 points) and the outcome as JSON (`--json_out`).
 """
 
+import dataclasses
 import json
 import os
 
@@ -72,8 +73,9 @@ class MotionPlayer:
     self.physics.free()
 
 
-def timeline_plot(path, timeline, transitions, title):
-  """The active motion and its phase over time, with the switch points."""
+def timeline_plot(path, timeline, transitions, title, spans=()):
+  """The active motion and its phase over time, with the switch points; `spans`:
+  (start s, end s, label) intervals to shade, e.g. the torso above a hole."""
   import matplotlib
 
   matplotlib.use("Agg")
@@ -92,6 +94,10 @@ def timeline_plot(path, timeline, transitions, title):
     for ax in (top, bottom):
       ax.axvline(when, color="red", linewidth=0.8, alpha=0.6)
     top.annotate(f"{source}→{destination}", (when, len(names) - 0.6), fontsize=7, rotation=90)
+  for start, end, label in spans:
+    for ax in (top, bottom):
+      ax.axvspan(start, end, color="#444444", alpha=0.15, linewidth=0)
+    top.annotate(label, (end, 0.05), xycoords=("data", "axes fraction"), fontsize=7)
   figure.tight_layout()
   figure.savefig(path, dpi=110)
   plt.close(figure)
@@ -113,6 +119,7 @@ def run_task(task):
   result = planners.run_episode(
     env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
   )
+  holes = list(env.task.arena.holes) if task == "hole_jump" else []
   env.close()
   metrics = result["metrics"]
   os.makedirs(FLAGS.out, exist_ok=True)
@@ -121,17 +128,30 @@ def run_task(task):
   plot = os.path.join(FLAGS.out, f"{task}_timeline.png")
   outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
   detail = f"hole {FLAGS.hole_width:.2f} m" if task == "hole_jump" else "target"
+  # When the torso was above each hole: the crossing, against the switches.
+  spans = []
+  times, x = np.array(result["timeline"]["time"]), np.array(result["timeline"]["x"])
+  for k, (start, end) in enumerate(holes):
+    over = times[(x >= start) & (x <= end)]
+    if len(over):
+      spans.append((float(over[0]), float(over[-1]), f"over hole {k + 1}"))
   timeline_plot(
     plot,
     result["timeline"],
     metrics["transitions"],
     f"{task.replace('_', ' ')}, {detail}: {outcome} in {metrics['time_s']:.2f} s",
+    spans,
   )
   summary = {
     "task": task,
     "success": metrics["success"],
     "time_s": metrics["time_s"],
     "transitions": metrics["transitions"],
+    **(
+      {"plans": [dataclasses.asdict(p) for p in planner.chosen_plans]}
+      if task == "hole_jump"
+      else {}
+    ),
     "video": video,
     "timeline": plot,
   }
