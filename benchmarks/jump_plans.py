@@ -74,10 +74,10 @@ def main(argv):
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)
   if FLAGS.plot_out:
-    _plot(rows, widths, allowance, FLAGS.plot_out)
+    _plot(rows, widths, allowance, planner.min_alive, FLAGS.plot_out)
 
 
-def _plot(rows, widths, allowance, path):
+def _plot(rows, widths, allowance, min_alive, path):
   import matplotlib
 
   matplotlib.use("Agg")
@@ -90,7 +90,7 @@ def _plot(rows, widths, allowance, path):
       alive = np.array(footprint["alive"], dtype=float)
       phase = np.arange(len(gap)) / len(gap)
       (line,) = ax.plot(phase, gap, ":", alpha=0.5)
-      safe = np.where(np.nan_to_num(alive) >= 0.9, gap, np.nan)
+      safe = np.where(np.nan_to_num(alive) >= min_alive, gap, np.nan)
       ax.plot(
         phase,
         safe,
@@ -110,7 +110,7 @@ def _plot(rows, widths, allowance, path):
     ax.grid(alpha=0.3)
   axes[0][0].set_ylabel("gap, last foot off to first foot down (m)")
   axes[0][0].legend(fontsize=7, loc="lower center")
-  fig.suptitle("Jump plans: dotted where the jump falls in over 10% of the switches")
+  fig.suptitle(f"Jump plans: dotted where under {min_alive:.0%} of the switches stay up")
   fig.tight_layout()
   fig.savefig(path, dpi=110)
   plt.close(fig)

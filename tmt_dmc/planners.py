@@ -50,10 +50,6 @@ class JumpFootprint:
   says which of the jump's flights after the switch crosses (1: the first).
   """
 
-  def __post_init__(self):
-    if self.switch_speed is None:
-      self.switch_speed = float(self.run_speed)
-
   takeoff: np.ndarray
   landing: np.ndarray
   gap_spread: np.ndarray
@@ -63,6 +59,10 @@ class JumpFootprint:
   jump_speed: float
   flight: int = 1
   switch_speed: float = None  # the torso's mean forward speed at the switch, m/s
+
+  def __post_init__(self):
+    if self.switch_speed is None:
+      self.switch_speed = float(self.run_speed)
 
   @property
   def gap(self):
@@ -315,7 +315,7 @@ class HoleJumpPlanner:
       given = as_list(footprint)
       footprints = {JumpPlan(given[0].jump_speed, given[0].flight): given}
     if footprints is not None:
-      plans = tuple(resolve(plan) for plan in footprints)
+      plans = tuple(footprints)
       self._footprints = {resolve(plan): as_list(v) for plan, v in footprints.items()}
     if not plans:
       raise ValueError("plans must hold at least one JumpPlan")
@@ -371,12 +371,6 @@ class HoleJumpPlanner:
         self.widest_hole(best),
       )
     return best
-
-  @property
-  def footprint(self):
-    """The footprint of the current hole's plan at the nominal run speed."""
-    footprints = self.footprints(self.plan)
-    return min(footprints, key=lambda f: abs(f.run_speed - self.run_speed))
 
   def reset(self):
     self.state = "start"
