@@ -193,6 +193,19 @@ MOTIONS = tuple(_BUILDERS)
 _SAMPLES = {"jump": 480}
 
 
+# Motions whose stride scales with the speed directive: cycles tabulated at these speeds
+# (the ends of the directive range and the nominal speed; `StrideScaledMotion`). Only the
+# canter so far: a template trained on one cycle must be retrained on the scaled one
+# (its checkpoint's motion hash tells them apart), and the jump's retraining is to come.
+STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25)}
+
+
+def stride_speeds(name):
+  """The speeds (m/s) of the named motion's tabulated strides, or () for one cycle."""
+  params = parameters(name)
+  return tuple(factor * params.speed for factor in STRIDE_SPEED_FACTORS.get(name, ()))
+
+
 def num_samples(name):
   """How many phases the named motion's table (and shipped clip) samples."""
   parameters(name)  # validates the name

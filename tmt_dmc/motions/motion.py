@@ -103,6 +103,10 @@ def validate_samples(samples, where):
 class Motion:
   """One cycle of a reference motion; every query takes phases of any shape.
 
+  Every query also takes an optional `speed` (m/s, broadcastable to the phases): the
+  commanded forward speed. One cycle serves every speed here; a `StrideScaledMotion`
+  answers with its cycles blended by speed.
+
   Attributes:
     name: the motion's name.
     period: duration of one cycle, seconds.
@@ -151,6 +155,11 @@ class Motion:
   def __repr__(self):
     return f"Motion({self.name!r}, period={self.period:.3f} s, speed={self.speed:.3f} m/s)"
 
+  def mean_speed(self, speed=None):
+    """The mean forward speed, m/s, of the cycle that `speed` selects: this one's."""
+    del speed
+    return self.speed
+
   @property
   def num_samples(self):
     return len(self.samples["phase"])
@@ -163,48 +172,49 @@ class Motion:
     fraction = (phase - self._knots[index]) / (self._knots[index + 1] - self._knots[index])
     return index, fraction
 
-  def _interpolate(self, key, phase):
+  def _interpolate(self, key, phase, speed=None):
+    del speed  # one cycle serves every speed; see `StrideScaledMotion`
     index, fraction = self._locate(phase)
     table = self._tables[key]
     weight = fraction.reshape(fraction.shape + (1,) * (table.ndim - 1))
     return (1.0 - weight) * table[index] + weight * table[index + 1]
 
-  def joint_angles(self, phase):
+  def joint_angles(self, phase, speed=None):
     """(..., 12) joint angles, radians, in `JOINT_NAMES` order."""
-    return self._interpolate("joint_angles", phase)
+    return self._interpolate("joint_angles", phase, speed)
 
-  def joint_velocities(self, phase):
+  def joint_velocities(self, phase, speed=None):
     """(..., 12) joint velocities, rad/s, in `JOINT_NAMES` order."""
-    return self._interpolate("joint_velocities", phase)
+    return self._interpolate("joint_velocities", phase, speed)
 
-  def root_height(self, phase):
+  def root_height(self, phase, speed=None):
     """(...) height of the root (torso origin) above the ground, metres."""
-    return self._interpolate("root_height", phase)
+    return self._interpolate("root_height", phase, speed)
 
-  def root_orientation(self, phase):
+  def root_orientation(self, phase, speed=None):
     """(..., 4) unit wxyz quaternion of the torso in the heading frame."""
-    quat = self._interpolate("root_orientation", phase)
+    quat = self._interpolate("root_orientation", phase, speed)
     return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
 
-  def root_velocity(self, phase):
+  def root_velocity(self, phase, speed=None):
     """(..., 3) linear velocity of the root in the heading frame, m/s."""
-    return self._interpolate("root_velocity", phase)
+    return self._interpolate("root_velocity", phase, speed)
 
-  def root_angular_velocity(self, phase):
+  def root_angular_velocity(self, phase, speed=None):
     """(..., 3) angular velocity of the root in the heading frame, rad/s."""
-    return self._interpolate("root_angular_velocity", phase)
+    return self._interpolate("root_angular_velocity", phase, speed)
 
-  def foot_positions(self, phase):
+  def foot_positions(self, phase, speed=None):
     """(..., 4, 3) foot-sphere centres in the heading frame (z: height above ground)."""
-    return self._interpolate("foot_positions", phase)
+    return self._interpolate("foot_positions", phase, speed)
 
-  def foot_contacts(self, phase):
+  def foot_contacts(self, phase, speed=None):
     """(..., 4) booleans in `LEGS` order: the nearest sample's contact flags."""
     index, fraction = self._locate(phase)
     nearest = np.where(fraction < 0.5, index, index + 1)
     return self._tables["foot_contacts"][nearest]
 
-  def root_position(self, phase):
+  def root_position(self, phase, speed=None):
     """(..., 3) root position: x, y travelled since phase 0 (heading frame), z the height."""
     index, fraction = self._locate(phase)
     velocity = self._tables["root_velocity"][:, :2]
@@ -214,7 +224,7 @@ class Motion:
     travelled = self._travel[index] + width[..., None] * (start * t + 0.5 * (end - start) * t * t)
     return np.concatenate([travelled, self.root_height(phase)[..., None]], axis=-1)
 
-  def state(self, phase):
+  def state(self, phase, speed=None):
     """Every interpolated quantity at `phase`, as a dict (one lookup for all of them)."""
     index, fraction = self._locate(phase)
     out = {}
@@ -224,5 +234,108 @@ class Motion:
         continue
       weight = fraction.reshape(fraction.shape + (1,) * (table.ndim - 1))
       out[key] = (1.0 - weight) * table[index] + weight * table[index + 1]
+    out["root_orientation"] /= np.linalg.norm(out["root_orientation"], axis=-1, keepdims=True)
+    return out
+
+
+class StrideScaledMotion(Motion):
+  """A motion whose stride grows with the commanded speed, at one period.
+
+  It holds cycles of one gait tabulated at several mean speeds (same period, phases and
+  footfalls; only the stride differs) and answers a query at `speed` by blending the two
+  cycles around it linearly, the speed clipped to the tabulated range. Without `speed` it
+  is its nominal cycle, so code that knows no directive sees a plain `Motion`.
+
+  Why: with one cycle, a template asked to run faster than the cycle's speed must take
+  longer strides than its reference's, and the pose and end-effector terms of the
+  imitation reward pay it to run at the cycle's speed instead (the canter's speed error
+  was +0.11 m/s at the bottom of its range and -0.16 at the top).
+
+  Attributes:
+    cycles: the tabulated `Motion`s, by increasing speed.
+    speeds: their mean speeds, (C,).
+  """
+
+  def __init__(self, cycles, nominal_speed):
+    cycles = sorted(cycles, key=lambda cycle: cycle.speed)
+    if len(cycles) < 2:
+      raise ValueError(f"a stride-scaled motion needs at least two cycles; got {len(cycles)}")
+    speeds = np.array([cycle.speed for cycle in cycles])
+    nominal = int(np.argmin(np.abs(speeds - nominal_speed)))
+    base = cycles[nominal]
+    where = f"stride-scaled motion {base.name!r}"
+    if abs(speeds[nominal] - nominal_speed) > 1e-6:
+      raise ValueError(f"{where}: no cycle at the nominal speed {nominal_speed} (has {speeds})")
+    if np.any(np.diff(speeds) <= 0.0):
+      raise ValueError(f"{where}: cycle speeds must differ; got {speeds}")
+    for cycle in cycles:
+      if cycle.name != base.name or abs(cycle.period - base.period) > 1e-12:
+        raise ValueError(f"{where}: every cycle needs its name and period {base.period} s")
+      same_phases = np.array_equal(cycle.samples["phase"], base.samples["phase"])
+      if not same_phases or not np.array_equal(
+        cycle.samples["foot_contacts"], base.samples["foot_contacts"]
+      ):
+        raise ValueError(f"{where}: every cycle needs the same phases and footfalls")
+    super().__init__(base.name, base.period, base.samples, where)
+    self.cycles = tuple(cycles)
+    self.speeds = speeds
+    self.speeds.setflags(write=False)
+
+  def __repr__(self):
+    return (
+      f"StrideScaledMotion({self.name!r}, period={self.period:.3f} s, speed={self.speed:.3f} "
+      f"m/s, strides for {self.speeds[0]:.2f}-{self.speeds[-1]:.2f} m/s)"
+    )
+
+  def mean_speed(self, speed=None):
+    """The mean forward speed of the blended cycle: `speed` clipped to `speeds`' range."""
+    if speed is None:
+      return self.speed
+    return np.clip(np.asarray(speed, dtype=np.float64), self.speeds[0], self.speeds[-1])
+
+  def _weights(self, shape, speed):
+    """(C, *shape) blending weights of the cycles at `speed`: two non-zero, summing to 1."""
+    speed = np.broadcast_to(self.mean_speed(speed), shape)
+    lower = np.clip(np.searchsorted(self.speeds, speed, side="right") - 1, 0, len(self.speeds) - 2)
+    fraction = (speed - self.speeds[lower]) / (self.speeds[lower + 1] - self.speeds[lower])
+    cycle = np.arange(len(self.speeds)).reshape((-1,) + (1,) * len(shape))
+    weights = np.where(cycle == lower, 1.0 - fraction, 0.0)
+    weights += np.where(cycle == lower + 1, fraction, 0.0)
+    return weights
+
+  def _blend(self, values, weights):
+    trailing = values[0].ndim - weights.ndim + 1
+    total = 0.0
+    for value, weight in zip(values, weights):
+      total = total + weight.reshape(weight.shape + (1,) * trailing) * value
+    return total
+
+  def _interpolate(self, key, phase, speed=None):
+    if speed is None:
+      return super()._interpolate(key, phase)
+    phase = check_phase(phase)
+    weights = self._weights(phase.shape, speed)
+    values = [Motion._interpolate(cycle, key, phase) for cycle in self.cycles]
+    return self._blend(values, weights)
+
+  def root_position(self, phase, speed=None):
+    if speed is None:
+      return super().root_position(phase)
+    phase = check_phase(phase)
+    weights = self._weights(phase.shape, speed)
+    return self._blend([cycle.root_position(phase) for cycle in self.cycles], weights)
+
+  def state(self, phase, speed=None):
+    if speed is None:
+      return super().state(phase)
+    phase = check_phase(phase)
+    weights = self._weights(phase.shape, speed)
+    states = [Motion.state(cycle, phase) for cycle in self.cycles]
+    out = {}
+    for key in states[0]:
+      if key == "foot_contacts":  # the same in every cycle
+        out[key] = states[0][key]
+        continue
+      out[key] = self._blend([state[key] for state in states], weights)
     out["root_orientation"] /= np.linalg.norm(out["root_orientation"], axis=-1, keepdims=True)
     return out

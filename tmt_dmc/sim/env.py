@@ -137,10 +137,10 @@ class BatchedQuadrupedEnv(EnvBase):
     self._rng = np.random.default_rng(seed)
     return seed
 
-  def _reference_state(self, phase, yaw, motion=None):
+  def _reference_state(self, phase, yaw, motion=None, speed=None):
     """Full physics states of `motion`'s reference (this env's by default) at `phase`."""
     qpos, qvel = reference_qpos_qvel(
-      motion or self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv
+      motion or self.motion, phase, yaw, self.index, self.model.qpos0, self.model.nv, speed
     )
     if self.init_noise > 0.0:
       count = len(qpos)
@@ -168,7 +168,7 @@ class BatchedQuadrupedEnv(EnvBase):
     self.previous_action[worlds] = 0.0
     self.episode_steps[worlds] = 0
     self._push_steps_left[worlds] = 0
-    states = self._reference_state(phase, yaw)
+    states = self._reference_state(phase, yaw, speed=self.directive[worlds, 0])
     if self.init_other_motions > 0.0:
       other = np.flatnonzero(self._rng.random(count) < self.init_other_motions)
       choice = self._rng.integers(len(self._other_motions), size=len(other))
@@ -235,7 +235,7 @@ class BatchedQuadrupedEnv(EnvBase):
   def _step(self, tensordict):
     action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
     action = np.clip(action, -1.0, 1.0)
-    reference = self.motion.joint_angles(self.phase)
+    reference = self.motion.joint_angles(self.phase, self.directive[:, 0])
     ctrl = np.zeros((self.num_worlds, self.model.nu))
     ctrl[:, self.index.actuators] = np.clip(
       reference + self.action_scale * action, self.index.ctrl_low, self.index.ctrl_high
@@ -269,33 +269,37 @@ class BatchedQuadrupedEnv(EnvBase):
     super().close(raise_if_closed=raise_if_closed)
 
 
-def reference_qpos_qvel(motion, phase, yaw, index, qpos0, nv):
+def reference_qpos_qvel(motion, phase, yaw, index, qpos0, nv, speed=None):
   """qpos and qvel (count, nq), (count, nv) of `motion`'s reference at `phase`, facing `yaw`.
 
   The root stands at the origin of the ground plane; `qpos0` fills what is not the
-  walker's.
+  walker's. `speed` (m/s, broadcastable to `phase`) picks the stride of a stride-scaled
+  motion (its nominal cycle by default).
   """
   phase = np.atleast_1d(np.asarray(phase, dtype=np.float64))
   yaw = np.broadcast_to(np.asarray(yaw, dtype=np.float64), phase.shape)
+  if speed is not None:
+    speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), phase.shape)
+  reference = motion.state(phase, speed)
   count = len(phase)
   qpos = np.tile(qpos0, (count, 1))
   qvel = np.zeros((count, nv))
-  pitch_quat = motion.root_orientation(phase)  # (count, 4), in the heading frame
+  pitch_quat = reference["root_orientation"]  # (count, 4), in the heading frame
   zero = np.zeros_like(yaw)
   yaw_quat = np.stack([np.cos(yaw / 2), zero, zero, np.sin(yaw / 2)], axis=-1)
   quat = _quat_multiply(yaw_quat, pitch_quat)
   root = index.root_qpos
   qpos[:, root.start : root.start + 2] = 0.0
-  qpos[:, root.start + 2] = motion.root_height(phase)
+  qpos[:, root.start + 2] = reference["root_height"]
   qpos[:, root.start + 3 : root.stop] = quat
-  qpos[:, index.joint_qpos] = motion.joint_angles(phase)
-  velocity = observations.quat_rotate(yaw_quat, motion.root_velocity(phase))
+  qpos[:, index.joint_qpos] = reference["joint_angles"]
+  velocity = observations.quat_rotate(yaw_quat, reference["root_velocity"])
   vel = index.root_qvel
   qvel[:, vel.start : vel.start + 3] = velocity
   # The motion gives angular velocity in its heading frame; a free joint's is in the body frame.
-  angular_world = observations.quat_rotate(yaw_quat, motion.root_angular_velocity(phase))
+  angular_world = observations.quat_rotate(yaw_quat, reference["root_angular_velocity"])
   qvel[:, vel.start + 3 : vel.stop] = observations.quat_rotate_inverse(quat, angular_world)
-  qvel[:, index.joint_qvel] = motion.joint_velocities(phase)
+  qvel[:, index.joint_qvel] = reference["joint_velocities"]
   return qpos, qvel
 
 

@@ -44,13 +44,16 @@ def target_forward_speed(motion, phase, directive):
   exactly that: 1.3 m/s at any directive, 0.3 m between the forefeet's take-off and the
   hind feet's landing instead of the reference's 1.1 m).
   """
-  return _target_speed(motion, motion.root_velocity(phase), directive)
+  return _target_speed(motion, motion.root_velocity(phase, directive[:, 0]), directive)
 
 
 def _target_speed(motion, reference_velocity, directive):
+  # The reference's velocity is that of the cycle the directive selects (a stride-scaled
+  # motion's blend), whose mean speed is the directive's unless it lies outside the
+  # tabulated strides.
   if motion.speed <= 0.0:
     return directive[:, 0]
-  return reference_velocity[:, 0] * (directive[:, 0] / motion.speed)
+  return reference_velocity[:, 0] * (directive[:, 0] / motion.mean_speed(directive[:, 0]))
 
 
 def _directive_error(motion, reference_velocity, directive, quat, root_qvel):
@@ -64,30 +67,35 @@ def _directive_error(motion, reference_velocity, directive, quat, root_qvel):
 
 def directive_term(motion, phase, directive, root_qpos, root_qvel):
   """The directive term alone, (N,) in [0, 1]: the transition tensor's control reward."""
-  reference_velocity = motion.root_velocity(phase)
+  reference_velocity = motion.root_velocity(phase, directive[:, 0])
   error = _directive_error(motion, reference_velocity, directive, root_qpos[:, 3:7], root_qvel)
   return np.exp(-SCALES["directive"] * error)
 
 
 def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, joint_qvel):
-  """Each term of the reward, a dict of (N,) arrays in [0, 1]."""
+  """Each term of the reward, a dict of (N,) arrays in [0, 1].
+
+  The reference is the cycle at the directive's speed (`motion`'s own stride unless it is a
+  `StrideScaledMotion`).
+  """
   quat = root_qpos[:, 3:7]
-  pose_error = np.sum((joint_qpos - motion.joint_angles(phase)) ** 2, axis=-1)
-  velocity_error = np.sum((joint_qvel - motion.joint_velocities(phase)) ** 2, axis=-1)
+  speed = directive[:, 0]
+  reference = motion.state(phase, speed)
+  pose_error = np.sum((joint_qpos - reference["joint_angles"]) ** 2, axis=-1)
+  velocity_error = np.sum((joint_qvel - reference["joint_velocities"]) ** 2, axis=-1)
   feet = foot_positions_in_heading_frame(root_qpos, joint_qpos)
-  feet_error = np.sum((feet - motion.foot_positions(phase)) ** 2, axis=(-1, -2))
+  feet_error = np.sum((feet - reference["foot_positions"]) ** 2, axis=(-1, -2))
   # Root: height, vertical velocity and the torso's tilt (gravity seen in the torso
   # frame) against the reference's. The vertical velocity pays for the push itself: a
   # jump that takes off weakly loses only centimetres of apex height, which the height
   # error barely sees.
   gravity = observations.quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
   reference_gravity = observations.quat_rotate_inverse(
-    motion.root_orientation(phase), np.array([0.0, 0.0, -1.0])
+    reference["root_orientation"], np.array([0.0, 0.0, -1.0])
   )
-  # One interpolation of the reference's root velocity serves the root and directive terms.
-  reference_velocity = motion.root_velocity(phase)
+  reference_velocity = reference["root_velocity"]
   root_error = (
-    (root_qpos[:, 2] - motion.root_height(phase)) ** 2
+    (root_qpos[:, 2] - reference["root_height"]) ** 2
     + VERTICAL_VELOCITY_WEIGHT * (root_qvel[:, 2] - reference_velocity[:, 2]) ** 2
     + np.sum((gravity - reference_gravity) ** 2, axis=-1)
   )

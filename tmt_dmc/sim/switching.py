@@ -73,7 +73,7 @@ class SwitchingWorlds:
     phase = self.phase if phase is None else phase
     out = np.empty((self.num_worlds, 12))
     for _, motion, worlds in self.groups():
-      out[worlds] = motion.joint_angles(phase[worlds])
+      out[worlds] = motion.joint_angles(phase[worlds], self.directive[worlds, 0])
     return out
 
   def random_directive(self, motion_ids):
@@ -93,12 +93,22 @@ class SwitchingWorlds:
     phases = np.broadcast_to(motion_library.check_phase(phases), worlds.shape)
     states = np.empty((len(worlds), self.physics.state_size))
     yaw = self.rng.uniform(-np.pi, np.pi, len(worlds))
+    # The directive first: a stride-scaled motion's reference state depends on its speed.
+    if directive is None:
+      directive = self.random_directive(motion_ids)
+    directive = np.broadcast_to(np.asarray(directive, dtype=np.float64), (len(worlds), 2))
     for k, motion in enumerate(self.motions):
       chosen = np.flatnonzero(motion_ids == k)
       if not len(chosen):
         continue
       qpos, qvel = reference_qpos_qvel(
-        motion, phases[chosen], yaw[chosen], self.index, self.model.qpos0, self.model.nv
+        motion,
+        phases[chosen],
+        yaw[chosen],
+        self.index,
+        self.model.qpos0,
+        self.model.nv,
+        directive[chosen, 0],
       )
       if noise > 0.0:
         qpos[:, self.index.joint_qpos] += self.rng.normal(0.0, noise, (len(chosen), 12))
@@ -108,7 +118,7 @@ class SwitchingWorlds:
     self.active[worlds] = motion_ids
     self.phase[worlds] = phases
     self.previous_action[worlds] = 0.0
-    self.directive[worlds] = self.random_directive(motion_ids) if directive is None else directive
+    self.directive[worlds] = directive
 
   def switch(self, worlds, motion_ids, phases, directive=None):
     """Hands `worlds` to another motion's controller at `phases`; the physics carries on."""
@@ -186,7 +196,7 @@ class SwitchingWorlds:
         control_reward[worlds] = rewards.directive_term(
           motion, phase, directive, root_qpos[worlds], root_qvel[worlds]
         )
-      reference = motion.joint_angles(phase)
+      reference = motion.joint_angles(phase, directive[:, 0])
       pose_error[worlds] = np.sqrt(np.mean((joint_qpos[worlds] - reference) ** 2, axis=-1))
     result["control_reward"] = control_reward
     result["pose_error"] = pose_error

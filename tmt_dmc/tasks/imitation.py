@@ -171,7 +171,13 @@ class Imitation(composer.Task):
     self._push_steps_left = 0
     yaw = random_state.uniform(-np.pi, np.pi) if self._start_yaw is None else self._start_yaw
     qpos, qvel = batched_env.reference_qpos_qvel(
-      self.motion, self.phase, yaw, self._index, physics.model.qpos0, physics.model.nv
+      self.motion,
+      self.phase,
+      yaw,
+      self._index,
+      physics.model.qpos0,
+      physics.model.nv,
+      self.directive[0],
     )
     qpos[0, self._index.root_qpos.start : self._index.root_qpos.start + 2] = self._start_position
     physics.data.qpos[:] = qpos[0]
@@ -182,7 +188,7 @@ class Imitation(composer.Task):
 
   def before_step(self, physics, action, random_state):
     action = np.clip(action, -1.0, 1.0)
-    target = self.motion.joint_angles(self.phase) + self._action_scale * action
+    target = self.motion.joint_angles(self.phase, self.directive[0]) + self._action_scale * action
     ctrl = np.clip(target, self._index.ctrl_low, self._index.ctrl_high)
     # The walker's prev_action is what the policy sent, as in the batched env.
     physics.bind(self._walker.actuators).ctrl = ctrl

@@ -20,15 +20,22 @@ SHIPPED_DIR = os.path.join(os.path.dirname(__file__), "checkpoints")
 
 
 def motion_hash(motion):
-  """A content hash of a motion's reference (its densely sampled joint angles and root)."""
+  """A content hash of a motion's reference (its densely sampled joint angles and root).
+
+  A stride-scaled motion's hash covers every tabulated stride, so a template trained on
+  one cycle does not pass for one trained on strides that scale with speed.
+  """
   phases = np.linspace(0.0, 1.0, 97, endpoint=False)
   digest = hashlib.sha256()
-  for array in (
+  arrays = [
     motion.joint_angles(phases),
     motion.root_height(phases),
     motion.root_velocity(phases),
     np.asarray([motion.period]),
-  ):
+  ]
+  for speed in getattr(motion, "speeds", ()):
+    arrays += [np.asarray([speed]), motion.joint_angles(phases, speed)]
+  for array in arrays:
     digest.update(np.ascontiguousarray(np.round(array, 6), dtype=np.float64).tobytes())
   return digest.hexdigest()[:16]
 

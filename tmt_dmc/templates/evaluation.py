@@ -183,7 +183,8 @@ def evaluate(
       fall_phases.append(float(env.phase[world]))
     alive &= ~fell
     joints = env.physics.qpos[:, env.index.joint_qpos]
-    rms = np.sqrt(np.mean((joints - motion.joint_angles(env.phase)) ** 2, axis=-1))
+    reference = motion.joint_angles(env.phase, env.directive[:, 0])
+    rms = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
     rms[~alive] = np.inf
     per_step_error[step] = rms
     if np.any(alive):
