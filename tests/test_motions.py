@@ -340,8 +340,14 @@ def test_joint_references_stay_inside_the_joint_ranges(name):
 KNEE_MARGIN = {"jump": 0.045}
 
 
-@pytest.mark.parametrize("name", ALL)
-def test_only_the_feet_touch_the_ground(mujoco_scene, name):
+# Each motion at its nominal stride, and a stride-scaled one at each of its strides.
+STRIDES = [(name, None) for name in ALL] + [
+  (name, speed) for name in ALL for speed in motions.stride_speeds(name)
+]
+
+
+@pytest.mark.parametrize("name,speed", STRIDES)
+def test_only_the_feet_touch_the_ground(mujoco_scene, name, speed):
   # Posed kinematically along the reference, no torso, head, thigh or knee may touch the
   # ground (the walker counts that as a fall); knees and the torso keep a margin.
   physics, walker = mujoco_scene
@@ -357,9 +363,9 @@ def test_only_the_feet_touch_the_ground(mujoco_scene, name):
   for phase in phases:
     physics.data.qpos[:] = np.concatenate(
       [
-        [0.0, 0.0, motion.root_height(phase)],
-        motion.root_orientation(phase),
-        motion.joint_angles(phase),
+        [0.0, 0.0, motion.root_height(phase, speed)],
+        motion.root_orientation(phase, speed),
+        motion.joint_angles(phase, speed),
       ]
     )
     physics.forward()

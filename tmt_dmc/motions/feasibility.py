@@ -76,9 +76,17 @@ def main(argv):
     "motion   stance residual force/weight (mean, peak)  moment N m (mean, peak)  "
     "flight residual force/weight (mean)  peak |torque|/limit (joint)  infeasible"
   )
+  # A stride-scaled motion is analysed at each of its tabulated strides as well.
+  cases = []
   for name in FLAGS.motions:
-    result = dynamics.reference_dynamics(motions.get(name), samples=FLAGS.samples)
+    motion = motions.get(name)
+    cases.append((name, motion, None))
+    for cycle in getattr(motion, "cycles", ()):
+      cases.append((f"{name}_{cycle.speed:.2f}", cycle, cycle.speed))
+  for name, motion, speed in cases:
+    result = dynamics.reference_dynamics(motion, samples=FLAGS.samples)
     summary = result.summary()
+    summary["stride_speed"] = speed
     worst = max(summary["peak_torque_ratio"], key=summary["peak_torque_ratio"].get)
     force, moment = (
       summary["stance_residual_force_per_weight"],
@@ -86,7 +94,7 @@ def main(argv):
     )
     flight = summary["flight_residual_force_per_weight"]
     print(
-      f"{name:7s} {force['mean']:24.2f} {force['peak']:6.2f} "
+      f"{name:11s} {force['mean']:20.2f} {force['peak']:6.2f} "
       f"{moment['mean']:19.1f} {moment['peak']:6.1f} "
       f"{(flight['mean'] if flight else float('nan')):27.2f} "
       f"{summary['peak_torque_ratio'][worst]:22.2f} ({worst}) {summary['infeasible_fraction']:8.2f}"

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# Reruns every shipped figure that depends on the templates, after a new checkpoint in
+# tmt_dmc/templates/checkpoints/: the four shipped tensors (T+C, T+C+J, all six, and
+# trot+canter+stand+sit for goal_reach), the template, tensor, task and Table 1 figures.
+# About 75 minutes on 2 cores; Table 1 reads wall-clock training hours, so leave the
+# machine otherwise idle while it runs.
+#
+#   bash benchmarks/rerun_figures.sh            # everything
+#   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor tasks compare
+#   MOTIONS=canter bash benchmarks/rerun_figures.sh  # re-evaluate only the changed templates
+#
+# Each command's output goes to a .txt beside its JSON, headed by the command and commit.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OMP_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-osmesa}"
+R=benchmarks/results
+STAGES="${*:-templates tensor tasks compare}"
+HEAD="# $(date -u +%F) commit $(git rev-parse --short HEAD)"
+
+record() {  # record OUT.txt python -m module flags...
+  local out=$1
+  shift
+  echo "$HEAD: $*" >"$out"
+  echo "+ $*"
+  "$@" 2>&1 | tee -a "$out" | tail -n 3
+}
+
+for stage in $STAGES; do
+  case $stage in
+  templates)
+    for m in ${MOTIONS:-trot canter jump pace stand sit}; do
+      record "$R/templates/$m.txt" python -m tmt_dmc.templates.evaluate --motion=$m --episodes=100 \
+        --seed=0 --push_dv=0.5 --json_out=$R/templates/$m.json --video_out=$R/templates/$m.mp4
+    done
+    if [[ " ${MOTIONS:-jump} " == *" jump "* ]]; then
+      record "$R/templates/jump_leap.txt" python -m benchmarks.jump_leap \
+        --json_out=$R/templates/jump_leap.json
+    fi
+    record "$R/templates/summary.txt" python -m benchmarks.templates --from_results=$R/templates \
+      --json_out=$R/templates/summary.json
+    ;;
+  tensor)
+    for pair in tensor_tc:trot,canter tensor:trot,canter,jump; do
+      dir=${pair%%:*} vocab=${pair#*:}
+      record "$R/$dir/build.txt" python -m tmt_dmc.tensor.build --vocab=$vocab --noresume
+      for s in quality outcome stability value random; do
+        record "$R/$dir/evaluate_$s.txt" python -m tmt_dmc.tensor.evaluate --vocab=$vocab \
+          --trials=200 --seed=0 --selection=$s --json_out=$R/$dir/evaluate_$s.json
+      done
+    done
+    record "$R/tensor/plots.txt" python -m benchmarks.plot_tensor \
+      --pair=canter:jump,jump:canter,trot:jump --out=$R/tensor/plots
+    all=trot,canter,jump,pace,stand,sit
+    record "$R/tensor_all/build.txt" python -m tmt_dmc.tensor.build --vocab=$all --cells=12 \
+      --repetitions=4 --noresume
+    record "$R/tensor_all/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
+      --trials=200 --seed=0 --selection=quality --json_out=$R/tensor_all/evaluate_quality.json
+    goal=trot,canter,stand,sit
+    record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --cells=12 \
+      --repetitions=2 --noresume
+    record "$R/tensor_goal/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$goal \
+      --trials=50 --seed=0 --selection=quality --json_out=$R/tensor_goal/evaluate_quality.json
+    ;;
+  tasks)
+    for w in 0.1 0.2 0.4 0.645 0.9675; do
+      record "$R/tasks/hole_jump_${w}m.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
+        --episodes=100 --seed=0 --hole_width=$w --json_out=$R/tasks/hole_jump_${w}m.json
+    done
+    for w in 0.4 0.645; do
+      record "$R/tasks/hole_jump_2x${w}m.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
+        --episodes=100 --seed=0 --hole_width=$w --holes=2 --platform_length=6 \
+        --json_out=$R/tasks/hole_jump_2x${w}m.json
+    done
+    record "$R/tasks/goal_reach.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
+      --episodes=100 --seed=0 --distance_min=3 --distance_max=10 --json_out=$R/tasks/goal_reach.json
+    record "$R/tasks/jump_plans.txt" python -m benchmarks.jump_plans \
+      --json_out=$R/tasks/jump_plans.json --plot_out=$R/tasks/jump_plans.png
+    ;;
+  compare)
+    # The baselines' runs carry the hashes of the templates they were trained with; a
+    # stale run would be refused, so every one is retrained against the current templates.
+    rm -rf "$R/compare/runs/gating" "$R/compare/runs/imitation"
+    record "$R/compare/compare.txt" python -m benchmarks.compare --trials=200 --seed=0 \
+      --budget_frames=1500000 --budget_hours=0.25
+    ;;
+  *)
+    echo "unknown stage $stage; expected some of: templates tensor tasks compare" >&2
+    exit 2
+    ;;
+  esac
+done
