@@ -75,25 +75,39 @@ class _Reference:
   def __init__(self, state):
     self._state = state
 
-  def joint_angles(self, phase):
+  # `speed` is accepted and ignored: the stitched reference is already per world.
+  def joint_angles(self, phase, speed=None):
     return self._state["joint_angles"]
 
-  def joint_velocities(self, phase):
+  def joint_velocities(self, phase, speed=None):
     return self._state["joint_velocities"]
 
-  def foot_positions(self, phase):
+  def foot_positions(self, phase, speed=None):
     return self._state["foot_positions"]
 
-  def root_orientation(self, phase):
+  def root_orientation(self, phase, speed=None):
     return self._state["root_orientation"]
 
-  def root_height(self, phase):
+  def root_height(self, phase, speed=None):
     return self._state["root_height"]
 
-  def root_velocity(self, phase):
+  def root_velocity(self, phase, speed=None):
     profile = self._state["speed_profile"]
     vertical = self._state["vertical_velocity"]
     return np.stack([profile, np.zeros_like(profile), vertical], axis=-1)
+
+  def mean_speed(self, speed=None):
+    return self.speed
+
+  def state(self, phase, speed=None):
+    return {
+      "joint_angles": self.joint_angles(phase),
+      "joint_velocities": self.joint_velocities(phase),
+      "foot_positions": self.foot_positions(phase),
+      "root_orientation": self.root_orientation(phase),
+      "root_height": self.root_height(phase),
+      "root_velocity": self.root_velocity(phase),
+    }
 
 
 def speed_profile(motion, phase):
