@@ -440,13 +440,10 @@ class HoleJumpPlanner:
     best_room = np.array(best_room)
     if not np.isfinite(best_room.max()) or best_room.max() < -0.5:
       return self.preferred_run_speed
-    # Among the speeds within 2 cm of the best room, the one nearest the speed asked so
-    # far: the room's prediction assumes the directive is held, and hopping between near
-    # ties every step (as picking the one nearest the nominal speed did) kept the run's
-    # speed from settling, so the landing came out 5 cm shorter than predicted.
+    # Among the speeds within 2 cm of the best room, the one nearest the nominal speed.
     near = np.flatnonzero(best_room >= best_room.max() - 0.02)
-    current = float(self.runner.directive[0, 0])
-    return float(speeds[near[np.argmin(np.abs(speeds[near] - current))]])
+    preferred = self.preferred_run_speed
+    return float(speeds[near[np.argmin(np.abs(speeds[near] - preferred))]])
 
   @property
   def preferred_run_speed(self):
