@@ -176,3 +176,30 @@ def test_lane_keeping_steers_back_onto_the_centre_line(controller):
   assert turn(0.3, -np.arctan2(0.3, planner.lookahead_m)) == pytest.approx(0.0, abs=1e-9)
   assert turn(5.0, 0.0) == pytest.approx(-0.5)  # within the directive's range
   env.close()
+
+
+def test_goal_reach_walks_back_on_after_resting_off_the_target():
+  requests = []
+  controller = types.SimpleNamespace(
+    pending={}, steps=0, request=lambda runner, world, motion, directive: requests.append(motion)
+  )
+  task = types.SimpleNamespace(
+    radius=0.5,
+    motion=types.SimpleNamespace(name="stand"),
+    _index=types.SimpleNamespace(root_qvel=slice(0, 6)),
+  )
+  runner = types.SimpleNamespace(task=task, control_timestep=0.025)
+  planner = planners.GoalReachPlanner(controller, runner)
+  planner._steer = lambda physics, motion: np.array([0.75, 0.0])
+  physics = types.SimpleNamespace(data=types.SimpleNamespace(qvel=np.zeros(6)))
+  planner.state = "rest"
+  task.distance = lambda physics: 0.3  # at rest inside the radius: stays
+  for _ in range(40):
+    planner.step(physics)
+  assert planner.state == "rest" and not requests
+  task.distance = lambda physics: 0.9  # at rest outside it: after half a second, back on
+  for _ in range(19):
+    planner.step(physics)
+  assert planner.state == "rest"
+  planner.step(physics)
+  assert planner.state == "move" and requests == ["trot"] and planner.retries == 1

@@ -653,6 +653,8 @@ class GoalReachPlanner:
     self.log = []
     self._distances = []
     self._escape_steps = 0
+    self._still_off_target = 0
+    self.retries = 0  # approaches after coming to rest off the target
 
   def _circling(self, distance, error):
     """True when the target sits inside the turning circle: no progress for 3 s."""
@@ -735,6 +737,20 @@ class GoalReachPlanner:
         self._distances.clear()
       self.runner.directive[0] = self._steer(physics, active)
       return
+    if self.state in ("rest", "sit") and not self.controller.pending:
+      # Came to rest off the target (a stand requested at speed stops where it stops):
+      # once still for half a second outside the radius, walk back on and try again.
+      speed = float(np.linalg.norm(physics.data.qvel[task._index.root_qvel][:2]))
+      still = task.motion.name in (self.rest_motion, "sit") and speed < 0.2
+      off = still and distance > task.radius
+      self._still_off_target = self._still_off_target + 1 if off else 0
+      if self._still_off_target >= round(0.5 / self.runner.control_timestep):
+        self._still_off_target = 0
+        self._distances.clear()
+        self.retries += 1
+        self._request(self.near_motion, self._steer(physics, self.near_motion))
+        self.state = "move"
+        return
     if self.state == "rest" and self.then_sit and not self.controller.pending:
       if task.motion.name == self.rest_motion:
         self._request("sit", np.zeros(2))
