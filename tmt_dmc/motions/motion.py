@@ -306,7 +306,7 @@ class StrideScaledMotion(Motion):
   def _blend(self, values, weights):
     trailing = values[0].ndim - weights.ndim + 1
     total = 0.0
-    for value, weight in zip(values, weights):
+    for value, weight in zip(values, weights, strict=True):
       total = total + weight.reshape(weight.shape + (1,) * trailing) * value
     return total
 
