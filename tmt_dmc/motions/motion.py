@@ -315,7 +315,7 @@ class StrideScaledMotion(Motion):
       return super()._interpolate(key, phase)
     phase = check_phase(phase)
     weights = self._weights(phase.shape, speed)
-    values = [Motion._interpolate(cycle, key, phase) for cycle in self.cycles]
+    values = [cycle._interpolate(key, phase) for cycle in self.cycles]
     return self._blend(values, weights)
 
   def root_position(self, phase, speed=None):
@@ -330,7 +330,7 @@ class StrideScaledMotion(Motion):
       return super().state(phase)
     phase = check_phase(phase)
     weights = self._weights(phase.shape, speed)
-    states = [Motion.state(cycle, phase) for cycle in self.cycles]
+    states = [cycle.state(phase) for cycle in self.cycles]
     out = {}
     for key in states[0]:
       if key == "foot_contacts":  # the same in every cycle
