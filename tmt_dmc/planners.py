@@ -657,12 +657,19 @@ class GoalReachPlanner:
     self.retries = 0  # approaches after coming to rest off the target
 
   def _circling(self, distance, error):
-    """True when the target sits inside the turning circle: no progress for 3 s."""
-    self._distances.append(distance)
+    """True when the target sits inside the turning circle: for 3 s, neither nearer
+    (by 0.2 m) nor turned towards it (by 0.3 rad). A turn onto a target behind takes
+    the trot 6-9 s, while its distance grows at first: judged by distance alone, it was
+    cut short by the escape, again and again (seeds 54 and 69 ran away trotting)."""
+    self._distances.append((distance, abs(error)))
     window = round(3.0 / self.runner.control_timestep)
     if len(self._distances) < window or abs(error) < 1.0:
       return False
-    return min(self._distances[-window:]) > self._distances[-window] - 0.2
+    start_distance, start_error = self._distances[-window]
+    recent = self._distances[-window:]
+    nearer = min(d for d, _ in recent) <= start_distance - 0.2
+    turned = min(e for _, e in recent) <= start_error - 0.3
+    return not (nearer or turned)
 
   def _speed_range(self, name):
     from tmt_dmc.sim.env import directive_range
