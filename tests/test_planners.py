@@ -211,9 +211,7 @@ def test_a_turn_onto_a_target_behind_is_not_taken_for_circling():
   planner._distances = []
   window = round(3.0 / 0.025)
   # Turning round at 0.33 rad/s: the distance grows for a while, the error shrinks.
-  turning = [
-    planner._circling(5.0 + 0.004 * k, 2.0 - 0.33 * 0.025 * k) for k in range(window + 10)
-  ]
+  turning = [planner._circling(5.0 + 0.004 * k, 2.0 - 0.33 * 0.025 * k) for k in range(window + 10)]
   assert not any(turning)
   # Orbiting a target inside the turning circle: no nearer, no better aimed.
   planner._distances = []
