@@ -265,6 +265,7 @@ class HoleJumpPlanner:
     plans=DEFAULT_PLANS,
     min_room_m=0.05,
     footprints=None,
+    use_speed_profile=True,
   ):
     """footprint: a `JumpFootprint` or a list of them, for a single plan; footprints: a
     {JumpPlan: footprint or list} mapping, for several (both for tests and studies: by
@@ -277,6 +278,8 @@ class HoleJumpPlanner:
     self.landing_clearance_m = float(landing_clearance_m)
     self.takeoff_clearance_m = float(takeoff_clearance_m)
     self.min_room_m = float(min_room_m)
+    self.use_speed_profile = bool(use_speed_profile)
+    self._speed_profile = None
     self.runner = runner
     self.run_motion = run_motion
     self.jump_motion = jump_motion
@@ -406,13 +409,19 @@ class HoleJumpPlanner:
     waits = np.arange(horizon + 1)
     forward = float(np.dot(physics.data.qvel[task._index.root_qvel][:2], _heading(task, physics)))
     t = waits * dt
-    x = task.torso_x(physics) + forward * t
-    at_switch = np.full(len(waits), forward)
+    phases = (task.phase + waits * dt / self.run_period) % 1.0
+    # The speed of the moment, less the gait's swing at this phase, is the mean speed the
+    # footprints are indexed by; the swing's integral places the torso within the cycle.
+    profile, offset = self.speed_profile
+    cells_now = np.floor(np.array([task.phase, *phases]) * len(profile)).astype(int) % len(profile)
+    mean = forward - profile[cells_now[0]]
+    swing = offset[cells_now[1:]] - offset[cells_now[0]]
+    x = task.torso_x(physics) + mean * t + swing
+    at_switch = np.full(len(waits), mean)
     if speed is not None:
       lag = SPEED_LAG_S
-      x += (speed - forward) * (t - lag * (1.0 - np.exp(-t / lag)))
-      at_switch += (speed - forward) * (1.0 - np.exp(-t / lag))
-    phases = (task.phase + waits * dt / self.run_period) % 1.0
+      x += (speed - mean) * (t - lag * (1.0 - np.exp(-t / lag)))
+      at_switch += (speed - mean) * (1.0 - np.exp(-t / lag))
     cells = footprints[0].cells
     cell = np.floor(phases * cells + 0.5).astype(int) % cells
     takeoff, landing, alive = _interpolate_by_speed(footprints, cell, at_switch)
@@ -425,6 +434,20 @@ class HoleJumpPlanner:
     before = np.where(usable & np.isfinite(before), before, -np.inf)
     after = np.where(usable & np.isfinite(after), after, -np.inf)
     return before, after
+
+  @property
+  def speed_profile(self):
+    """(profile, offset): the run's speed swing by phase cell (`speed_profile_of`, at the
+    nominal run speed) and its integral over the cycle, m (both zero-mean)."""
+    if self._speed_profile is None:
+      if self.use_speed_profile:
+        profile = speed_profile_of(self.controller, self.run_motion, self.run_speed)
+      else:
+        profile = np.zeros(24)
+      # Position offset at the start of each cell, from the swing integrated over time.
+      offset = np.concatenate([[0.0], np.cumsum(profile)[:-1]]) * self.run_period / len(profile)
+      self._speed_profile = (profile, offset - offset.mean())
+    return self._speed_profile
 
   def _run_up_speed(self, physics, hole):
     """The run's speed directive (within its range) that leaves the most room at the
@@ -564,6 +587,49 @@ def achieved_turn_rate(controller, motion, speed, turn, seconds=4.0, worlds=4):
       sim.close()
     _TURN_RATES[key] = float(np.mean(turned) / (steps * sim.control_timestep))
   return _TURN_RATES[key]
+
+
+_SPEED_PROFILES = {}
+
+
+def speed_profile_of(controller, motion, speed, cells=24, seconds=4.0, worlds=16):
+  """(cells,) the forward speed of `motion`'s template, less its mean, by phase cell (m/s),
+  measured once per process in simulation at the directive `speed`.
+
+  A gait's torso speed swings within its cycle, where its reference's does not: the canter
+  runs 0.1 m/s fast at a third of its cycle and 0.08 slow at three quarters, alike at 1.35,
+  1.8 and 2.25 m/s. A planner that extrapolates the speed of the moment over a second
+  misplaces the torso by up to 10 cm; this profile turns it into the mean speed."""
+  from tmt_dmc.sim.switching import SwitchingWorlds
+
+  template = controller.templates[motion]
+  key = (motion, template.content_hash, round(float(speed), 6), int(cells))
+  if key not in _SPEED_PROFILES:
+    sim = SwitchingWorlds((motion,), worlds, seed=0)
+    try:
+      every = np.arange(worlds)
+      sim.reset_to_reference(
+        every, np.zeros(worlds, int), every / worlds, np.tile([speed, 0.0], (worlds, 1))
+      )
+      steps = round(seconds / sim.control_timestep)
+      settle = steps // 4  # leave out the start, while the template finds its stride
+      phases, forward = [], []
+      for step in range(steps):
+        sim.step(template.act(sim.observe()))
+        if step >= settle:
+          qpos, qvel = sim.physics.qpos, sim.physics.qvel
+          yaw = observations.yaw_of(qpos[:, 3:7])
+          forward.append(np.cos(yaw) * qvel[:, 0] + np.sin(yaw) * qvel[:, 1])
+          phases.append(sim.phase.copy())
+    finally:
+      sim.close()
+    phases, forward = np.concatenate(phases), np.concatenate(forward)
+    cell = np.floor(phases * cells).astype(int) % cells
+    sums = np.bincount(cell, forward, minlength=cells)
+    counts = np.maximum(np.bincount(cell, minlength=cells), 1)
+    profile = sums / counts
+    _SPEED_PROFILES[key] = profile - profile.mean()
+  return _SPEED_PROFILES[key]
 
 
 def footprint_of(
