@@ -35,7 +35,9 @@ def test_room_moves_with_the_torso_and_skips_unsafe_phases(controller):
   runner = ComposerRunner(env)
   footprint = _footprint()
   footprint.alive[::2] = 0.0  # every other run phase falls: never chosen
-  planner = planners.HoleJumpPlanner(controller, runner, footprint=footprint)
+  planner = planners.HoleJumpPlanner(
+    controller, runner, footprint=footprint, use_speed_profile=False
+  )
   physics, task = env.physics, env.task
   hole = task.arena.holes[0]
   before, after = planner.room(physics, hole)
@@ -50,6 +52,43 @@ def test_room_moves_with_the_torso_and_skips_unsafe_phases(controller):
   np.testing.assert_allclose(before[safe], hole[0] - (x[safe] + 0.5) - takeoff_clear)
   np.testing.assert_allclose(after[safe], x[safe] + 1.5 - hole[1] - landing_clear)
   assert np.all(np.isneginf(before[~safe])) and np.all(np.isneginf(after[~safe]))
+  env.close()
+
+
+def test_the_run_speed_swing_is_measured_per_phase(controller):
+  profile = planners.speed_profile_of(controller, "canter", 1.8, seconds=2.0, worlds=4)
+  assert profile.shape == (24,)
+  assert abs(profile.mean()) < 1e-9
+  assert np.ptp(profile) > 0.05  # the canter surges and brakes within its cycle
+  assert planners.speed_profile_of(controller, "canter", 1.8, seconds=2.0, worlds=4) is profile
+
+
+def test_room_predicts_with_the_mean_speed_whatever_the_swing_of_the_moment(
+  controller, monkeypatch
+):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.6)
+  env.reset()
+  runner = ComposerRunner(env)
+  swing = 0.1 * np.sin(2 * np.pi * np.arange(24) / 24)
+  monkeypatch.setattr(planners, "speed_profile_of", lambda *args, **kwargs: swing)
+  planner = planners.HoleJumpPlanner(controller, runner, footprint=_footprint())
+  physics, task = env.physics, env.task
+  hole = task.arena.holes[0]
+  dt = runner.control_timestep
+  for phase in (0.1, 0.3, 0.8):
+    task.phase = phase
+    now = int(np.floor(phase * 24))
+    physics.data.qvel[0] = 1.8 + swing[now]  # heading +x: all of it forward
+    before, _ = planner.room(physics, hole)
+    waits = np.arange(len(before))
+    x = hole[0] - before - 0.5 - planner.takeoff_clearance_m  # the predicted torso x
+    drift = x - (task.torso_x(physics) + 1.8 * waits * dt)
+    # Back in the same phase cell, the swing has integrated to nothing: the torso is where
+    # the mean speed puts it; in between it is off by no more than the swing's excursion.
+    same = np.floor(((phase + waits * dt / planner.run_period) % 1.0) * 24).astype(int) == now
+    assert same[1:].any()
+    np.testing.assert_allclose(drift[same], 0.0, atol=1e-9)
+    assert np.abs(drift).max() < 0.1 * planner.run_period / np.pi + 1e-3
   env.close()
 
 
