@@ -29,7 +29,7 @@ from tmt_dmc.sim.physics import ModelIndex, build_model
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach", "motions"], "What to show.")
 flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
-# The default: a hole one body length wide, which the shipped controller clears in 89 of
+# The default: a hole one body length wide, which the shipped controller clears in 91 of
 # 100 seeds (the README's table; seed 0 is one of the successes).
 flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_float(
