@@ -240,9 +240,11 @@ class HoleJumpPlanner:
   The jump is timed from `JumpFootprint`s (measured once per controller in simulation,
   `measure_jump_footprint`, at the low, nominal and top run speeds): at every control
   step of the run-up it predicts, for each wait the controller could switch after, where
-  the torso will be and how fast it will run, so where the feet will leave and meet the
-  ground (interpolated between the footprints by that speed); it requests the jump at the
-  wait that leaves the most room on both edges of the hole, once that wait is imminent.
+  the torso will be and how fast it will run (from the run's mean speed: the speed of the
+  moment less the gait's measured swing within its cycle, `speed_profile_of`), so where
+  the feet will leave and meet the ground (interpolated between the footprints by that
+  speed); it requests the jump at the wait that leaves the most room on both edges of the
+  hole, once that wait is imminent.
   Per hole it takes the first of `plans` whose footprints clear the hole with room.
   """
 
@@ -269,7 +271,9 @@ class HoleJumpPlanner:
   ):
     """footprint: a `JumpFootprint` or a list of them, for a single plan; footprints: a
     {JumpPlan: footprint or list} mapping, for several (both for tests and studies: by
-    default the footprints are measured per plan). jump_speed: overrides every plan's."""
+    default the footprints are measured per plan). jump_speed: overrides every plan's.
+    use_speed_profile: False predicts with the speed of the moment (the planner before
+    the swing was measured; for studies)."""
     from tmt_dmc.sim.env import directive_range
 
     self.controller = controller
