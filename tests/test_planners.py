@@ -259,3 +259,26 @@ def test_a_turn_onto_a_target_behind_is_not_taken_for_circling():
     for k in range(window + 10)
   ]
   assert orbiting[-1]
+
+
+@pytest.mark.parametrize("holes", [1, 2])
+def test_the_leap_after_a_landing_slows_only_when_a_hole_follows(controller, monkeypatch, holes):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.4, holes=holes, platform_length=6)
+  env.reset()
+  runner = ComposerRunner(env)
+  planner = planners.HoleJumpPlanner(controller, runner, footprint=_footprint(jump_speed=3.0))
+  physics, task = env.physics, env.task
+  assert planner.settle_speed == 1.8  # the jump's slowest directive
+  _, end = task.arena.holes[0]
+  task.switch("jump", 0.0, directive=(3.0, 0.0))
+  runner.directive[0, 0] = 3.0
+  planner.state = "jump"
+  controller.pending.clear()
+  monkeypatch.setattr(
+    planners, "_feet", lambda task, physics: (np.full(4, end + 0.5), np.ones(4, bool))
+  )
+  planner.step(physics)  # landed beyond the hole
+  assert runner.directive[0, 0] == (1.8 if holes == 2 else 3.0)
+  with pytest.raises(ValueError, match="settle_speed 5.0 m/s is outside the jump"):
+    planners.HoleJumpPlanner(controller, runner, footprint=_footprint(), settle_speed=5.0)
+  env.close()

@@ -268,12 +268,14 @@ class HoleJumpPlanner:
     min_room_m=0.05,
     footprints=None,
     use_speed_profile=True,
+    settle_speed=None,
   ):
     """footprint: a `JumpFootprint` or a list of them, for a single plan; footprints: a
     {JumpPlan: footprint or list} mapping, for several (both for tests and studies: by
     default the footprints are measured per plan). jump_speed: overrides every plan's.
     use_speed_profile: False predicts with the speed of the moment (the planner before
-    the swing was measured; for studies)."""
+    the swing was measured; for studies). settle_speed: the jump's speed directive for the
+    leap after landing when another hole follows (default: its slowest)."""
     from tmt_dmc.sim.env import directive_range
 
     self.controller = controller
@@ -297,6 +299,17 @@ class HoleJumpPlanner:
     self.settle_cycles = float(settle_cycles)
 
     jump_low, jump_high = directive_range(jump)
+    # The leap after a landing with a hole still ahead: at the jump's slowest directive by
+    # default, so that the canter run-up to the next hole starts slow enough to be timed
+    # (from the plan's 3.0 m/s the canter came in at 2.7 m/s, and the best switch left no
+    # room at the take-off edge: two 0.645 m holes 0.50, against 0.75 slowed; seeds
+    # 1040-1079).
+    self.settle_speed = round(float(jump_low[0] if settle_speed is None else settle_speed), 6)
+    if not jump_low[0] - 1e-6 <= self.settle_speed <= jump_high[0] + 1e-6:
+      raise ValueError(
+        f"settle_speed {self.settle_speed} m/s is outside the {jump_motion} template's "
+        f"directive range [{jump_low[0]:.2f}, {jump_high[0]:.2f}] m/s"
+      )
 
     def resolve(plan):
       if not isinstance(plan, JumpPlan):
@@ -529,6 +542,8 @@ class HoleJumpPlanner:
       landed = jumping and feet_x.min() > end + 0.02 and contacts.sum() >= 2
       if landed and self._landed_step is None:
         self._landed_step = self.controller.steps
+        if self.hole + 1 < len(holes):
+          self.runner.directive[0, 0] = self.settle_speed
       # Then one more jump on the far side before the switch: the tensor's transitions
       # start from the jump's steady cycle, which the landing after a hole is not.
       settle = round(self.settle_cycles * self.jump_period / self.runner.control_timestep)
