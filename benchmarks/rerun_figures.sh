@@ -70,6 +70,10 @@ for stage in $STAGES; do
       record "$R/tasks/hole_jump_2x${w}m.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
         --episodes=100 --seed=0 --hole_width=$w --holes=2 --platform_length=6 \
         --json_out=$R/tasks/hole_jump_2x${w}m.json
+      # The task's default 4 m platform between the holes.
+      record "$R/tasks/hole_jump_2x${w}m_platform4.txt" python -m tmt_dmc.tasks.evaluate \
+        --task=hole_jump --episodes=100 --seed=0 --hole_width=$w --holes=2 \
+        --json_out=$R/tasks/hole_jump_2x${w}m_platform4.json
     done
     record "$R/tasks/goal_reach.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
       --episodes=100 --seed=0 --distance_min=3 --distance_max=10 --json_out=$R/tasks/goal_reach.json
