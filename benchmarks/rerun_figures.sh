@@ -2,8 +2,8 @@
 # Reruns every shipped figure that depends on the templates, after a new checkpoint in
 # tmt_dmc/templates/checkpoints/: the four shipped tensors (T+C, T+C+J, all six, and
 # trot+canter+stand+sit for goal_reach), the template, tensor, task and Table 1 figures.
-# About 95 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock training hours, so leave the
-# machine otherwise idle while it runs.
+# About 95 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock
+# training hours, so leave the machine otherwise idle while it runs.
 #
 #   bash benchmarks/rerun_figures.sh            # everything
 #   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor tasks compare
