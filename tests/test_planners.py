@@ -247,13 +247,13 @@ def test_goal_reach_walks_back_on_after_resting_off_the_target():
 def test_a_turn_onto_a_target_behind_is_not_taken_for_circling():
   planner = planners.GoalReachPlanner.__new__(planners.GoalReachPlanner)
   planner.runner = types.SimpleNamespace(control_timestep=0.025)
-  planner._distances = []
+  planner._progress = []
   window = round(3.0 / 0.025)
   # Turning round at 0.33 rad/s: the distance grows for a while, the error shrinks.
   turning = [planner._circling(5.0 + 0.004 * k, 2.0 - 0.33 * 0.025 * k) for k in range(window + 10)]
   assert not any(turning)
   # Orbiting a target inside the turning circle: no nearer, no better aimed.
-  planner._distances = []
+  planner._progress = []
   orbiting = [
     planner._circling(1.5 + 0.05 * np.sin(k / 10), 2.0 + 0.1 * np.sin(k / 7))
     for k in range(window + 10)

@@ -636,9 +636,7 @@ def speed_profile_of(controller, motion, speed, cells=24, seconds=4.0, worlds=16
       for step in range(steps):
         sim.step(template.act(sim.observe()))
         if step >= settle:
-          qpos, qvel = sim.physics.qpos, sim.physics.qvel
-          yaw = observations.yaw_of(qpos[:, 3:7])
-          forward.append(np.cos(yaw) * qvel[:, 0] + np.sin(yaw) * qvel[:, 1])
+          forward.append(observations.forward_speed(sim.physics.qpos[:, 3:7], sim.physics.qvel))
           phases.append(sim.phase.copy())
     finally:
       sim.close()
@@ -736,7 +734,7 @@ class GoalReachPlanner:
   def reset(self):
     self.state = "start"
     self.log = []
-    self._distances = []
+    self._progress = []
     self._escape_steps = 0
     self._still_off_target = 0
     self.retries = 0  # approaches after coming to rest off the target
@@ -746,12 +744,12 @@ class GoalReachPlanner:
     (by 0.2 m) nor turned towards it (by 0.3 rad). A turn onto a target behind takes
     the trot 6-9 s, while its distance grows at first: judged by distance alone, it was
     cut short by the escape, again and again (seeds 54 and 69 ran away trotting)."""
-    self._distances.append((distance, abs(error)))
+    self._progress.append((distance, abs(error)))
     window = round(3.0 / self.runner.control_timestep)
-    if len(self._distances) < window or abs(error) < 1.0:
+    if len(self._progress) < window or abs(error) < 1.0:
       return False
-    start_distance, start_error = self._distances[-window]
-    recent = self._distances[-window:]
+    start_distance, start_error = self._progress[-window]
+    recent = self._progress[-window:]
     nearer = min(d for d, _ in recent) <= start_distance - 0.2
     turned = min(e for _, e in recent) <= start_error - 0.3
     return not (nearer or turned)
@@ -826,7 +824,7 @@ class GoalReachPlanner:
         return
       if self._escape_steps == 0 and self._circling(distance, self._error(physics)):
         self._escape_steps = round(2.5 / self.runner.control_timestep)
-        self._distances.clear()
+        self._progress.clear()
       self.runner.directive[0] = self._steer(physics, active)
       return
     if self.state in ("rest", "sit") and not self.controller.pending:
@@ -838,7 +836,7 @@ class GoalReachPlanner:
       self._still_off_target = self._still_off_target + 1 if off else 0
       if self._still_off_target >= round(0.5 / self.runner.control_timestep):
         self._still_off_target = 0
-        self._distances.clear()
+        self._progress.clear()
         self.retries += 1
         self._request(self.near_motion, self._steer(physics, self.near_motion))
         self.state = "move"

@@ -59,6 +59,12 @@ def yaw_of(quat):
   return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def forward_speed(quat, root_qvel):
+  """Horizontal torso speed along the heading, m/s, from root orientations and velocities."""
+  yaw = yaw_of(quat)
+  return np.cos(yaw) * root_qvel[..., 0] + np.sin(yaw) * root_qvel[..., 1]
+
+
 def observe(
   root_qpos, root_qvel, joint_qpos, joint_qvel, foot_touch, previous_action, phase, directive
 ):

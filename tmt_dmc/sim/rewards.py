@@ -58,8 +58,7 @@ def _target_speed(motion, reference_velocity, directive):
 
 def _directive_error(motion, reference_velocity, directive, quat, root_qvel):
   # Forward speed along the heading and turning rate about world z.
-  yaw = observations.yaw_of(quat)
-  forward_speed = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
+  forward_speed = observations.forward_speed(quat, root_qvel)
   yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
   target = _target_speed(motion, reference_velocity, directive)
   return (forward_speed - target) ** 2 + 0.25 * (yaw_rate - directive[:, 1]) ** 2

@@ -194,8 +194,7 @@ def evaluate(
       if motion.speed > 0:
         root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
         root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
-        yaw = observations.yaw_of(root_qpos[:, 3:7])
-        forward = np.cos(yaw) * root_qvel[:, 0] + np.sin(yaw) * root_qvel[:, 1]
+        forward = observations.forward_speed(root_qpos[:, 3:7], root_qvel)
         speed_offsets[step, alive] = forward - env.directive[alive, 0]
         yaw_rate = observations.quat_rotate(root_qpos[:, 3:7], root_qvel[:, 3:6])[:, 2]
         turn_offsets[step, alive] = yaw_rate - env.directive[alive, 1]
