@@ -279,3 +279,40 @@ def test_contact_weight_blends_the_contact_match_into_the_reward():
   assert 0.0 < match.mean() < 1.0
   with pytest.raises(ValueError, match="contact_weight"):
     BatchedQuadrupedEnv(num_worlds=1, contact_weight=1.5)
+
+
+def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
+  environment = BatchedQuadrupedEnv(
+    num_worlds=4, motion="canter", num_threads=1, seed=0, cycle_speed_weight=0.5
+  )
+  plain = BatchedQuadrupedEnv(num_worlds=4, motion="canter", num_threads=1, seed=0)
+  cycle = environment._cycle_steps
+  assert cycle == round(environment.motion.period / environment.control_timestep)
+  td, plain_td = environment.reset(), plain.reset()
+  offsets = []
+  for step in range(cycle + 5):
+    action = 0.3 * torch.ones((4, 12)) * np.sin(step)
+    td["action"], plain_td["action"] = action, action.clone()
+    td, plain_td = environment.step(td)["next"], plain.step(plain_td)["next"]
+    index = environment.index
+    qpos, qvel = environment.physics.qpos, environment.physics.qvel
+    speed = observations.forward_speed(qpos[:, index.root_qpos][:, 3:7], qvel[:, index.root_qvel])
+    target = rewards.target_forward_speed(
+      environment.motion, environment.phase, environment.directive
+    )
+    offsets.append(speed - target)
+    # A partial cycle averages the steps since the reset; then a sliding cycle.
+    mean = np.mean(offsets[-cycle:], axis=0)
+    term = np.exp(-rewards.SCALES["cycle_speed"] * mean**2)
+    alive = ~td["terminated"].squeeze(-1).numpy()
+    expected = 0.5 * plain_td["reward"].squeeze(-1).numpy() + 0.5 * term
+    np.testing.assert_allclose(td["reward"].squeeze(-1).numpy()[alive], expected[alive], atol=1e-5)
+  # A steady 0.1 m/s shortfall costs a fifth of the term; the per-step directive term
+  # keeps 0.98 of its value for it.
+  assert np.exp(-rewards.SCALES["cycle_speed"] * 0.01) < 0.8
+  environment.reset_worlds([0])
+  assert not environment._speed_offsets[0].any() and environment._speed_offsets[1].any()
+  environment.close()
+  plain.close()
+  with pytest.raises(ValueError, match="cycle_speed_weight"):
+    BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=-0.1)

@@ -53,6 +53,7 @@ class BatchedQuadrupedEnv(EnvBase):
     init_other_motions=0.0,
     init_noise=0.0,
     contact_weight=0.0,
+    cycle_speed_weight=0.0,
     device="cpu",
   ):
     num_worlds = int(num_worlds)
@@ -74,6 +75,14 @@ class BatchedQuadrupedEnv(EnvBase):
     # A share of the reward for feet down exactly when the reference's are: the imitation
     # terms see a foot touching 5 cm early as almost nothing, a gait's timing as all.
     self.contact_weight = float(contact_weight)
+    if not 0.0 <= cycle_speed_weight <= 1.0:
+      raise ValueError(f"cycle_speed_weight is a fraction in [0, 1], got {cycle_speed_weight}")
+    # A share of the reward for the forward speed averaged over the last cycle: the
+    # per-step directive term is dominated by the in-cycle swing of a bounding gait and
+    # barely sees a steady 0.1 m/s shortfall, which is what a speed directive is about.
+    self.cycle_speed_weight = float(cycle_speed_weight)
+    self._cycle_steps = max(1, round(self.motion.period / CONTROL_TIMESTEP))
+    self._speed_offsets = np.zeros((num_worlds, self._cycle_steps))
     self._other_motions = [motions.get(n) for n in motions.MOTIONS if n != self.motion.name]
     self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
@@ -168,6 +177,7 @@ class BatchedQuadrupedEnv(EnvBase):
     self.previous_action[worlds] = 0.0
     self.episode_steps[worlds] = 0
     self._push_steps_left[worlds] = 0
+    self._speed_offsets[worlds] = 0.0
     states = self._reference_state(phase, yaw, speed=self.directive[worlds, 0])
     if self.init_other_motions > 0.0:
       other = np.flatnonzero(self._rng.random(count) < self.init_other_motions)
@@ -255,6 +265,9 @@ class BatchedQuadrupedEnv(EnvBase):
       feet_down = np.any(sensors[:, :, self.index.foot_touch] > 0.0, axis=1)
       match = rewards.contact_match(self.motion, self.phase, feet_down)
       reward = (1.0 - self.contact_weight) * reward + self.contact_weight * match
+    if self.cycle_speed_weight > 0.0:
+      term = self._cycle_speed_term()
+      reward = (1.0 - self.cycle_speed_weight) * reward + self.cycle_speed_weight * term
     reward[diverged | fell] = 0.0
     truncated = (self.episode_steps >= self.max_episode_steps) | diverged
     self.divergence_count += int(diverged.sum())
@@ -263,6 +276,20 @@ class BatchedQuadrupedEnv(EnvBase):
       # A diverged world restarts on its own; its `truncated` flag tells the learner.
       self.reset_worlds(np.flatnonzero(diverged))
     return self._output(reward, fell, truncated)
+
+  def _cycle_speed_term(self):
+    """(N,) exp(-k e^2), e the mean forward speed offset from the target over the last
+    cycle (or the steps since the reset, when fewer): both the speed and the reference's
+    target are averaged over the same steps, so a partial cycle is not biased."""
+    root_qpos = self.physics.qpos[:, self.index.root_qpos]
+    root_qvel = self.physics.qvel[:, self.index.root_qvel]
+    offset = observations.forward_speed(root_qpos[:, 3:7], root_qvel) - (
+      rewards.target_forward_speed(self.motion, self.phase, self.directive)
+    )
+    self._speed_offsets[np.arange(self.num_worlds), self.episode_steps % self._cycle_steps] = offset
+    count = np.minimum(self.episode_steps, self._cycle_steps)
+    mean = self._speed_offsets.sum(axis=1) / np.maximum(count, 1)
+    return np.exp(-rewards.SCALES["cycle_speed"] * mean**2)
 
   def close(self, *, raise_if_closed=True):
     self.physics.close()

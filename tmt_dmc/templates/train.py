@@ -45,6 +45,11 @@ flags.DEFINE_float("init_noise", 0.03, "Initial joint angle noise (rad); velocit
 flags.DEFINE_float(
   "contact_weight", 0.0, "Share of the reward for feet down when the reference's are, in [0, 1]."
 )
+flags.DEFINE_float(
+  "cycle_speed_weight",
+  0.0,
+  "Share of the reward for the forward speed averaged over the last cycle, in [0, 1].",
+)
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -80,6 +85,7 @@ def config_from_flags():
     "init_other_motions": FLAGS.init_other_motions,
     "init_noise": FLAGS.init_noise,
     "contact_weight": FLAGS.contact_weight,
+    "cycle_speed_weight": FLAGS.cycle_speed_weight,
     "seed": FLAGS.seed,
     "hidden": [256, 256],
     "action_scale": 0.4,
