@@ -316,3 +316,26 @@ def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
   plain.close()
   with pytest.raises(ValueError, match="cycle_speed_weight"):
     BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=-0.1)
+
+
+def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
+  def rewards_of(**kwargs):
+    environment = BatchedQuadrupedEnv(num_worlds=3, motion="jump", num_threads=1, seed=0, **kwargs)
+    td, seen = environment.reset(), []
+    for _ in range(3 * environment._cycle_steps):
+      td["action"] = torch.zeros((3, 12))
+      td = environment.step(td)["next"]
+      seen.append(td["reward"].squeeze(-1).numpy().copy())
+    steps = environment._cycle_steps
+    environment.close()
+    return np.array(seen), steps
+
+  plain, steps = rewards_of()
+  scored, _ = rewards_of(cycle_speed_weight=0.5)
+  graced, _ = rewards_of(cycle_speed_weight=0.5, cycle_speed_grace=2.0)
+  # Within the grace the reward is the plain one; after it, the scored one.
+  np.testing.assert_allclose(graced[: 2 * steps], plain[: 2 * steps], atol=1e-6)
+  np.testing.assert_allclose(graced[2 * steps :], scored[2 * steps :], atol=1e-6)
+  assert not np.allclose(scored[: 2 * steps], plain[: 2 * steps])
+  with pytest.raises(ValueError, match="cycle_speed_grace"):
+    BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=0.2, cycle_speed_grace=-1.0)

@@ -207,11 +207,10 @@ class JumpPlan:
 
 
 # In order of preference; the planner takes the first that clears a hole with room.
-# Gaps measured with the shipped templates: `python -m benchmarks.jump_plans`. The second
-# flight at 2.85 m/s, not the range's top 3.0: since the jump follows its speed directive
-# (v5), 3.0 m/s crosses a 0.645 m hole less reliably (0.77 and 0.75 of the tuning seeds
-# 1000-1059 and 1060-1119, against 0.98 and 1.00 at 2.85 and 0.97 and 0.92 at 2.7).
-DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(2.85, 2))
+# Measured with the shipped templates (`python -m benchmarks.jump_plans`, the canter at 1.5
+# to 2.1 m/s at the switch): the first flight at the nominal 2.4 m/s leaves gaps of at most
+# 0.57 to 0.68 m, the second flight at 3.0 m/s 0.83 to 0.85 m.
+DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(3.0, 2))
 
 
 def _interpolate_by_speed(footprints, cell, speed):

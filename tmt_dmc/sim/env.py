@@ -54,6 +54,7 @@ class BatchedQuadrupedEnv(EnvBase):
     init_noise=0.0,
     contact_weight=0.0,
     cycle_speed_weight=0.0,
+    cycle_speed_grace=0.0,
     device="cpu",
   ):
     num_worlds = int(num_worlds)
@@ -83,6 +84,12 @@ class BatchedQuadrupedEnv(EnvBase):
     self.cycle_speed_weight = float(cycle_speed_weight)
     self._cycle_steps = max(1, round(self.motion.period / CONTROL_TIMESTEP))
     self._speed_offsets = np.zeros((num_worlds, self._cycle_steps))
+    # Cycles after a reset that the term leaves unscored: entering from another motion's
+    # state, a template pressed to be at speed at once falls more often than one given a
+    # cycle to come up to it.
+    if cycle_speed_grace < 0.0:
+      raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {cycle_speed_grace}")
+    self._cycle_speed_grace_steps = round(float(cycle_speed_grace) * self._cycle_steps)
     self._other_motions = [motions.get(n) for n in motions.MOTIONS if n != self.motion.name]
     self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
@@ -267,7 +274,9 @@ class BatchedQuadrupedEnv(EnvBase):
       reward = (1.0 - self.contact_weight) * reward + self.contact_weight * match
     if self.cycle_speed_weight > 0.0:
       term = self._cycle_speed_term()
-      reward = (1.0 - self.cycle_speed_weight) * reward + self.cycle_speed_weight * term
+      scored = self.episode_steps > self._cycle_speed_grace_steps
+      mixed = (1.0 - self.cycle_speed_weight) * reward + self.cycle_speed_weight * term
+      reward = np.where(scored, mixed, reward)
     reward[diverged | fell] = 0.0
     truncated = (self.episode_steps >= self.max_episode_steps) | diverged
     self.divergence_count += int(diverged.sum())

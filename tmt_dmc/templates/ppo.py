@@ -105,6 +105,7 @@ def train(
     # Absent from the configs of templates trained before it existed.
     "contact_weight": config.get("contact_weight", 0.0),
     "cycle_speed_weight": config.get("cycle_speed_weight", 0.0),
+    "cycle_speed_grace": config.get("cycle_speed_grace", 0.0),
   }
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]

@@ -50,6 +50,9 @@ flags.DEFINE_float(
   0.0,
   "Share of the reward for the forward speed averaged over the last cycle, in [0, 1].",
 )
+flags.DEFINE_float(
+  "cycle_speed_grace", 0.0, "Cycles after a reset that the cycle-mean speed term leaves unscored."
+)
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -86,6 +89,7 @@ def config_from_flags():
     "init_noise": FLAGS.init_noise,
     "contact_weight": FLAGS.contact_weight,
     "cycle_speed_weight": FLAGS.cycle_speed_weight,
+    "cycle_speed_grace": FLAGS.cycle_speed_grace,
     "seed": FLAGS.seed,
     "hidden": [256, 256],
     "action_scale": 0.4,
