@@ -339,3 +339,34 @@ def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
   assert not np.allclose(scored[: 2 * steps], plain[: 2 * steps])
   with pytest.raises(ValueError, match="cycle_speed_grace"):
     BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=0.2, cycle_speed_grace=-1.0)
+
+
+def test_init_other_speeds_starts_other_motions_at_speeds_across_their_range():
+  for init_other_speeds in (False, True):
+    environment = BatchedQuadrupedEnv(
+      num_worlds=64,
+      motion="jump",
+      num_threads=1,
+      seed=3,
+      init_other_motions=1.0,
+      init_other_speeds=init_other_speeds,
+    )
+    calls, original = [], environment._reference_state
+
+    def recording(phase, yaw, motion=None, speed=None, calls=calls, original=original):
+      calls.append((motion, speed))
+      return original(phase, yaw, motion, speed)
+
+    environment._reference_state = recording
+    environment.reset()
+    environment.close()
+    others = [(motion, speed) for motion, speed in calls if motion is not None]
+    assert others, "every world should start in another motion"
+    for motion, speed in others:
+      if not init_other_speeds:
+        assert speed is None  # the nominal stride
+        continue
+      low, high = batched_env.directive_range(motion)
+      assert np.all((low[0] <= speed) & (speed <= high[0]))
+      if motion.name == "canter" and len(speed) > 3:
+        assert np.ptp(speed) > 0.3  # spread over 1.35-2.25 m/s, not one stride

@@ -55,6 +55,7 @@ class BatchedQuadrupedEnv(EnvBase):
     contact_weight=0.0,
     cycle_speed_weight=0.0,
     cycle_speed_grace=0.0,
+    init_other_speeds=False,
     device="cpu",
   ):
     num_worlds = int(num_worlds)
@@ -71,6 +72,10 @@ class BatchedQuadrupedEnv(EnvBase):
     # into its own cycle from states it would meet after a switch.
     self.init_other_motions = float(init_other_motions)
     self.init_noise = float(init_noise)
+    # Other motions' starts at a random speed of their directive range (their stride-scaled
+    # cycles at that speed) rather than at their nominal speed: a switch hands over a
+    # canter running anywhere from 1.35 to 2.25 m/s.
+    self.init_other_speeds = bool(init_other_speeds)
     if not 0.0 <= contact_weight <= 1.0:
       raise ValueError(f"contact_weight is a fraction in [0, 1], got {contact_weight}")
     # A share of the reward for feet down exactly when the reference's are: the imitation
@@ -192,7 +197,13 @@ class BatchedQuadrupedEnv(EnvBase):
       for k, motion in enumerate(self._other_motions):
         chosen = other[choice == k]
         if len(chosen):
-          states[chosen] = self._reference_state(self._rng.random(len(chosen)), yaw[chosen], motion)
+          speed = None
+          if self.init_other_speeds:
+            low, high = directive_range(motion)
+            speed = self._rng.uniform(low[0], high[0], len(chosen))
+          states[chosen] = self._reference_state(
+            self._rng.random(len(chosen)), yaw[chosen], motion, speed
+          )
     self.physics.set_state(states, worlds)
 
   def _observation(self):

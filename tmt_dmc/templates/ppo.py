@@ -106,6 +106,7 @@ def train(
     "contact_weight": config.get("contact_weight", 0.0),
     "cycle_speed_weight": config.get("cycle_speed_weight", 0.0),
     "cycle_speed_grace": config.get("cycle_speed_grace", 0.0),
+    "init_other_speeds": config.get("init_other_speeds", False),
   }
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]

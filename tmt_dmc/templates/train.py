@@ -53,6 +53,9 @@ flags.DEFINE_float(
 flags.DEFINE_float(
   "cycle_speed_grace", 0.0, "Cycles after a reset that the cycle-mean speed term leaves unscored."
 )
+flags.DEFINE_bool(
+  "init_other_speeds", False, "Start other motions' episodes at random speeds of their range."
+)
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -90,6 +93,7 @@ def config_from_flags():
     "contact_weight": FLAGS.contact_weight,
     "cycle_speed_weight": FLAGS.cycle_speed_weight,
     "cycle_speed_grace": FLAGS.cycle_speed_grace,
+    "init_other_speeds": FLAGS.init_other_speeds,
     "seed": FLAGS.seed,
     "hidden": [256, 256],
     "action_scale": 0.4,
