@@ -8,6 +8,8 @@
 #   bash benchmarks/rerun_figures.sh            # everything
 #   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor tasks compare
 #   MOTIONS=canter bash benchmarks/rerun_figures.sh  # re-evaluate only the changed templates
+#   MOTIONS=jump TENSORS="tcj all" GOAL=0 bash benchmarks/rerun_figures.sh  # a new jump only:
+#       the T+C and goal tensors (tc, goal) and the goal_reach figure have no jump in them
 #
 # Each command's output goes to a .txt beside its JSON, headed by the command and commit.
 set -euo pipefail
@@ -16,6 +18,10 @@ export OMP_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-osmesa}"
 R=benchmarks/results
 STAGES="${*:-templates tensor tasks compare}"
 HEAD="# $(date -u +%F) commit $(git rev-parse --short HEAD)"
+
+wants() {  # wants TENSOR: is it among $TENSORS (default: all four)?
+  [[ " ${TENSORS:-tc tcj all goal} " == *" $1 "* ]]
+}
 
 record() {  # record OUT.txt python -m module flags...
   local out=$1
@@ -40,7 +46,10 @@ for stage in $STAGES; do
       --json_out=$R/templates/summary.json
     ;;
   tensor)
-    for pair in tensor_tc:trot,canter tensor:trot,canter,jump; do
+    pairs=""
+    wants tc && pairs+=" tensor_tc:trot,canter"
+    wants tcj && pairs+=" tensor:trot,canter,jump"
+    for pair in $pairs; do
       dir=${pair%%:*} vocab=${pair#*:}
       record "$R/$dir/build.txt" python -m tmt_dmc.tensor.build --vocab=$vocab --noresume
       for s in quality outcome stability value random; do
@@ -48,18 +57,25 @@ for stage in $STAGES; do
           --trials=200 --seed=0 --selection=$s --json_out=$R/$dir/evaluate_$s.json
       done
     done
-    record "$R/tensor/plots.txt" python -m benchmarks.plot_tensor \
-      --pair=canter:jump,jump:canter,trot:jump --out=$R/tensor/plots
-    all=trot,canter,jump,pace,stand,sit
-    record "$R/tensor_all/build.txt" python -m tmt_dmc.tensor.build --vocab=$all --cells=12 \
-      --repetitions=4 --noresume
-    record "$R/tensor_all/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
-      --trials=200 --seed=0 --selection=quality --json_out=$R/tensor_all/evaluate_quality.json
-    goal=trot,canter,stand,sit
-    record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --cells=12 \
-      --repetitions=2 --noresume
-    record "$R/tensor_goal/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$goal \
-      --trials=50 --seed=0 --selection=quality --json_out=$R/tensor_goal/evaluate_quality.json
+    if wants tcj; then
+      record "$R/tensor/plots.txt" python -m benchmarks.plot_tensor \
+        --pair=canter:jump,jump:canter,trot:jump --out=$R/tensor/plots
+    fi
+    if wants all; then
+      all=trot,canter,jump,pace,stand,sit
+      record "$R/tensor_all/build.txt" python -m tmt_dmc.tensor.build --vocab=$all --cells=12 \
+        --repetitions=4 --noresume
+      record "$R/tensor_all/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
+        --trials=200 --seed=0 --selection=quality --json_out=$R/tensor_all/evaluate_quality.json
+    fi
+    if wants goal; then
+      goal=trot,canter,stand,sit
+      record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --cells=12 \
+        --repetitions=2 --noresume
+      record "$R/tensor_goal/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$goal --trials=50 --seed=0 --selection=quality \
+        --json_out=$R/tensor_goal/evaluate_quality.json
+    fi
     ;;
   tasks)
     for w in 0.1 0.2 0.4 0.645 0.9675; do
@@ -75,8 +91,11 @@ for stage in $STAGES; do
         --task=hole_jump --episodes=100 --seed=0 --hole_width=$w --holes=2 \
         --json_out=$R/tasks/hole_jump_2x${w}m_platform4.json
     done
-    record "$R/tasks/goal_reach.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
-      --episodes=100 --seed=0 --distance_min=3 --distance_max=10 --json_out=$R/tasks/goal_reach.json
+    if [[ "${GOAL:-1}" != 0 ]]; then
+      record "$R/tasks/goal_reach.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
+        --episodes=100 --seed=0 --distance_min=3 --distance_max=10 \
+        --json_out=$R/tasks/goal_reach.json
+    fi
     record "$R/tasks/jump_plans.txt" python -m benchmarks.jump_plans \
       --json_out=$R/tasks/jump_plans.json --plot_out=$R/tasks/jump_plans.png
     ;;

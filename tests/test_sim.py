@@ -5,7 +5,7 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-from tmt_dmc import tasks
+from tmt_dmc import motions, tasks
 from tmt_dmc.sim import BatchedPhysics, BatchedQuadrupedEnv, observations, rewards
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS
@@ -240,8 +240,6 @@ def test_runners_step_the_same_physics(env):
 
 
 def test_directive_range_is_zero_for_stationary_motions():
-  from tmt_dmc import motions
-
   low, high = batched_env.directive_range(motions.get("stand"))
   assert np.all(low == 0) and np.all(high == 0)
 
@@ -370,3 +368,81 @@ def test_init_other_speeds_starts_other_motions_at_speeds_across_their_range():
       assert np.all((low[0] <= speed) & (speed <= high[0]))
       if motion.name == "canter" and len(speed) > 3:
         assert np.ptp(speed) > 0.3  # spread over 1.35-2.25 m/s, not one stride
+
+
+def _reference_rows(motion, count, seed=0):
+  """qpos|qvel rows of `motion`'s reference, placed away from the origin."""
+  model = batched_env.build_model()[0].model
+  probe = BatchedQuadrupedEnv(num_worlds=1, motion=motion, num_threads=1)
+  rng = np.random.default_rng(seed)
+  qpos, qvel = batched_env.reference_qpos_qvel(
+    probe.motion,
+    rng.random(count),
+    rng.uniform(-3, 3, count),
+    probe.index,
+    model.qpos0,
+    model.nv,
+  )
+  probe.close()
+  qpos[:, 0:2] = rng.uniform(-20, 20, (count, 2))
+  return np.concatenate([qpos, qvel], axis=1)
+
+
+def test_init_from_states_starts_worlds_in_the_given_states_at_the_origin():
+  rows = _reference_rows("sit", 5)
+  environment = BatchedQuadrupedEnv(
+    num_worlds=64,
+    motion="trot",
+    num_threads=1,
+    seed=1,
+    init_states=rows,
+    init_from_states=0.5,
+  )
+  environment.reset()
+  nq = environment.model.nq
+  qpos, qvel = environment.physics.qpos.copy(), environment.physics.qvel.copy()
+  environment.close()
+  np.testing.assert_allclose(qpos[:, 0:2], 0.0, atol=1e-12)  # moved to the origin
+  given = np.zeros(64, dtype=bool)
+  for row in rows:
+    same = np.all(np.isclose(qpos[:, 2:], row[2:nq]), axis=1)
+    np.testing.assert_allclose(qvel[same], np.broadcast_to(row[nq:], qvel[same].shape))
+    given |= same
+  # About half from the rows (a binomial draw), the rest at trot's own reference.
+  assert 16 <= given.sum() <= 48
+  trot_phase_heights = qpos[~given, 2]
+  assert np.all(trot_phase_heights > 0.2)
+
+
+def test_init_from_states_bad_input_is_a_clear_error():
+  rows = _reference_rows("stand", 2)
+  with pytest.raises(ValueError, match="needs init_states"):
+    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_from_states=0.3)
+  with pytest.raises(ValueError, match=r"fraction in \[0, 1\]"):
+    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_states=rows, init_from_states=1.5)
+  with pytest.raises(ValueError, match="at most 1"):
+    BatchedQuadrupedEnv(
+      num_worlds=2, num_threads=1, init_states=rows, init_from_states=0.6, init_other_motions=0.6
+    )
+  with pytest.raises(ValueError, match=r"\(K, nq \+ nv\)"):
+    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_states=rows[:, :-1], init_from_states=0.3)
+
+
+def test_directive_edges_draws_speeds_from_the_ends_of_the_range():
+  low, high = batched_env.directive_range(motions.get("jump"))
+  tenth = 0.1 * (high[0] - low[0])
+  shares = []
+  for edges in (0.0, 0.5):
+    environment = BatchedQuadrupedEnv(
+      num_worlds=400, motion="jump", num_threads=1, seed=2, directive_edges=edges
+    )
+    environment.reset()
+    speed = environment.directive[:, 0].copy()
+    environment.close()
+    assert np.all((low[0] <= speed) & (speed <= high[0]))
+    shares.append(np.mean((speed < low[0] + tenth) | (speed > high[0] - tenth)))
+  # Uniform: the outer tenths hold a fifth; half the episodes there: 0.5 + 0.5 x 0.2.
+  assert abs(shares[0] - 0.2) < 0.06
+  assert abs(shares[1] - 0.6) < 0.08
+  with pytest.raises(ValueError, match="directive_edges"):
+    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, directive_edges=-0.1)

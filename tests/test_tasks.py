@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tmt_dmc import tasks
+from tmt_dmc import motions, tasks
 from tmt_dmc.walkers import quadruped
 
 
@@ -65,3 +65,22 @@ def test_goal_reach_refuses_a_target_inside_an_obstacle():
   with pytest.raises(ValueError, match="inside the obstacle"):
     env.task.set_target((5.2, 0.3))
   env.close()
+
+
+def test_imitation_floor_is_large_enough_for_the_whole_episode():
+  from tmt_dmc.sim.env import directive_range
+  from tmt_dmc.tasks import imitation
+
+  for motion, seconds in (("jump", 20.0), ("jump", 6.0), ("sit", 20.0)):
+    env = imitation.imitation(motion, environment_kwargs={"time_limit": seconds})
+    half = env.task.root_entity.size
+    env.close()
+    top_speed = directive_range(motions.get(motion))[1][0]
+    # Running flat out in any heading, the walker stays over the rendered floor.
+    assert min(half) >= top_speed * seconds
+    assert min(half) >= 8.0  # never smaller than dm_control's default
+  env = imitation.imitation("trot", floor_half_size=3.0)
+  assert tuple(env.task.root_entity.size) == (3.0, 3.0)
+  env.close()
+  with pytest.raises(ValueError, match="floor_half_size"):
+    imitation.imitation("trot", floor_half_size=0.0)

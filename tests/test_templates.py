@@ -290,6 +290,10 @@ def test_speed_error_by_directive_finds_where_a_template_lags():
   assert rows[0]["directive"] == [1.0, 1.5] and rows[1]["directive"] == [1.5, 2.0]
   assert rows[0]["speed_error"] == 0.0 and rows[1]["speed_error"] == pytest.approx(0.3)
   assert rows[1]["bias"] == pytest.approx(-0.3)
+  assert "alive_rate" not in rows[0]
+  alive = np.arange(10) != 0  # the one that fell
+  rows = evaluate.speed_error_by_directive(offsets, directives, window=10, bins=2, alive=alive)
+  assert [row["alive_rate"] for row in rows] == [0.8, 1.0]
 
 
 def test_contacts_by_phase_matches_the_reference_schedule(tmp_path):
@@ -351,3 +355,65 @@ def test_unknown_backend_is_refused(tmp_path):
     train.train(
       tiny_config(), str(tmp_path), total_frames=128, max_hours=1, progress=False, backend="spark"
     )
+
+
+def test_entry_states_come_from_the_shipped_templates_rollouts():
+  from tmt_dmc.templates import entry_states
+
+  rows, hashes = entry_states.template_states(
+    ["stand", "trot", "trot"], per_motion=12, num_worlds=24, num_threads=1
+  )
+  environment = BatchedQuadrupedEnv(num_worlds=1, num_threads=1)
+  nq, nv = environment.model.nq, environment.model.nv
+  environment.close()
+  assert rows.shape == (36, nq + nv)  # a repeated motion gets its rows twice over
+  assert set(hashes) == {"stand", "trot"}
+  assert (
+    hashes["trot"]
+    == TemplateController(checkpoint.load(checkpoint.shipped_path("trot"))).content_hash
+  )
+  stand_rows, trot_rows = rows[:12], rows[12:]
+  # Upright, after the warm-up: a trot moves (some 0.6-1.0 m/s), a stand holds still.
+  assert np.all(rows[:, 2] > 0.2)
+  assert np.mean(np.linalg.norm(trot_rows[:, nq : nq + 2], axis=1)) > 0.3
+  assert np.mean(np.linalg.norm(stand_rows[:, nq : nq + 2], axis=1)) < 0.2
+  # Rollouts of the template, not its reference: the trot has left the origin.
+  assert np.mean(np.linalg.norm(trot_rows[:, 0:2], axis=1)) > 0.3
+  with pytest.raises(ValueError, match="unknown source motion"):
+    entry_states.template_states(["gallop"], per_motion=1)
+
+
+def test_training_from_entry_states_records_the_templates_used(tmp_path):
+  config = tiny_config(
+    motion="jump", init_from_states=0.5, init_state_sources=["trot", "canter"], init_state_rows=8
+  )
+  payload = train.train(config, str(tmp_path), total_frames=256, max_hours=1, progress=False)
+  used = payload["metadata"]["init_state_templates"]
+  assert set(used) == {"trot", "canter"}
+  assert payload["config"]["init_from_states"] == 0.5
+
+
+def test_steady_by_speed_reports_the_stable_test_per_speed():
+  from benchmarks.steady_by_speed import steady_by_speed
+  from tmt_dmc import templates
+  from tmt_dmc.sim.env import directive_range
+
+  trot = templates.load("trot")
+  speeds = [float(directive_range(trot.motion)[0][0]), float(directive_range(trot.motion)[1][0])]
+  result = steady_by_speed(trot, speeds, worlds=8, seconds=1.5, settle_s=1.0)
+  assert set(result["thresholds"]) >= {"pose_error", "contact_agreement"}
+  rows = result["by_speed"]
+  assert [row["speed_directive"] for row in rows] == speeds
+  for row in rows:
+    assert 0.0 <= row["stable_rate"] <= row["alive_rate"] <= 1.0
+    # The shipped trot holds its cycle across its range, unpushed.
+    assert row["alive_rate"] == 1.0 and row["stable_rate"] >= 0.75
+    assert 0.0 < row["worst_pose_error_per_cycle"] < result["thresholds"]["pose_error"]
+
+
+def test_training_stops_at_its_time_budget(tmp_path):
+  # A budget shorter than one iteration: the run stops after the one it cannot avoid,
+  # not when the frames run out.
+  config = tiny_config()
+  payload = train.train(config, str(tmp_path), total_frames=10**7, max_hours=1e-7, progress=False)
+  assert payload["metadata"]["samples"] == config["num_worlds"] * config["steps_per_batch"]

@@ -56,6 +56,9 @@ class BatchedQuadrupedEnv(EnvBase):
     cycle_speed_weight=0.0,
     cycle_speed_grace=0.0,
     init_other_speeds=False,
+    init_states=None,
+    init_from_states=0.0,
+    directive_edges=0.0,
     device="cpu",
   ):
     num_worlds = int(num_worlds)
@@ -96,6 +99,26 @@ class BatchedQuadrupedEnv(EnvBase):
       raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {cycle_speed_grace}")
     self._cycle_speed_grace_steps = round(float(cycle_speed_grace) * self._cycle_steps)
     self._other_motions = [motions.get(n) for n in motions.MOTIONS if n != self.motion.name]
+    if not 0.0 <= init_from_states <= 1.0:
+      raise ValueError(f"init_from_states is a fraction in [0, 1], got {init_from_states}")
+    if init_from_states > 0.0 and init_states is None:
+      raise ValueError(
+        "init_from_states > 0 needs init_states, the (K, nq + nv) rows to start from"
+      )
+    if init_other_motions + init_from_states > 1.0:
+      raise ValueError(
+        f"init_other_motions + init_from_states is at most 1, got "
+        f"{init_other_motions} + {init_from_states}"
+      )
+    # Starts from given states (qpos|qvel rows, e.g. `templates.entry_states`, what other
+    # templates' own rollouts pass through): the entries a switch will hand this template.
+    self.init_from_states = float(init_from_states)
+    if not 0.0 <= directive_edges <= 1.0:
+      raise ValueError(f"directive_edges is a fraction in [0, 1], got {directive_edges}")
+    # Episodes whose speed is drawn from the outer tenths of the range: a stride-scaled
+    # motion's end strides are the hardest to track, and a uniform draw gives them little.
+    self.directive_edges = float(directive_edges)
+    self._init_states = None if init_states is None else np.asarray(init_states, np.float64)
     self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.control_timestep = CONTROL_TIMESTEP
@@ -105,6 +128,17 @@ class BatchedQuadrupedEnv(EnvBase):
     self.model = self._mjcf_physics.model.ptr
     self.index = ModelIndex.from_physics(self._mjcf_physics, self._walker)
     self.total_mass = float(self.model.body_subtreemass[self.index.torso_body])
+    if self._init_states is not None:
+      width = self.model.nq + self.model.nv
+      if (
+        self._init_states.ndim != 2
+        or self._init_states.shape[1] != width
+        or not len(self._init_states)
+      ):
+        raise ValueError(
+          f"init_states must be (K, nq + nv) = (K, {width}) qpos|qvel rows with K >= 1, "
+          f"got shape {self._init_states.shape}"
+        )
     self.physics = BatchedPhysics(
       self.model, num_worlds, self.physics_steps_per_frame, num_threads=num_threads
     )
@@ -174,7 +208,8 @@ class BatchedQuadrupedEnv(EnvBase):
     """Reference state initialization of `worlds` at `phase` (random by default).
 
     A fraction `init_other_motions` of the worlds start instead in another motion's
-    reference state at a random phase, while this template's clock starts at `phase`.
+    reference state at a random phase, and a fraction `init_from_states` in one of
+    `init_states` (moved to the origin), while this template's clock starts at `phase`.
     """
     worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
     if len(worlds) == 0:
@@ -185,14 +220,29 @@ class BatchedQuadrupedEnv(EnvBase):
     yaw = self._rng.uniform(-np.pi, np.pi, count)
     low, high = directive_range(self.motion)
     self.directive[worlds] = self._rng.uniform(low, high, (count, 2))
+    if self.directive_edges > 0.0:
+      edge = np.flatnonzero(self._rng.random(count) < self.directive_edges)
+      tenth = 0.1 * (high[0] - low[0]) * self._rng.random(len(edge))
+      top = self._rng.random(len(edge)) < 0.5
+      self.directive[worlds[edge], 0] = np.where(top, high[0] - tenth, low[0] + tenth)
     self.phase[worlds] = phase
     self.previous_action[worlds] = 0.0
     self.episode_steps[worlds] = 0
     self._push_steps_left[worlds] = 0
     self._speed_offsets[worlds] = 0.0
     states = self._reference_state(phase, yaw, speed=self.directive[worlds, 0])
+    # One draw splits the worlds: the first init_other_motions of [0, 1) start in other
+    # motions' references, the last init_from_states in given states (no draw when neither).
+    if self.init_other_motions > 0.0 or self.init_from_states > 0.0:
+      draw = self._rng.random(count)
+    if self.init_from_states > 0.0:
+      given = np.flatnonzero(draw >= 1.0 - self.init_from_states)
+      rows = self._init_states[self._rng.integers(len(self._init_states), size=len(given))]
+      qpos, qvel = rows[:, : self.model.nq].copy(), rows[:, self.model.nq :]
+      qpos[:, self.index.root_qpos.start : self.index.root_qpos.start + 2] = 0.0
+      states[given] = self.physics.states_from(qpos, qvel)
     if self.init_other_motions > 0.0:
-      other = np.flatnonzero(self._rng.random(count) < self.init_other_motions)
+      other = np.flatnonzero(draw < self.init_other_motions)
       choice = self._rng.integers(len(self._other_motions), size=len(other))
       for k, motion in enumerate(self._other_motions):
         chosen = other[choice == k]

@@ -58,9 +58,7 @@ class Imitation(composer.Task):
     self._arena = arena
     # `motion` may be one motion or a vocabulary (a sequence): the task then tracks the
     # active one, and `switch` hands the walker to another mid-motion (TMT's switch).
-    if isinstance(motion, str) or not isinstance(motion, (list, tuple)):
-      motion = (motion,)
-    self.motions = tuple(motions.get(m) if isinstance(m, str) else m for m in motion)
+    self.motions = _as_motions(motion)
     self.active = 0
     self._action_scale = float(action_scale)
     self._start_phase = start_phase
@@ -270,10 +268,30 @@ class Imitation(composer.Task):
     return 0.0 if self.fallen else 1.0
 
 
-def imitation(motion, random_state=None, environment_kwargs=None, **task_kwargs):
-  """A `composer.Environment` of the imitation task for `motion` on a flat floor."""
-  walker = quadruped.Quadruped()
-  task = Imitation(walker=walker, arena=floors.Floor(), motion=motion, **task_kwargs)
+def imitation(
+  motion, random_state=None, environment_kwargs=None, floor_half_size=None, **task_kwargs
+):
+  """A `composer.Environment` of the imitation task for `motion` on a flat floor.
+
+  floor_half_size: metres from the start to the floor's edge (the rendered floor; the
+  collision plane is infinite). By default far enough for the motion's top speed over the
+  whole time limit in any heading: dm_control's default floor is 16 m across, and a jump
+  leaves it in about 3 s, after which a video shows the dog over black.
+  """
   kwargs = {"time_limit": 20.0, "strip_singleton_obs_buffer_dim": True}
   kwargs.update(environment_kwargs or {})
+  if floor_half_size is None:
+    top_speed = max(float(batched_env.directive_range(m)[1][0]) for m in _as_motions(motion))
+    seconds = float(kwargs["time_limit"]) if np.isfinite(kwargs["time_limit"]) else 20.0
+    floor_half_size = max(8.0, top_speed * seconds + 2.0)
+  if floor_half_size <= 0.0:
+    raise ValueError(f"floor_half_size is a positive distance in metres, got {floor_half_size}")
+  arena = floors.Floor(size=(floor_half_size, floor_half_size))
+  task = Imitation(walker=quadruped.Quadruped(), arena=arena, motion=motion, **task_kwargs)
   return composer.Environment(task, random_state=random_state, **kwargs)
+
+
+def _as_motions(motion):
+  if isinstance(motion, str) or not isinstance(motion, (list, tuple)):
+    motion = (motion,)
+  return tuple(motions.get(m) if isinstance(m, str) else m for m in motion)

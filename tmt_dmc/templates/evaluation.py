@@ -103,9 +103,10 @@ def _cycle_mean_error(offsets, window, signed=False):
   return float(np.mean(means if signed else np.abs(means)))
 
 
-def speed_error_by_directive(offsets, directives, window, bins=5):
-  """Rows of (directive range, episodes, speed error, bias = mean v - v_target) for equal
-  bins of the (episodes,) forward-speed directives: where in its range a template lags."""
+def speed_error_by_directive(offsets, directives, window, bins=5, alive=None):
+  """Rows of (directive range, episodes, speed error, bias = mean v - v_target, and with
+  `alive` (episodes,) the alive rate) for equal bins of the (episodes,) forward-speed
+  directives: where in its range a template lags or falls."""
   edges = np.linspace(directives.min(), directives.max(), bins + 1)
   rows = []
   for k in range(bins):
@@ -120,6 +121,8 @@ def speed_error_by_directive(offsets, directives, window, bins=5):
         "bias": _cycle_mean_error(offsets[:, inside], window, signed=True),
       }
     )
+    if alive is not None:
+      rows[-1]["alive_rate"] = float(alive[inside].mean()) if inside.any() else None
   return rows
 
 
@@ -233,7 +236,9 @@ def evaluate(
     "speed_error": speed_error,
     "turn_error": turn_error,
     "speed_error_by_directive": (
-      speed_error_by_directive(speed_offsets[period_steps:], directives[:, 0], period_steps)
+      speed_error_by_directive(
+        speed_offsets[period_steps:], directives[:, 0], period_steps, alive=alive
+      )
       if motion.speed > 0
       else None
     ),

@@ -107,7 +107,23 @@ def train(
     "cycle_speed_weight": config.get("cycle_speed_weight", 0.0),
     "cycle_speed_grace": config.get("cycle_speed_grace", 0.0),
     "init_other_speeds": config.get("init_other_speeds", False),
+    "directive_edges": config.get("directive_edges", 0.0),
   }
+  metadata = {"motion_hash": checkpoint.motion_hash(motion)}
+  setup_started = time.time()
+  if config.get("init_from_states", 0.0) > 0.0:
+    # Imported here: only runs that start from other templates' states need them.
+    from tmt_dmc.templates import entry_states
+
+    env_kwargs["init_states"], metadata["init_state_templates"] = entry_states.template_states(
+      config["init_state_sources"],
+      per_motion=config.get("init_state_rows", 2048),
+      seed=config["seed"],
+      num_worlds=config["num_worlds"],
+      num_threads=threads,
+    )
+    env_kwargs["init_from_states"] = config["init_from_states"]
+  setup_seconds = time.time() - setup_started
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]
   )
@@ -147,9 +163,10 @@ def train(
     checkpoint_every=checkpoint_every,
     progress=progress,
     name=config["motion"],
-    metadata={"motion_hash": checkpoint.motion_hash(motion)},
+    metadata=metadata,
     init_from=init_from,
     update_threads=update_threads or threads or os.cpu_count(),
+    setup_seconds=setup_seconds,
   )
 
 
@@ -190,6 +207,7 @@ def optimize(
   metadata=None,
   init_from=None,
   update_threads=None,
+  setup_seconds=0.0,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
@@ -199,7 +217,9 @@ def optimize(
   `minibatch`, `learning_rate`, `gamma`, `lmbda`, `clip_epsilon`, `entropy_coef`) and is
   stored in the checkpoint, whose `metadata` gets `samples`, `wall_hours` and the extra
   `metadata` given. update_threads: torch threads for the update (default: the
-  caller's). Returns the final checkpoint payload (also in run_dir/checkpoint.pt).
+  caller's). setup_seconds: time the caller spent preparing this run (e.g. entry states),
+  counted in its wall hours. Returns the final checkpoint payload (also in
+  run_dir/checkpoint.pt).
   """
   loss_module = ClipPPOLoss(
     actor_network=actor,
@@ -246,6 +266,7 @@ def optimize(
     wall_seconds = state["metadata"]["wall_hours"] * 3600.0
     torch.set_rng_state(state["torch_rng"])
 
+  wall_seconds += float(setup_seconds)
   frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
   remaining = max(frames_per_batch, total_frames - frames)
   seed = config["seed"] + iteration  # a resumed run does not replay the same episodes
@@ -337,7 +358,9 @@ def optimize(
     bar.set_postfix(reward=f"{episode_reward:.3f}", falls=f"{metrics['fall_rate']:.4f}")
     if iteration % checkpoint_every == 0:
       checkpoint.save(checkpoint_path, payload(with_optimizer=True))
-    if frames >= total_frames or wall_seconds > max_hours * 3600.0:
+    # Stop before an iteration that would end past the budget, so a run never overruns it.
+    iteration_seconds = timings["collect"] + timings["update"]
+    if frames >= total_frames or wall_seconds + iteration_seconds > max_hours * 3600.0:
       break
     tick = time.time()
   bar.close()

@@ -56,6 +56,23 @@ flags.DEFINE_float(
 flags.DEFINE_bool(
   "init_other_speeds", False, "Start other motions' episodes at random speeds of their range."
 )
+flags.DEFINE_float(
+  "init_from_states",
+  0.0,
+  "Fraction of episodes started from states of the shipped --init_state_sources templates' "
+  "own rollouts (what a switch hands over).",
+)
+flags.DEFINE_list(
+  "init_state_sources",
+  None,
+  "Templates whose rollouts give --init_from_states starts (default: every other motion); "
+  "a repeated motion gets more of them.",
+)
+flags.DEFINE_float(
+  "directive_edges",
+  0.0,
+  "Fraction of episodes whose speed directive is drawn from the outer tenths of the range.",
+)
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -74,7 +91,7 @@ flags.DEFINE_bool("ship", False, "Copy the final weights to tmt_dmc/templates/ch
 
 
 def config_from_flags():
-  return {
+  config = {
     "motion": FLAGS.motion,
     "num_worlds": FLAGS.num_worlds,
     "steps_per_batch": FLAGS.steps_per_batch,
@@ -99,6 +116,14 @@ def config_from_flags():
     "action_scale": 0.4,
     "observation_size": observations.SIZE,
   }
+  if FLAGS.init_from_states > 0.0:  # only then: older runs' configs resume unchanged
+    config["init_from_states"] = FLAGS.init_from_states
+    config["init_state_sources"] = list(
+      FLAGS.init_state_sources or [m for m in motions.MOTIONS if m != FLAGS.motion]
+    )
+  if FLAGS.directive_edges > 0.0:
+    config["directive_edges"] = FLAGS.directive_edges
+  return config
 
 
 def _init_payload():

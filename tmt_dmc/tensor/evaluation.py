@@ -15,6 +15,8 @@ import itertools
 import numpy as np
 from tqdm import tqdm
 
+from tmt_dmc import motions
+from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import transitions
 
@@ -48,6 +50,7 @@ def evaluate_pairs(
   success = np.zeros(len(jobs), dtype=bool)
   invalid = np.zeros(len(jobs), dtype=bool)
   settle_time = np.full(len(jobs), np.nan)
+  destination_speed = np.zeros(len(jobs))
   try:
     batches = range(0, len(jobs), num_worlds)
     for batch, start in enumerate(tqdm(batches, desc="transitions", disable=not progress)):
@@ -89,6 +92,11 @@ def evaluate_pairs(
       first = transitions.first_stable_step(
         pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
       )
+      # The destination's speed directive: taken at the switch, or still pending.
+      speed = worlds.directive[:, 0].copy()
+      for world, pending in controller.pending.items():
+        speed[world] = pending.directive[0]
+      destination_speed[start : start + count] = speed[:count]
       settled = (first >= 0) & (first * dt <= settle_s)
       ok = settled & alive & ~bad
       success[start : start + count] = ok[:count]
@@ -108,5 +116,31 @@ def evaluate_pairs(
       "mean_settle_s": float(np.nanmean(settle_time[rows][valid & success[rows]]))
       if (valid & success[rows]).any()
       else None,
+      "success_by_speed": success_by_speed(
+        success[rows][valid], destination_speed[rows][valid], motions.get(n)
+      ),
     }
   return results
+
+
+def success_by_speed(success, speed, destination, bins=4):
+  """Success over equal bins of the destination's speed range, as rows of (speed range,
+  trials, success rate): where in its range a destination is hard to enter (None for a
+  motion that holds still)."""
+  low, high = directive_range(destination)
+  if high[0] <= low[0]:
+    return None
+  edges = np.linspace(low[0], high[0], bins + 1)
+  rows = []
+  for k in range(bins):
+    inside = (speed >= edges[k]) & (
+      (speed <= edges[k + 1]) if k == bins - 1 else (speed < edges[k + 1])
+    )
+    rows.append(
+      {
+        "speed": [round(float(edges[k]), 3), round(float(edges[k + 1]), 3)],
+        "trials": int(inside.sum()),
+        "success_rate": float(success[inside].mean()) if inside.any() else None,
+      }
+    )
+  return rows
