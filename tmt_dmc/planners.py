@@ -207,10 +207,10 @@ class JumpPlan:
 
 
 # In order of preference; the planner takes the first that clears a hole with room.
-# The second plan runs the jump at the top of its directive range (2.7 m/s) and leaps on
-# its second flight; `python -m benchmarks.jump_plans` measures the gaps each plan clears
-# with the shipped templates (`benchmarks/results/tasks/jump_plans.json`).
-DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(2.7, 2))
+# Measured with the shipped templates (`python -m benchmarks.jump_plans`, the canter at 1.5
+# to 2.1 m/s at the switch): the first flight at the nominal 2.4 m/s leaves gaps of at most
+# 0.57 to 0.68 m, the second flight at 3.0 m/s 0.83 to 0.85 m.
+DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(3.0, 2))
 
 
 def _interpolate_by_speed(footprints, cell, speed):

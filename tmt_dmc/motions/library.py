@@ -194,10 +194,10 @@ _SAMPLES = {"jump": 480}
 
 
 # Motions whose stride scales with the speed directive: cycles tabulated at these speeds
-# (0.75, 1 and 1.25 times the nominal speed; `StrideScaledMotion`). A template trained on
-# one cycle must be retrained on the scaled ones (its checkpoint's motion hash tells them
-# apart). The jump's directive range stops at 1.125x (`sim.env.SPEED_RANGE_FACTORS`).
-STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25), "jump": (0.75, 1.0, 1.25)}
+# (the ends of the directive range and the nominal speed; `StrideScaledMotion`). Only the
+# canter so far: a template trained on one cycle must be retrained on the scaled one
+# (its checkpoint's motion hash tells them apart), and the jump's retraining is to come.
+STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25)}
 
 
 def stride_speeds(name):

@@ -24,24 +24,11 @@ CONTROL_TIMESTEP = 0.025
 MIN_TORSO_HEIGHT = 0.12
 
 
-# (low, high) forward speed directives as factors of a motion's nominal speed.
-SPEED_RANGE_FACTORS = {
-  # The stride-scaled jump is tabulated to 1.25x (3.0 m/s), but above 1.125x (2.7 m/s) it
-  # does not hold its own cycle, unswitched and unpushed (`benchmarks.steady_by_speed`:
-  # stable in 0.75 of worlds at 2.7 m/s, 0.02 at 3.0, a fifth falling there), and the
-  # reference asks 1.76x the hind hips' torque limit at 3.0 (`motions.feasibility`).
-  "jump": (0.75, 1.125),
-}
-DEFAULT_SPEED_RANGE_FACTORS = (0.75, 1.25)
-
-
 def directive_range(motion):
-  """(low, high) of (forward speed m/s, turning rate rad/s) for a motion: its documented
-  range, `SPEED_RANGE_FACTORS` (0.75-1.25x by default) of its nominal speed."""
+  """(low, high) of (forward speed m/s, turning rate rad/s) for a motion."""
   if motion.speed <= 0.0:
     return np.zeros(2), np.zeros(2)
-  low, high = SPEED_RANGE_FACTORS.get(motion.name, DEFAULT_SPEED_RANGE_FACTORS)
-  return np.array([low * motion.speed, -0.5]), np.array([high * motion.speed, 0.5])
+  return np.array([0.75 * motion.speed, -0.5]), np.array([1.25 * motion.speed, 0.5])
 
 
 class BatchedQuadrupedEnv(EnvBase):
