@@ -283,7 +283,8 @@ def imitation(
   if floor_half_size is None:
     top_speed = max(float(batched_env.directive_range(m)[1][0]) for m in _as_motions(motion))
     seconds = float(kwargs["time_limit"]) if np.isfinite(kwargs["time_limit"]) else 20.0
-    floor_half_size = max(8.0, top_speed * seconds + 2.0)
+    # 10 m past the farthest point: the side camera looks some way ahead along the floor.
+    floor_half_size = max(8.0, top_speed * seconds + 10.0)
   if floor_half_size <= 0.0:
     raise ValueError(f"floor_half_size is a positive distance in metres, got {floor_half_size}")
   arena = floors.Floor(size=(floor_half_size, floor_half_size))
