@@ -337,3 +337,48 @@ def test_build_command_line_writes_a_complete_tensor(tmp_path):
   assert result.returncode == 0, result.stderr[-2000:]
   assert json.loads(result.stdout[result.stdout.index("{") :])["fill_fraction"] == 1.0
   assert storage.load(str(out)).is_complete()
+
+
+def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
+  # The shipped trot (a moving motion) and a stand: binned thresholds for the trot only,
+  # each bin from the worlds run at speeds inside it; one bin is the plain measure.
+  from tmt_dmc import templates as shipped
+  from tmt_dmc.sim.env import directive_range
+
+  loaded = {name: shipped.load(name) for name in ("trot", "stand")}
+  plain = transitions.steady_state(loaded, ("trot", "stand"), num_worlds=8, seconds=2.5)
+  again = transitions.steady_state(
+    loaded, ("trot", "stand"), num_worlds=8, seconds=2.5, speed_bins=1
+  )
+  assert plain == again and "speed_edges" not in plain["trot"]
+  binned = transitions.steady_state(
+    loaded, ("trot", "stand"), num_worlds=8, seconds=2.5, speed_bins=2
+  )
+  low, high = directive_range(loaded["trot"].motion)
+  np.testing.assert_allclose(
+    binned["trot"]["speed_edges"], [low[0], (low[0] + high[0]) / 2, high[0]]
+  )
+  assert len(binned["trot"]["pose_error_by_speed"]) == 2
+  assert "speed_edges" not in binned["stand"]  # it holds still: nothing to bin
+  with pytest.raises(ValueError, match="speed_bins"):
+    transitions.steady_state(loaded, ("trot",), speed_bins=0)
+
+  # thresholds_of picks each world's bin by its speed (edges clip to the end bins).
+  steady = {
+    "trot": {
+      "pose_error": 0.2,
+      "contact_agreement": 0.75,
+      "speed_edges": [1.0, 2.0, 3.0],
+      "pose_error_by_speed": [0.21, 0.31],
+      "contact_agreement_by_speed": [0.7, 0.6],
+    },
+    "stand": {"pose_error": 0.25, "contact_agreement": 0.8},
+  }
+  names = ("trot", "stand")
+  pose, agreement = transitions.thresholds_of(
+    steady, names, np.array([0, 0, 0, 0, 1]), speed=[0.5, 1.5, 2.5, 3.5, 0.0]
+  )
+  np.testing.assert_allclose(pose, [0.21, 0.21, 0.31, 0.31, 0.25])
+  np.testing.assert_allclose(agreement, [0.7, 0.7, 0.6, 0.6, 0.8])
+  pose, _ = transitions.thresholds_of(steady, names, np.array([0, 1]))
+  np.testing.assert_allclose(pose, [0.2, 0.25])  # without speeds: the whole range's

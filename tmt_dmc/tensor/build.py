@@ -29,6 +29,11 @@ flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer(
   "workers", None, "--backend=local: chunks simulated at once, on threads (default: one per core)."
 )
+flags.DEFINE_integer(
+  "steady_speed_bins",
+  1,
+  "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
+)
 flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
@@ -58,6 +63,7 @@ def main(argv):
     workers=FLAGS.workers,
     backend=FLAGS.backend,
     ray_address=FLAGS.address,
+    steady_speed_bins=FLAGS.steady_speed_bins,
   )
   summary = {
     "path": os.path.relpath(path),

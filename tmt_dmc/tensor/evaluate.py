@@ -30,6 +30,11 @@ flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
+flags.DEFINE_integer(
+  "steady_speed_bins",
+  1,
+  "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
+)
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
 
@@ -57,13 +62,19 @@ def main(argv):
     seed=FLAGS.seed,
   )
   pairs = evaluation.evaluate_pairs(
-    controller, vocabulary, trials=FLAGS.trials, seed=FLAGS.seed, num_worlds=FLAGS.num_worlds
+    controller,
+    vocabulary,
+    trials=FLAGS.trials,
+    seed=FLAGS.seed,
+    num_worlds=FLAGS.num_worlds,
+    steady_speed_bins=FLAGS.steady_speed_bins,
   )
   result = {
     "selection": FLAGS.selection,
     "route": FLAGS.route,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
+    "steady_speed_bins": FLAGS.steady_speed_bins,
     "success": {pair: row["success_rate"] for pair, row in pairs.items()},
     "details": pairs,
     "templates": {n: t.content_hash for n, t in loaded.items()},

@@ -34,8 +34,12 @@ def evaluate_pairs(
   num_threads=None,
   progress=True,
   steady=None,
+  steady_speed_bins=1,
 ):
-  """Success rate of every ordered pair, as {"m:n": {...}} plus totals."""
+  """Success rate of every ordered pair, as {"m:n": {...}} plus totals.
+
+  steady: the destinations' "stable" thresholds (`transitions.steady_state`, measured
+  here with `steady_speed_bins` when not given)."""
   vocabulary = tuple(vocabulary)
   pairs = list(pairs or itertools.permutations(vocabulary, 2))
   jobs = np.array(
@@ -43,7 +47,11 @@ def evaluate_pairs(
   )
   # "Stable" per destination, as the tensor defines it (`transitions.steady_state`).
   steady = steady or transitions.steady_state(
-    controller.templates, vocabulary, seed=seed, num_threads=num_threads
+    controller.templates,
+    vocabulary,
+    seed=seed,
+    num_threads=num_threads,
+    speed_bins=steady_speed_bins,
   )
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
   dt = worlds.control_timestep
@@ -85,18 +93,18 @@ def evaluate_pairs(
         contacts[step] = result["contacts"]
         for _, motion, group in worlds.groups():
           reference[step, group] = motion.foot_contacts(worlds.phase[group])
-      cycle_steps = transitions.stable_window_steps(worlds.periods[destination], dt)
-      pose_threshold, agreement_threshold = transitions.thresholds_of(
-        steady, worlds.names, destination
-      )
-      first = transitions.first_stable_step(
-        pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
-      )
       # The destination's speed directive: taken at the switch, or still pending.
       speed = worlds.directive[:, 0].copy()
       for world, pending in controller.pending.items():
         speed[world] = pending.directive[0]
       destination_speed[start : start + count] = speed[:count]
+      cycle_steps = transitions.stable_window_steps(worlds.periods[destination], dt)
+      pose_threshold, agreement_threshold = transitions.thresholds_of(
+        steady, worlds.names, destination, speed=speed
+      )
+      first = transitions.first_stable_step(
+        pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
+      )
       settled = (first >= 0) & (first * dt <= settle_s)
       ok = settled & alive & ~bad
       success[start : start + count] = ok[:count]

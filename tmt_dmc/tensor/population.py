@@ -57,6 +57,7 @@ def populate(
   max_chunks=None,
   backend="local",
   ray_address=None,
+  steady_speed_bins=1,
   _fail_once=None,
 ):
   """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.
@@ -85,7 +86,9 @@ def populate(
         "pass the same settings"
       )
   else:
-    steady = transitions.steady_state(templates, vocabulary, seed=seed, num_threads=num_threads)
+    steady = transitions.steady_state(
+      templates, vocabulary, seed=seed, num_threads=num_threads, speed_bins=steady_speed_bins
+    )
     tensor = TransitionTensor.empty(
       vocabulary,
       source_cells,

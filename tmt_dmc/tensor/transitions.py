@@ -18,6 +18,7 @@ import dataclasses
 
 import numpy as np
 
+from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 
 STABLE_POSE_ERROR = 0.2
@@ -95,7 +96,9 @@ def _window_reduce(values, length, reduce):
   return windows.max(axis=-1) if reduce == "max" else windows.mean(axis=-1)
 
 
-def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_threads=None):
+def steady_state(
+  templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_threads=None, speed_bins=1
+):
   """How each template tracks its own cycle in steady state, dict by motion name.
 
   Each template runs its own motion from its reference for `seconds`; over the last two
@@ -108,7 +111,16 @@ def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_
     agreement with the reference's footfalls.
   A transition has ended when the destination tracks as well as it does in its own cycle:
   a template is never asked to be more exact after a switch than it is unperturbed.
+
+  speed_bins > 1 also measures both thresholds in that many equal bins of a moving
+  motion's speed range (its worlds spread evenly over them), as `speed_edges`,
+  `pose_error_by_speed` and `contact_agreement_by_speed`: a template whose tracking
+  loosens with speed (the stride-scaled jump's does) is then held, at each speed, to
+  how well it tracks at that speed (`thresholds_of(..., speed=...)`). With 1, every
+  speed shares the one pair (the default, and what the shipped tensors were built with).
   """
+  if int(speed_bins) != speed_bins or speed_bins < 1:
+    raise ValueError(f"speed_bins counts bins, at least 1; got {speed_bins}")
   out = {}
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
   try:
@@ -116,11 +128,20 @@ def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_
     settle = steps - round(2.0 / worlds.control_timestep)
     for k, name in enumerate(worlds.names):
       all_worlds = np.arange(num_worlds)
-      worlds.reset_to_reference(all_worlds, k, worlds.rng.random(num_worlds))
+      motion = worlds.motions[k]
+      low, high = directive_range(motion)
+      binned = speed_bins > 1 and high[0] > low[0]
+      directive, bin_of = None, None
+      if binned:
+        # Worlds spread evenly over the bins, each at a random speed inside its own.
+        bin_of = all_worlds % speed_bins
+        directive = worlds.random_directive(np.full(num_worlds, k))
+        width = (high[0] - low[0]) / speed_bins
+        directive[:, 0] = low[0] + width * (bin_of + worlds.rng.random(num_worlds))
+      worlds.reset_to_reference(all_worlds, k, worlds.rng.random(num_worlds), directive)
       total = np.zeros(num_worlds)
       alive = np.ones(num_worlds, dtype=bool)
       errors, agreements = [], []
-      motion = worlds.motions[k]
       for step in range(steps):
         result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="transition")
         alive &= ~(result["fell"] | result["diverged"])
@@ -132,24 +153,60 @@ def steady_state(templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_
       per_cycle = total / (steps - settle) * (worlds.periods[k] / worlds.control_timestep)
       keep = alive if alive.any() else np.ones(num_worlds, dtype=bool)
       window = int(stable_window_steps(worlds.periods[k], worlds.control_timestep))
-      errors = np.stack(errors, axis=1)[keep]
-      agreements = np.stack(agreements, axis=1)[keep]
-      worst = float(np.median(_window_reduce(errors, window, "max")))
-      typical = float(np.median(_window_reduce(agreements, window, "mean")))
+      worst_windows = _window_reduce(np.stack(errors, axis=1), window, "max")
+      typical_windows = _window_reduce(np.stack(agreements, axis=1), window, "mean")
+      pose, agreement = _thresholds(worst_windows[keep], typical_windows[keep])
       out[name] = {
         "effort_per_cycle": float(per_cycle[keep].mean()),
-        "pose_error": max(STABLE_POSE_ERROR, 1.25 * worst),
-        "contact_agreement": min(STABLE_CONTACT_AGREEMENT, 0.9 * typical),
+        "pose_error": pose,
+        "contact_agreement": agreement,
       }
+      if binned:
+        by_bin = []
+        for b in range(speed_bins):
+          chosen = keep & (bin_of == b)
+          # A bin where every world fell keeps the whole range's pair.
+          by_bin.append(
+            _thresholds(worst_windows[chosen], typical_windows[chosen])
+            if chosen.any()
+            else (pose, agreement)
+          )
+        out[name]["speed_edges"] = np.linspace(low[0], high[0], speed_bins + 1).tolist()
+        out[name]["pose_error_by_speed"] = [b[0] for b in by_bin]
+        out[name]["contact_agreement_by_speed"] = [b[1] for b in by_bin]
   finally:
     worlds.close()
   return out
 
 
-def thresholds_of(steady, names, destination):
-  """Per-world (pose error, contact agreement) thresholds for destinations `destination`."""
-  pose = np.array([steady[names[n]]["pose_error"] for n in destination])
-  agreement = np.array([steady[names[n]]["contact_agreement"] for n in destination])
+def _thresholds(worst_windows, typical_windows):
+  """(pose error, contact agreement) thresholds from worlds' per-window worst error and
+  mean agreement: 1.25 x the typical worst, 0.9 x the typical agreement, and no stricter
+  than the fixed defaults."""
+  return (
+    max(STABLE_POSE_ERROR, 1.25 * float(np.median(worst_windows))),
+    min(STABLE_CONTACT_AGREEMENT, 0.9 * float(np.median(typical_windows))),
+  )
+
+
+def thresholds_of(steady, names, destination, speed=None):
+  """Per-world (pose error, contact agreement) thresholds for destinations `destination`
+  (K,), at the destinations' speed directives `speed` (K,) where `steady` has them by
+  speed."""
+  pose = np.array([steady[names[n]]["pose_error"] for n in destination], dtype=np.float64)
+  agreement = np.array(
+    [steady[names[n]]["contact_agreement"] for n in destination], dtype=np.float64
+  )
+  if speed is None:
+    return pose, agreement
+  speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), pose.shape)
+  for i, n in enumerate(destination):
+    entry = steady[names[n]]
+    if "speed_edges" in entry:
+      edges = np.asarray(entry["speed_edges"])
+      b = int(np.clip(np.searchsorted(edges, speed[i], side="right") - 1, 0, len(edges) - 2))
+      pose[i] = entry["pose_error_by_speed"][b]
+      agreement[i] = entry["contact_agreement_by_speed"][b]
   return pose, agreement
 
 
@@ -207,7 +264,9 @@ def simulate(
     control_reward[step] = result["control_reward"]
 
   cycle_steps = stable_window_steps(periods[destination], dt)
-  pose_threshold, agreement_threshold = thresholds_of(steady, worlds.names, destination)
+  pose_threshold, agreement_threshold = thresholds_of(
+    steady, worlds.names, destination, speed=destination_directive[:, 0]
+  )
   first = first_stable_step(
     pose_error, contacts, reference_contacts, cycle_steps, pose_threshold, agreement_threshold
   )
