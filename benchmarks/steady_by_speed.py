@@ -22,7 +22,6 @@ from absl import app, flags
 from tmt_dmc import motions, templates, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.templates import TemplateController, checkpoint
 from tmt_dmc.tensor import transitions
 
 FLAGS = flags.FLAGS
@@ -90,10 +89,7 @@ def steady_by_speed(template, speeds, worlds=128, seconds=5.0, settle_s=3.0, see
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  if FLAGS.checkpoint:
-    template = TemplateController(checkpoint.load(FLAGS.checkpoint), where=FLAGS.checkpoint)
-  else:
-    template = templates.load(FLAGS.motion)
+  template = templates.load(FLAGS.checkpoint or FLAGS.motion)
   if template.name != FLAGS.motion:
     raise app.UsageError(f"--checkpoint is a {template.name!r} template, not {FLAGS.motion!r}")
   low, high = directive_range(template.motion)

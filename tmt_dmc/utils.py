@@ -1,4 +1,4 @@
-"""Small shared helpers: atomic file writes, JSON output, the code version."""
+"""Small shared helpers: atomic file writes, JSON output, the code version, bins."""
 
 import contextlib
 import datetime
@@ -104,3 +104,12 @@ def machine_info():
     "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     "code_version": code_version(),
   }
+
+
+def bins_of(values, edges):
+  """(edge pair, mask) for each bin of `edges` over `values`: [e_k, e_k+1), the last
+  bin closed, so that every value in [edges[0], edges[-1]] falls in exactly one."""
+  last = len(edges) - 2
+  for k in range(last + 1):
+    upper = values <= edges[k + 1] if k == last else values < edges[k + 1]
+    yield (round(float(edges[k]), 3), round(float(edges[k + 1]), 3)), (values >= edges[k]) & upper

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from tmt_dmc import utils
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
 from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES, LEGS
 
@@ -109,13 +110,10 @@ def speed_error_by_directive(offsets, directives, window, bins=5, alive=None):
   directives: where in its range a template lags or falls."""
   edges = np.linspace(directives.min(), directives.max(), bins + 1)
   rows = []
-  for k in range(bins):
-    inside = (directives >= edges[k]) & (
-      (directives <= edges[k + 1]) if k == bins - 1 else (directives < edges[k + 1])
-    )
+  for pair, inside in utils.bins_of(directives, edges):
     rows.append(
       {
-        "directive": [round(float(edges[k]), 3), round(float(edges[k + 1]), 3)],
+        "directive": list(pair),
         "episodes": int(inside.sum()),
         "speed_error": _cycle_mean_error(offsets[:, inside], window),
         "bias": _cycle_mean_error(offsets[:, inside], window, signed=True),

@@ -15,7 +15,7 @@ import itertools
 import numpy as np
 from tqdm import tqdm
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import transitions
@@ -140,13 +140,10 @@ def success_by_speed(success, speed, destination, bins=4):
     return None
   edges = np.linspace(low[0], high[0], bins + 1)
   rows = []
-  for k in range(bins):
-    inside = (speed >= edges[k]) & (
-      (speed <= edges[k + 1]) if k == bins - 1 else (speed < edges[k + 1])
-    )
+  for pair, inside in utils.bins_of(speed, edges):
     rows.append(
       {
-        "speed": [round(float(edges[k]), 3), round(float(edges[k + 1]), 3)],
+        "speed": list(pair),
         "trials": int(inside.sum()),
         "success_rate": float(success[inside].mean()) if inside.any() else None,
       }
