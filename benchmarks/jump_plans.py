@@ -102,7 +102,7 @@ def _plot(rows, widths, allowance, min_alive, path):
       ax.axhline(width + allowance, color="k", lw=0.8, ls="--")
       ax.text(0.01, width + allowance + 0.01, f"{width:.3f} m hole + {allowance:.2f}", fontsize=7)
     ax.set_title(
-      f"jump at {row['jump_speed']:.1f} m/s, flight {row['flight']}: "
+      f"jump at {row['jump_speed']:g} m/s, flight {row['flight']}: "
       f"clears {row['widest_clearable_hole_m']:.2f} m"
     )
     ax.set_xlabel("canter phase at the switch")
