@@ -207,10 +207,11 @@ class JumpPlan:
 
 
 # In order of preference; the planner takes the first that clears a hole with room.
-# Measured with the shipped templates (`python -m benchmarks.jump_plans`, the canter at 1.5
-# to 2.1 m/s at the switch): the first flight at the nominal 2.4 m/s leaves gaps of at most
-# 0.57 to 0.68 m, the second flight at 3.0 m/s 0.83 to 0.85 m.
-DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(3.0, 2))
+# The second plan's 2.85 m/s, not the top of the jump's range (3.0): the stride-scaled
+# jump tracks loosest at its top speed, and one 0.645 m hole on the tuning seeds
+# (1000-1059) was cleared 0.97 of the time at 2.85 against 0.88 at 2.7. Gaps per plan:
+# `python -m benchmarks.jump_plans`.
+DEFAULT_PLANS = (JumpPlan(None, 1), JumpPlan(2.85, 2))
 
 
 def _interpolate_by_speed(footprints, cell, speed):

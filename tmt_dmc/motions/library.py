@@ -195,9 +195,9 @@ _SAMPLES = {"jump": 480}
 
 # Motions whose stride scales with the speed directive: cycles tabulated at these speeds
 # (the ends of the directive range and the nominal speed; `StrideScaledMotion`). Only the
-# canter so far: a template trained on one cycle must be retrained on the scaled one
-# (its checkpoint's motion hash tells them apart), and the jump's retraining is to come.
-STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25)}
+# canter and the jump: a template trained on one cycle must be retrained on the scaled
+# one (its checkpoint's motion hash tells them apart).
+STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25), "jump": (0.75, 1.0, 1.25)}
 
 
 def stride_speeds(name):

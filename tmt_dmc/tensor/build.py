@@ -16,7 +16,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import motions, templates
-from tmt_dmc.tensor import population, storage
+from tmt_dmc.tensor import population, storage, transitions
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
@@ -31,7 +31,7 @@ flags.DEFINE_integer(
 )
 flags.DEFINE_integer(
   "steady_speed_bins",
-  1,
+  transitions.STEADY_SPEED_BINS,
   "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
 )
 flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")

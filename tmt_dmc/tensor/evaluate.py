@@ -17,7 +17,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import templates, utils
-from tmt_dmc.tensor import evaluation, storage
+from tmt_dmc.tensor import evaluation, storage, transitions
 from tmt_dmc.unified import SELECTIONS, UnifiedController
 
 FLAGS = flags.FLAGS
@@ -32,7 +32,7 @@ flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more r
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
-  1,
+  transitions.STEADY_SPEED_BINS,
   "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
 )
 flags.DEFINE_string("json_out", None, "Where to write the results.")

@@ -34,7 +34,7 @@ def evaluate_pairs(
   num_threads=None,
   progress=True,
   steady=None,
-  steady_speed_bins=1,
+  steady_speed_bins=transitions.STEADY_SPEED_BINS,
 ):
   """Success rate of every ordered pair, as {"m:n": {...}} plus totals.
 

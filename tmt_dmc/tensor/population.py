@@ -57,7 +57,7 @@ def populate(
   max_chunks=None,
   backend="local",
   ray_address=None,
-  steady_speed_bins=1,
+  steady_speed_bins=transitions.STEADY_SPEED_BINS,
   _fail_once=None,
 ):
   """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.

@@ -96,8 +96,20 @@ def _window_reduce(values, length, reduce):
   return windows.max(axis=-1) if reduce == "max" else windows.mean(axis=-1)
 
 
+# Bins of a moving destination's speed range in which its "stable" thresholds are measured
+# (`steady_state`). One pair for the whole range let the stride-scaled jump, which tracks
+# looser at its top speeds, fail arrivals there that are as good as its own cycle.
+STEADY_SPEED_BINS = 4
+
+
 def steady_state(
-  templates, vocabulary, num_worlds=64, seconds=3.0, seed=0, num_threads=None, speed_bins=1
+  templates,
+  vocabulary,
+  num_worlds=64,
+  seconds=3.0,
+  seed=0,
+  num_threads=None,
+  speed_bins=STEADY_SPEED_BINS,
 ):
   """How each template tracks its own cycle in steady state, dict by motion name.
 
@@ -117,7 +129,7 @@ def steady_state(
   `pose_error_by_speed` and `contact_agreement_by_speed`: a template whose tracking
   loosens with speed (the stride-scaled jump's does) is then held, at each speed, to
   how well it tracks at that speed (`thresholds_of(..., speed=...)`). With 1, every
-  speed shares the one pair (the default, and what the shipped tensors were built with).
+  speed shares the one pair (what the tensors before the stride-scaled jump used).
   """
   if int(speed_bins) != speed_bins or speed_bins < 1:
     raise ValueError(f"speed_bins counts bins, at least 1; got {speed_bins}")
