@@ -307,6 +307,16 @@ def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
     if name != visited[-1]:
       visited.append(name)
   assert visited == ["stand", "trot", "sit"]
+  # A route cut short (a new batch of episodes in the same worlds) must not resume there.
+  worlds.reset_to_reference([0], 0, 0.0)
+  controller.request(worlds, 0, "sit", directive=[0.0, 0.0])
+  assert controller.routes  # sit still to come after trot
+  controller.clear_requests()
+  worlds.reset_to_reference([0], 2, 0.0)  # a fresh episode in trot, nothing asked
+  for _ in range(200):
+    worlds.step(controller.act(worlds))
+  assert worlds.names[worlds.active[0]] == "trot"
+  assert not controller.pending and not controller.routes
   # Without routing, the same request goes straight to sit.
   direct = UnifiedController(controllers, tables=tables, route=False)
   worlds.reset_to_reference([0], 0, 0.0)

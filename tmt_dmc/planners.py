@@ -688,7 +688,7 @@ def run_episode(env, controller, planner, render=None):
 
   time_step = env.reset()
   planner.reset()
-  controller.pending.clear()
+  controller.clear_requests()
   timeline = {"time": [], "motion": [], "phase": [], "x": []}
   frames = []
   physics, task = env.physics, env.task

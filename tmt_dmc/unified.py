@@ -157,6 +157,13 @@ class UnifiedController:
       wait, omega, score = self.plan(runner, world, destination, omega_range, waits)
       self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
 
+  def clear_requests(self):
+    """Forgets every world's pending request and route: for a new batch of episodes in the
+    same worlds (a route left over from the last batch would hijack a fresh world)."""
+    self.pending.clear()
+    self.routes.clear()
+    self._arrived.clear()
+
   def cancel(self, worlds):
     """Drops the pending requests of `worlds`."""
     for world in np.atleast_1d(worlds):

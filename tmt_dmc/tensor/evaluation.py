@@ -68,7 +68,8 @@ def evaluate_pairs(
       source, destination = padded[:, 0], padded[:, 1]
       worlds.rng = np.random.default_rng([seed, batch])
       controller.rng = np.random.default_rng([seed, batch, 1])
-      controller.pending.clear()
+      # A request, or a route, left from the last batch must not carry over to fresh worlds.
+      getattr(controller, "clear_requests", controller.pending.clear)()
       all_worlds = np.arange(num_worlds)
       worlds.reset_to_reference(all_worlds, source, worlds.rng.random(num_worlds), noise=0.02)
       warmup = int(np.ceil(max(warmup_s, 2.0 * worlds.periods[source].max()) / dt))
