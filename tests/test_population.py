@@ -213,6 +213,9 @@ def test_evaluation_reports_every_pair(templates):
     assert row["trials"] + row["invalid"] == 3
     assert row["success_rate"] is None or 0.0 <= row["success_rate"] <= 1.0
     assert row["success_by_speed"] is None  # stand and sit hold still
+    # Every failed trial has exactly one reason.
+    failed = row["trials"] - round((row["success_rate"] or 0.0) * row["trials"])
+    assert sum(row["failures"].values()) == failed
 
 
 def test_success_by_speed_splits_trials_over_the_destination_speed_range():

@@ -58,6 +58,7 @@ def evaluate_pairs(
   success = np.zeros(len(jobs), dtype=bool)
   invalid = np.zeros(len(jobs), dtype=bool)
   settle_time = np.full(len(jobs), np.nan)
+  fell = np.zeros(len(jobs), dtype=bool)
   destination_speed = np.zeros(len(jobs))
   try:
     batches = range(0, len(jobs), num_worlds)
@@ -109,6 +110,7 @@ def evaluate_pairs(
       settled = (first >= 0) & (first * dt <= settle_s)
       ok = settled & alive & ~bad
       success[start : start + count] = ok[:count]
+      fell[start : start + count] = ~alive[:count]
       invalid[start : start + count] = bad[:count]
       settle_time[start : start + count] = np.where(first >= 0, first * dt, np.nan)[:count]
   finally:
@@ -118,6 +120,8 @@ def evaluate_pairs(
   for p, (m, n) in enumerate(pairs):
     rows = slice(p * trials, (p + 1) * trials)
     valid = ~invalid[rows]
+    failed = valid & ~success[rows]
+    late = failed & ~fell[rows] & np.isfinite(settle_time[rows])
     results[f"{m}:{n}"] = {
       "success_rate": float(success[rows][valid].mean()) if valid.any() else None,
       "trials": int(valid.sum()),
@@ -125,6 +129,13 @@ def evaluate_pairs(
       "mean_settle_s": float(np.nanmean(settle_time[rows][valid & success[rows]]))
       if (valid & success[rows]).any()
       else None,
+      # Why the failed trials failed: a fall, a stable cycle only after `settle_s`, or
+      # none while alive (a destination that runs, but looser than in its own cycle).
+      "failures": {
+        "fell": int((failed & fell[rows]).sum()),
+        "late": int(late.sum()),
+        "never_stable": int((failed & ~fell[rows] & ~late).sum()),
+      },
       "success_by_speed": success_by_speed(
         success[rows][valid], destination_speed[rows][valid], motions.get(n)
       ),
