@@ -161,6 +161,30 @@ def test_bad_checkpoints_are_clear_errors(tmp_path):
     TemplateController(payload)
 
 
+def test_motion_hash_ignores_rounding_noise_and_the_sign_of_zero():
+  """The shipped clips and the generator differ in the last bits (sin and cos differ
+  between CPUs), and some zero angles come out as -0.0 on one and 0.0 on the other; a
+  checkpoint must load on either."""
+  from tmt_dmc.motions import clip
+
+  for name in motions.MOTIONS:
+    if motions.stride_speeds(name):
+      continue  # a clip holds the nominal cycle only
+    generated = motions.get(name)
+    shipped = clip.load_clip(clip.clip_path(name))
+    assert checkpoint.motion_hash(shipped) == checkpoint.motion_hash(generated), name
+  cycle = motions.get("sit")
+  samples = {}
+  for key, array in cycle.samples.items():
+    array = np.array(array)
+    if array.dtype.kind == "f":
+      array[array == 0.0] = -0.0
+      array[np.abs(array) < 1e-12] *= -1.0  # tiny noise around zero, of either sign
+    samples[key] = array
+  flipped = type(cycle)(cycle.name, cycle.period, samples)
+  assert checkpoint.motion_hash(flipped) == checkpoint.motion_hash(cycle)
+
+
 def test_resume_after_kill(tmp_path):
   """A run killed mid-way resumes from its last checkpoint, losing at most one interval."""
   run_dir = tmp_path / "run"

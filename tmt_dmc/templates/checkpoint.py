@@ -36,7 +36,10 @@ def motion_hash(motion):
   for speed in getattr(motion, "speeds", ()):
     arrays += [np.asarray([speed]), motion.joint_angles(phases, speed)]
   for array in arrays:
-    digest.update(np.ascontiguousarray(np.round(array, 6), dtype=np.float64).tobytes())
+    # + 0.0 turns -0.0 into 0.0: an angle that is zero up to rounding noise (the last
+    # bits of sin and cos differ between CPUs) must not change the hash by its sign.
+    rounded = np.ascontiguousarray(np.round(array, 6), dtype=np.float64) + 0.0
+    digest.update(rounded.tobytes())
   return digest.hexdigest()[:16]
 
 
