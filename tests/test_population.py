@@ -117,6 +117,29 @@ def test_first_stable_step_finds_the_first_calm_cycle():
   # Contacts out of step with the reference are not stable either.
   first = transitions.first_stable_step(pose, contacts, ~contacts, np.array([4, 4]))
   np.testing.assert_array_equal(first, [-1, -1])
+  # Thresholds per step (a speed directive raised after the switch): each step is held
+  # to its own; constant ones give the per-world answer.
+  per_world = np.array([0.1, 0.1])
+  per_step = np.tile(per_world, (steps, 1))
+  for thresholds in (per_world, per_step):
+    first = transitions.first_stable_step(pose, contacts, contacts, np.array([4, 4]), thresholds)
+    np.testing.assert_array_equal(first, [4, -1])
+  pose[8:12, 1] = 0.3  # world 1 calm only by a looser threshold, asked from step 8 on
+  per_step[8:, 1] = 0.4
+  first = transitions.first_stable_step(pose, contacts, contacts, np.array([4, 4]), per_step)
+  np.testing.assert_array_equal(first, [4, 8])
+  per_step[9, 1] = 0.1  # one step of the cycle still held to the strict one
+  first = transitions.first_stable_step(pose, contacts, contacts, np.array([4, 4]), per_step)
+  np.testing.assert_array_equal(first, [4, -1])
+  # A cycle's contact agreement is held to the strictest threshold within it.
+  agreement = np.full((steps, worlds), 0.5)
+  half = contacts.copy()
+  half[..., :2] = False  # agreement 0.5 everywhere
+  first = transitions.first_stable_step(pose, half, contacts, np.array([4, 4]), 0.1, agreement)
+  np.testing.assert_array_equal(first, [4, -1])
+  agreement[6, 0] = 0.9
+  first = transitions.first_stable_step(pose, half, contacts, np.array([4, 4]), 0.1, agreement)
+  np.testing.assert_array_equal(first, [-1, -1])
 
 
 def test_controller_switches_at_the_planned_step(templates):
@@ -328,6 +351,39 @@ def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
   worlds.close()
 
 
+def test_speed_ramp_raises_the_directive_from_the_walkers_own_speed(templates, tmp_path):
+  config = dict(templates["stand"].config, motion="trot")
+  trot = TemplateController(
+    ppo.train(config, str(tmp_path), total_frames=64, max_hours=1, progress=False)
+  )
+  controllers = dict(templates, trot=trot)
+  with pytest.raises(ValueError, match="speed_ramp"):
+    UnifiedController(controllers, selection="random", speed_ramp=0.0)
+  controller = UnifiedController(controllers, selection="random", speed_ramp=1.0)
+  worlds = SwitchingWorlds(("stand", "trot"), 1, seed=0)
+  worlds.reset_to_reference([0], 0, 0.0)  # standing still
+  controller.request(worlds, 0, "trot", directive=[1.2, 0.1])
+  worlds.step(controller.act(worlds))  # the switch fires at once (random timing)
+  assert worlds.names[worlds.active[0]] == "trot"
+  # Starts at the trot's slowest directive (0.75 m/s), not at the 1.2 asked.
+  assert worlds.directive[0, 0] == pytest.approx(0.75)
+  assert worlds.directive[0, 1] == pytest.approx(0.1)  # the turning rate is not ramped
+  dt = worlds.control_timestep
+  for k in range(1, 40):
+    worlds.step(controller.act(worlds))
+    assert worlds.directive[0, 0] == pytest.approx(min(1.2, 0.75 + k * dt))
+  assert not controller.ramps
+  # A new request replaces a ramp in progress.
+  controller.request(worlds, 0, "stand")
+  worlds.step(controller.act(worlds))
+  controller.request(worlds, 0, "trot", directive=[1.25, 0.0])
+  worlds.step(controller.act(worlds))
+  assert controller.ramps
+  controller.request(worlds, 0, "trot", directive=[1.0, 0.0])
+  assert not controller.ramps and worlds.directive[0, 0] == 1.0
+  worlds.close()
+
+
 @pytest.mark.skipif(
   not all(os.path.exists(checkpoint.shipped_path(m)) for m in ("trot", "canter")),
   reason="runs the shipped trot and canter templates",
@@ -359,11 +415,12 @@ def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
   from tmt_dmc.sim.env import directive_range
 
   loaded = {name: shipped.load(name) for name in ("trot", "stand")}
-  plain = transitions.steady_state(loaded, ("trot", "stand"), num_worlds=8, seconds=2.5)
-  again = transitions.steady_state(
+  plain = transitions.steady_state(
     loaded, ("trot", "stand"), num_worlds=8, seconds=2.5, speed_bins=1
   )
-  assert plain == again and "speed_edges" not in plain["trot"]
+  assert "speed_edges" not in plain["trot"]
+  default = transitions.steady_state(loaded, ("trot", "stand"), num_worlds=8, seconds=2.5)
+  assert len(default["trot"]["pose_error_by_speed"]) == transitions.STEADY_SPEED_BINS
   binned = transitions.steady_state(
     loaded, ("trot", "stand"), num_worlds=8, seconds=2.5, speed_bins=2
   )

@@ -22,6 +22,7 @@ import dataclasses
 
 import numpy as np
 
+from tmt_dmc import motions as motion_library
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
@@ -54,6 +55,7 @@ class UnifiedController:
     max_wait_s=2.0,
     value_threshold=None,
     route=False,
+    speed_ramp=None,
     seed=0,
   ):
     if selection not in SELECTIONS:
@@ -72,6 +74,14 @@ class UnifiedController:
     # playing each intermediate motion for a cycle before the next hop.
     self.route = bool(route) and selection in ("quality", "outcome", "stability")
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
+    # Beyond the paper: with speed_ramp (m/s per s) a switch into a moving motion starts
+    # its speed directive at the walker's own forward speed (within the destination's
+    # range) and raises it to the requested one at that rate, instead of asking a
+    # template at once for a stride far longer than the state it was handed.
+    if speed_ramp is not None and not speed_ramp > 0.0:
+      raise ValueError(f"speed_ramp is in m/s per second, > 0 (or None: off); got {speed_ramp}")
+    self.speed_ramp = speed_ramp
+    self.ramps = {}  # world -> the speed directive it is being raised to
     self._arrived = {}  # world -> step of its last switch
     self.rng = np.random.default_rng(seed)
     self.pending = {}
@@ -150,6 +160,7 @@ class UnifiedController:
         new_directive = runner.random_directive(np.array([destination]))[0]
       else:
         new_directive = np.asarray(directive, dtype=np.float64)
+      self.ramps.pop(world, None)
       if runner.active[world] == destination:
         runner.directive[world] = new_directive
         self.pending.pop(world, None)
@@ -163,6 +174,7 @@ class UnifiedController:
     self.pending.clear()
     self.routes.clear()
     self._arrived.clear()
+    self.ramps.clear()
 
   def cancel(self, worlds):
     """Drops the pending requests of `worlds`."""
@@ -204,6 +216,27 @@ class UnifiedController:
       )
       runner.switch([world], pending.destination, pending.destination_phase, pending.directive)
       self._arrived[world] = self.steps
+      if self.speed_ramp is not None:
+        self._start_ramp(runner, world, pending.destination, pending.directive)
+
+  def _start_ramp(self, runner, world, destination, directive):
+    low, _ = directive_range(motion_library.get(runner.names[destination]))
+    target = float(directive[0])
+    if low[0] <= 0.0:
+      return  # stand and sit hold still
+    forward = float(runner.observe()[world, observations.SLICES["torso_velocity"]][0])
+    start = min(target, max(float(low[0]), forward))
+    if start < target:
+      runner.directive[world, 0] = start
+      self.ramps[world] = target
+
+  def _raise_speeds(self, runner):
+    step = self.speed_ramp * runner.control_timestep
+    for world, target in list(self.ramps.items()):
+      speed = min(target, float(runner.directive[world, 0]) + step)
+      runner.directive[world, 0] = speed
+      if speed >= target:
+        self.ramps.pop(world)
 
   def _next_hops(self, runner):
     """Requests the next hop of a route once a cycle of the intermediate motion has run."""
@@ -223,6 +256,8 @@ class UnifiedController:
     """Fires due switches, then each world's action from its active template."""
     if self.routes:
       self._next_hops(runner)
+    if self.ramps:
+      self._raise_speeds(runner)
     self._fire(runner)
     observation = runner.observe()
     actions = np.zeros((runner.num_worlds, 12))

@@ -29,6 +29,12 @@ flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timi
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
+flags.DEFINE_float(
+  "speed_ramp",
+  None,
+  "Beyond the paper: after a switch, raise the speed directive from the walker's own speed "
+  "at this rate (m/s per s); unset: the requested speed at once, the paper's protocol.",
+)
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
@@ -59,6 +65,7 @@ def main(argv):
     max_wait_s=FLAGS.max_wait_s,
     value_threshold=FLAGS.value_threshold,
     route=FLAGS.route,
+    speed_ramp=FLAGS.speed_ramp,
     seed=FLAGS.seed,
   )
   pairs = evaluation.evaluate_pairs(
@@ -72,6 +79,7 @@ def main(argv):
   result = {
     "selection": FLAGS.selection,
     "route": FLAGS.route,
+    "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,

@@ -87,11 +87,14 @@ def evaluate_pairs(
       pose_error = np.full((steps, num_worlds), np.inf)
       contacts = np.zeros((steps, num_worlds, 4), dtype=bool)
       reference = np.zeros((steps, num_worlds, 4), dtype=bool)
+      # The speed directive at each step once in the destination (NaN before).
+      speed_by_step = np.full((steps, num_worlds), np.nan)
       for step in range(steps):
         result = worlds.step(controller.act(worlds))
         alive &= ~(result["fell"] | result["diverged"])
         arrived = (worlds.active == destination) & alive
         pose_error[step, arrived] = result["pose_error"][arrived]
+        speed_by_step[step, arrived] = worlds.directive[arrived, 0]
         contacts[step] = result["contacts"]
         for _, motion, group in worlds.groups():
           reference[step, group] = motion.foot_contacts(worlds.phase[group])
@@ -104,6 +107,19 @@ def evaluate_pairs(
       pose_threshold, agreement_threshold = transitions.thresholds_of(
         steady, worlds.names, destination, speed=speed
       )
+      # A controller that raises the speed after the switch (`speed_ramp`): each step is
+      # held to the thresholds of the speed asked at that step, not of the final one.
+      changed = np.isfinite(speed_by_step) & (speed_by_step != speed[None, :])
+      if changed.any():
+        pose_threshold = np.repeat(pose_threshold[None, :], steps, axis=0)
+        agreement_threshold = np.repeat(agreement_threshold[None, :], steps, axis=0)
+        for step, world in zip(*np.nonzero(changed), strict=True):
+          pose_threshold[step, world], agreement_threshold[step, world] = (
+            value[0]
+            for value in transitions.thresholds_of(
+              steady, worlds.names, destination[world : world + 1], speed_by_step[step, world]
+            )
+          )
       first = transitions.first_stable_step(
         pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
       )

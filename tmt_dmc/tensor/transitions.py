@@ -66,13 +66,20 @@ def first_stable_step(
 
   pose_error: (T, K); contacts, reference_contacts: (T, K, 4); cycle_steps: (K,) ints;
   the thresholds (K,) default to `STABLE_POSE_ERROR` and `STABLE_CONTACT_AGREEMENT`.
+  Thresholds may also be given per step, (T, K) (a speed directive that changes after
+  the switch): each step's pose error is held to its own step's, and a cycle's contact
+  agreement to the strictest within it.
   """
   steps, count = pose_error.shape
   if pose_threshold is None:
     pose_threshold = np.full(count, STABLE_POSE_ERROR)
   if agreement_threshold is None:
     agreement_threshold = np.full(count, STABLE_CONTACT_AGREEMENT)
-  good_pose = pose_error < np.asarray(pose_threshold)[None, :]
+  pose_threshold = np.broadcast_to(np.asarray(pose_threshold, dtype=np.float64), (steps, count))
+  agreement_threshold = np.broadcast_to(
+    np.asarray(agreement_threshold, dtype=np.float64), (steps, count)
+  )
+  good_pose = pose_error < pose_threshold
   agreement = (contacts == reference_contacts).mean(axis=-1)  # (T, K)
   first = np.full(count, -1, dtype=np.int64)
   # Cumulative sums give every window's totals at once; loop over the few cycle lengths.
@@ -84,7 +91,10 @@ def first_stable_step(
       continue
     pose_windows = pose_cum[length:, worlds] - pose_cum[:-length, worlds]  # (T-L+1, k)
     agree_windows = (agree_cum[length:, worlds] - agree_cum[:-length, worlds]) / length
-    ok = (pose_windows >= length) & (agree_windows >= agreement_threshold[worlds][None, :])
+    strictest = np.lib.stride_tricks.sliding_window_view(
+      agreement_threshold[:, worlds], length, axis=0
+    ).max(axis=-1)  # (T-L+1, k)
+    ok = (pose_windows >= length) & (agree_windows >= strictest)
     has = ok.any(axis=0)
     first[worlds[has]] = ok[:, has].argmax(axis=0)
   return first
