@@ -2,7 +2,7 @@
 # Reruns every shipped figure that depends on the templates, after a new checkpoint in
 # tmt_dmc/templates/checkpoints/: the four shipped tensors (T+C, T+C+J, all six, and
 # trot+canter+stand+sit for goal_reach), the template, tensor, task and Table 1 figures.
-# About 95 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock
+# About 100 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock
 # training hours, so leave the machine otherwise idle while it runs.
 #
 #   bash benchmarks/rerun_figures.sh            # everything
@@ -58,6 +58,12 @@ for stage in $STAGES; do
       done
     done
     if wants tcj; then
+      # Beyond the paper: the speed directive raised after a switch (UnifiedController).
+      record "$R/tensor/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=trot,canter,jump --trials=200 --seed=0 --selection=quality --speed_ramp=1.0 \
+        --json_out=$R/tensor/evaluate_quality_ramp.json
+    fi
+    if wants tcj; then
       record "$R/tensor/plots.txt" python -m benchmarks.plot_tensor \
         --pair=canter:jump,jump:canter,trot:jump --out=$R/tensor/plots
     fi
@@ -67,6 +73,9 @@ for stage in $STAGES; do
         --repetitions=4 --noresume
       record "$R/tensor_all/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
         --trials=200 --seed=0 --selection=quality --json_out=$R/tensor_all/evaluate_quality.json
+      record "$R/tensor_all/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$all --trials=200 --seed=0 --selection=quality --speed_ramp=1.0 \
+        --json_out=$R/tensor_all/evaluate_quality_ramp.json
     fi
     if wants goal; then
       goal=trot,canter,stand,sit

@@ -81,7 +81,9 @@ def test_training_is_deterministic_under_a_seed(tmp_path):
 
 
 def test_training_improves_the_reward(tmp_path):
-  """A small learning smoke test: PPO raises the trot imitation reward within 40k frames."""
+  """A small learning smoke test: PPO raises the trot imitation reward within 80k frames.
+
+  (40k frames raised it by 0.01-0.02 only, within what another CPU's rounding moves it.)"""
   config = tiny_config(
     num_worlds=64,
     steps_per_batch=32,
@@ -92,7 +94,7 @@ def test_training_improves_the_reward(tmp_path):
     init_other_motions=0.0,
   )
   train.train(
-    config, str(tmp_path), total_frames=40960, max_hours=1, progress=False, checkpoint_every=100
+    config, str(tmp_path), total_frames=81920, max_hours=1, progress=False, checkpoint_every=100
   )
   import csv
   import glob
@@ -100,8 +102,8 @@ def test_training_improves_the_reward(tmp_path):
   (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
   with open(path) as handle:
     rewards = [float(row[1]) for row in csv.reader(handle)]
-  assert len(rewards) == 20
-  assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.01, rewards
+  assert len(rewards) == 40
+  assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.03, rewards
 
 
 def test_fast_deterministic_action_is_the_actors_own():
