@@ -452,3 +452,15 @@ def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
   np.testing.assert_allclose(agreement, [0.7, 0.7, 0.6, 0.6, 0.8])
   pose, _ = transitions.thresholds_of(steady, names, np.array([0, 1]))
   np.testing.assert_allclose(pose, [0.2, 0.25])  # without speeds: the whole range's
+
+
+def test_evaluate_command_line_pairs_are_checked():
+  from absl import app
+
+  from tmt_dmc.tensor.evaluate import parse_pairs
+
+  assert parse_pairs(None, VOCABULARY) is None
+  assert parse_pairs(["stand:sit", "sit:stand"], VOCABULARY) == [("stand", "sit"), ("sit", "stand")]
+  for bad in ("stand", "stand:stand", "stand:gallop", "stand:sit:stand"):
+    with pytest.raises(app.UsageError, match="--pairs takes source:destination"):
+      parse_pairs([bad], VOCABULARY)

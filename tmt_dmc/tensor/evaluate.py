@@ -28,6 +28,7 @@ flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
+flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
 flags.DEFINE_float(
   "speed_ramp",
@@ -42,6 +43,23 @@ flags.DEFINE_integer(
   "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
 )
 flags.DEFINE_string("json_out", None, "Where to write the results.")
+
+
+def parse_pairs(texts, vocabulary):
+  """[(m, n)] from "m:n" strings, or None for every ordered pair; bad input names what is
+  expected."""
+  if not texts:
+    return None
+  pairs = []
+  for text in texts:
+    names = text.split(":")
+    if len(names) != 2 or names[0] == names[1] or not set(names) <= set(vocabulary):
+      raise app.UsageError(
+        f"--pairs takes source:destination of two different motions of --vocab "
+        f"({', '.join(vocabulary)}); got {text!r}"
+      )
+    pairs.append(tuple(names))
+  return pairs
 
 
 def main(argv):
@@ -71,6 +89,7 @@ def main(argv):
   pairs = evaluation.evaluate_pairs(
     controller,
     vocabulary,
+    pairs=parse_pairs(FLAGS.pairs, vocabulary),
     trials=FLAGS.trials,
     seed=FLAGS.seed,
     num_worlds=FLAGS.num_worlds,
