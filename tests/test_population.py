@@ -455,12 +455,9 @@ def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
 
 
 def test_evaluate_command_line_pairs_are_checked():
-  from absl import app
-
-  from tmt_dmc.tensor.evaluate import parse_pairs
-
+  parse_pairs = evaluation.parse_pairs
   assert parse_pairs(None, VOCABULARY) is None
   assert parse_pairs(["stand:sit", "sit:stand"], VOCABULARY) == [("stand", "sit"), ("sit", "stand")]
   for bad in ("stand", "stand:stand", "stand:gallop", "stand:sit:stand"):
-    with pytest.raises(app.UsageError, match="--pairs takes source:destination"):
+    with pytest.raises(ValueError, match="--pairs takes source:destination"):
       parse_pairs([bad], VOCABULARY)

@@ -45,21 +45,11 @@ flags.DEFINE_integer(
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
 
-def parse_pairs(texts, vocabulary):
-  """[(m, n)] from "m:n" strings, or None for every ordered pair; bad input names what is
-  expected."""
-  if not texts:
-    return None
-  pairs = []
-  for text in texts:
-    names = text.split(":")
-    if len(names) != 2 or names[0] == names[1] or not set(names) <= set(vocabulary):
-      raise app.UsageError(
-        f"--pairs takes source:destination of two different motions of --vocab "
-        f"({', '.join(vocabulary)}); got {text!r}"
-      )
-    pairs.append(tuple(names))
-  return pairs
+def _pairs_flag(vocabulary):
+  try:
+    return evaluation.parse_pairs(FLAGS.pairs, vocabulary)
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
 
 
 def main(argv):
@@ -89,7 +79,7 @@ def main(argv):
   pairs = evaluation.evaluate_pairs(
     controller,
     vocabulary,
-    pairs=parse_pairs(FLAGS.pairs, vocabulary),
+    pairs=_pairs_flag(vocabulary),
     trials=FLAGS.trials,
     seed=FLAGS.seed,
     num_worlds=FLAGS.num_worlds,

@@ -21,6 +21,23 @@ from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import transitions
 
 
+def parse_pairs(texts, vocabulary):
+  """[(m, n)] from "m:n" strings (`tensor.evaluate --pairs`), or None for every ordered
+  pair; bad input is a ValueError naming what is expected."""
+  if not texts:
+    return None
+  pairs = []
+  for text in texts:
+    names = text.split(":")
+    if len(names) != 2 or names[0] == names[1] or not set(names) <= set(vocabulary):
+      raise ValueError(
+        f"--pairs takes source:destination of two different motions of --vocab "
+        f"({', '.join(vocabulary)}); got {text!r}"
+      )
+    pairs.append(tuple(names))
+  return pairs
+
+
 def evaluate_pairs(
   controller,
   vocabulary,
