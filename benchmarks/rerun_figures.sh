@@ -62,8 +62,6 @@ for stage in $STAGES; do
       record "$R/tensor/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=trot,canter,jump --trials=200 --seed=0 --selection=quality --speed_ramp=1.0 \
         --json_out=$R/tensor/evaluate_quality_ramp.json
-    fi
-    if wants tcj; then
       record "$R/tensor/plots.txt" python -m benchmarks.plot_tensor \
         --pair=canter:jump,jump:canter,trot:jump --out=$R/tensor/plots
     fi

@@ -202,6 +202,8 @@ class UnifiedController:
     if self.selection == "value" and self.pending:
       self._value_choices(runner, runner.observe())
     due = [w for w, p in self.pending.items() if p.switch_step <= self.steps]
+    # The walkers' forward speeds, for ramps: one observation for every world that fires.
+    observation = runner.observe() if due and self.speed_ramp is not None else None
     for world in due:
       pending = self.pending.pop(world)
       self.switches.append(
@@ -217,14 +219,14 @@ class UnifiedController:
       runner.switch([world], pending.destination, pending.destination_phase, pending.directive)
       self._arrived[world] = self.steps
       if self.speed_ramp is not None:
-        self._start_ramp(runner, world, pending.destination, pending.directive)
+        forward = float(observation[world, observations.SLICES["torso_velocity"]][0])
+        self._start_ramp(runner, world, pending.destination, pending.directive, forward)
 
-  def _start_ramp(self, runner, world, destination, directive):
+  def _start_ramp(self, runner, world, destination, directive, forward):
     low, _ = directive_range(motion_library.get(runner.names[destination]))
     target = float(directive[0])
     if low[0] <= 0.0:
       return  # stand and sit hold still
-    forward = float(runner.observe()[world, observations.SLICES["torso_velocity"]][0])
     start = min(target, max(float(low[0]), forward))
     if start < target:
       runner.directive[world, 0] = start

@@ -130,13 +130,12 @@ def evaluate_pairs(
       if changed.any():
         pose_threshold = np.repeat(pose_threshold[None, :], steps, axis=0)
         agreement_threshold = np.repeat(agreement_threshold[None, :], steps, axis=0)
-        for step, world in zip(*np.nonzero(changed), strict=True):
-          pose_threshold[step, world], agreement_threshold[step, world] = (
-            value[0]
-            for value in transitions.thresholds_of(
-              steady, worlds.names, destination[world : world + 1], speed_by_step[step, world]
-            )
-          )
+        pose_threshold[changed], agreement_threshold[changed] = transitions.thresholds_of(
+          steady,
+          worlds.names,
+          np.broadcast_to(destination, changed.shape)[changed],
+          speed=speed_by_step[changed],
+        )
       first = transitions.first_stable_step(
         pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
       )
