@@ -7,6 +7,7 @@ keep the update from dominating on a CPU. `python -m tmt_dmc.templates.train` is
 command-line front end.
 """
 
+import collections
 import os
 import time
 
@@ -305,6 +306,9 @@ def optimize(
   bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not progress)
   started = time.time() - wall_seconds
   timings = {}
+  # Whole iterations (logging and checkpoints included) of late, to keep within the budget.
+  recent_iterations = collections.deque(maxlen=10)
+  iteration_end = time.time()
   tick = time.time()
   collect_threads = torch.get_num_threads()
   for batch in collector:
@@ -358,9 +362,12 @@ def optimize(
     bar.set_postfix(reward=f"{episode_reward:.3f}", falls=f"{metrics['fall_rate']:.4f}")
     if iteration % checkpoint_every == 0:
       checkpoint.save(checkpoint_path, payload(with_optimizer=True))
-    # Stop before an iteration that would end past the budget, so a run never overruns it.
-    iteration_seconds = timings["collect"] + timings["update"]
-    if frames >= total_frames or wall_seconds + iteration_seconds > max_hours * 3600.0:
+    # Stop before an iteration that would end past the budget, so a run never overruns it:
+    # the slowest of the last ten, since one iteration can run longer than the one before.
+    recent_iterations.append(time.time() - iteration_end)
+    iteration_end = time.time()
+    elapsed = iteration_end - started
+    if frames >= total_frames or elapsed + max(recent_iterations) > max_hours * 3600.0:
       break
     tick = time.time()
   bar.close()
