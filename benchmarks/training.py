@@ -1,11 +1,13 @@
 r"""Template training throughput: PPO samples per hour, updates included, on this machine.
 
 Trains a template from scratch for `--seconds` with `tmt_dmc.templates.train`'s own
-settings (its flags apply: --motion, --num_worlds, --epochs, --minibatch, ...), twice side
-by side: the update on one torch thread, then on all cores (the default since the update
-runs while the physics threads wait). Reports samples/h over the whole run (start-up
-included) and per iteration (the median), with the collect/update split. Target: 3e7
-samples/h here.
+settings (its flags apply: --motion, --num_worlds, --epochs, --minibatch, ...), once per
+--modes setting, one after the other: `one_thread` (the update on one torch thread),
+`sync` (the update on all cores while the physics threads wait: the default loop) and
+`overlap` (the next batch collected while the update runs, `ppo.OverlappedCollection`,
+as `--overlap` trains). Reports samples/h over the whole run (start-up included) and per
+iteration (the median), with the collect/update split (overlapped, "collect" is the wait
+for the next batch). Target: 3e7 samples/h here.
 
 Usage:
   python -m benchmarks.training --motion=trot --seconds=120 --json_out=benchmarks/results/templates/training_throughput.json
@@ -30,6 +32,8 @@ from tmt_dmc.templates import train as train_cli
 FLAGS = flags.FLAGS
 flags.DEFINE_float("seconds", 120.0, "Wall-clock seconds of training per setting.")
 flags.DEFINE_string("json_out", None, "Where to write the results as JSON.")
+flags.DEFINE_list("modes", ["one_thread", "sync", "overlap"], "Settings to run, in order.")
+MODES = ("one_thread", "sync", "overlap")
 
 TARGET_SAMPLES_PER_HOUR = 3e7
 
@@ -39,8 +43,9 @@ def _column(run_dir, name, key):
     return np.array([float(row[1]) for row in csv.reader(f)])
 
 
-def measure(config, seconds, threads, update_threads):
+def measure(config, seconds, threads, update_threads, mode="sync"):
   """Trains for `seconds`; returns the figures of that run."""
+  config = dict(config, **({"overlap": True} if mode == "overlap" else {}))
   with tempfile.TemporaryDirectory() as run_dir:
     payload = ppo.train(
       config,
@@ -61,6 +66,7 @@ def measure(config, seconds, threads, update_threads):
   per_iteration = frames_per_iteration / (collect + update)
   metadata = payload["metadata"]
   return {
+    "mode": mode,
     "update_threads": update_threads,
     "samples": int(metadata["samples"]),
     "wall_s": float(metadata["wall_hours"]) * 3600.0,
@@ -78,17 +84,26 @@ def main(argv):
   torch.set_num_threads(1)
   config = train_cli.config_from_flags()
   cores = FLAGS.threads or os.cpu_count() or 1
-  runs = [measure(config, FLAGS.seconds, FLAGS.threads, n) for n in sorted({1, cores})]
-  best = max(run["samples_per_hour_per_iteration_median"] for run in runs)
+  unknown = sorted(set(FLAGS.modes) - set(MODES))
+  if unknown:
+    raise app.UsageError(f"--modes: unknown {unknown}; expected some of {list(MODES)}")
+  runs = [
+    measure(config, FLAGS.seconds, FLAGS.threads, 1 if mode == "one_thread" else cores, mode)
+    for mode in FLAGS.modes
+  ]
+  per_mode = {run["mode"]: run["samples_per_hour_per_iteration_median"] for run in runs}
+  best = max(per_mode.values())
+  ratios = {}
+  if "sync" in per_mode and "one_thread" in per_mode:
+    ratios["sync_to_one_thread"] = per_mode["sync"] / per_mode["one_thread"]
+  if "sync" in per_mode and "overlap" in per_mode:
+    ratios["overlap_to_sync"] = per_mode["overlap"] / per_mode["sync"]
   results = {
     "motion": config["motion"],
     "config": config,
     "seconds_per_run": FLAGS.seconds,
     "runs": runs,
-    "ratio_all_cores_to_one_thread_update": (
-      runs[-1]["samples_per_hour_per_iteration_median"]
-      / runs[0]["samples_per_hour_per_iteration_median"]
-    ),
+    "ratios": ratios,
     "targets": {"samples_per_hour": f">= {TARGET_SAMPLES_PER_HOUR:.0e}"},
     "meets_target": bool(best >= TARGET_SAMPLES_PER_HOUR),
     "machine": utils.machine_info(),

@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -443,3 +444,116 @@ def test_training_stops_at_its_time_budget(tmp_path):
   config = tiny_config()
   payload = train.train(config, str(tmp_path), total_frames=10**7, max_hours=1e-7, progress=False)
   assert payload["metadata"]["samples"] == config["num_worlds"] * config["steps_per_batch"]
+
+
+def test_overlapped_training_is_deterministic_and_differs_from_sync(tmp_path):
+  # Four iterations: the third batch is the first one collected with updated weights.
+  config = tiny_config(overlap=True)
+  runs = [
+    train.train(config, str(tmp_path / n), total_frames=1024, max_hours=1, progress=False)
+    for n in ("a", "b")
+  ]
+  for key, value in runs[0]["actor"].items():
+    torch.testing.assert_close(value, runs[1]["actor"][key], rtol=0, atol=0, msg=key)
+  assert runs[0]["metadata"]["samples"] == 1024
+  assert runs[0]["config"]["overlap"] is True
+  sync = train.train(
+    tiny_config(), str(tmp_path / "s"), total_frames=1024, max_hours=1, progress=False
+  )
+  assert any(not torch.equal(value, sync["actor"][key]) for key, value in runs[0]["actor"].items())
+
+
+def test_overlapped_collection_acts_one_update_behind():
+  """Batch k+1 is collected with the weights sent after the update on batch k-1."""
+  policy = torch.nn.Linear(1, 1, bias=False)
+
+  class Collector:
+    def __iter__(self):
+      for _ in range(5):
+        yield policy.weight.item()
+
+    def shutdown(self):
+      pass
+
+  source = torch.nn.Linear(1, 1, bias=False)
+  overlapped = train.OverlappedCollection(Collector(), policy)
+  seen = []
+  with torch.no_grad():
+    for k, weight in enumerate(overlapped, start=1):
+      seen.append(weight)
+      source.weight.fill_(float(k))  # "the update on batch k"
+      overlapped.send_weights(source)
+  overlapped.shutdown()
+  initial = seen[0]
+  assert seen == [initial, initial, 1.0, 2.0, 3.0]
+
+
+def test_overlapped_collection_passes_on_collector_errors():
+  class Broken:
+    def __iter__(self):
+      raise RuntimeError("physics exploded")
+      yield
+
+    def shutdown(self):
+      pass
+
+  overlapped = train.OverlappedCollection(Broken(), torch.nn.Linear(1, 1))
+  with pytest.raises(RuntimeError, match="physics exploded"):
+    list(overlapped)
+  overlapped.shutdown()
+
+
+def test_overlapped_training_refuses_an_entropy_bonus(tmp_path):
+  with pytest.raises(ValueError, match="entropy_coef"):
+    train.train(tiny_config(overlap=True, entropy_coef=0.01), str(tmp_path), 256, 1, progress=False)
+
+
+def test_overlapped_training_improves_the_reward(tmp_path):
+  """The learning smoke test of `test_training_improves_the_reward`, overlapped."""
+  config = tiny_config(
+    num_worlds=64,
+    steps_per_batch=32,
+    hidden=[64, 64],
+    minibatch=512,
+    epochs=4,
+    learning_rate=1e-3,
+    init_other_motions=0.0,
+    overlap=True,
+  )
+  train.train(
+    config, str(tmp_path), total_frames=81920, max_hours=1, progress=False, checkpoint_every=100
+  )
+  import csv
+  import glob
+
+  (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
+  with open(path) as handle:
+    rewards = [float(row[1]) for row in csv.reader(handle)]
+  assert len(rewards) == 40
+  assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.03, rewards
+
+
+def test_overlapped_collection_keeps_its_own_exploration_mode():
+  """The loss sets a deterministic mode process-wide; the collection thread must not see it."""
+  from tensordict.nn import InteractionType, interaction_type, set_interaction_type
+
+  inside = threading.Event()
+  release = threading.Event()
+
+  class Collector:
+    def __iter__(self):
+      with set_interaction_type(InteractionType.RANDOM):  # as TorchRL's Collector does
+        inside.wait(5)
+        yield interaction_type()
+        release.set()
+
+    def shutdown(self):
+      pass
+
+  overlapped = train.OverlappedCollection(Collector(), torch.nn.Linear(1, 1))
+  with set_interaction_type(InteractionType.DETERMINISTIC):  # as ClipPPOLoss's forward does
+    inside.set()
+    release.wait(5)
+    (mode,) = list(overlapped)
+  overlapped.shutdown()
+  assert mode == InteractionType.RANDOM

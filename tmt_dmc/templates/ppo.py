@@ -8,12 +8,16 @@ command-line front end.
 """
 
 import collections
+import copy
 import os
+import queue
+import threading
 import time
 
 import numpy as np
 import torch
 from absl import logging
+from tensordict.nn import set_interaction_type
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
@@ -88,6 +92,9 @@ def train(
   random weights; its samples and hours count towards this run's (the cost of a
   template is the whole of its training).
 
+  config["overlap"] (absent: off): collect the next batch while the update runs
+  (`OverlappedCollection`).
+
   backend: "local" steps the batched env in this process (no Ray needed); "ray" runs
   `ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at `ray_address`
   (a new local instance when None), each with its share of the worlds.
@@ -130,6 +137,11 @@ def train(
   )
   if backend not in ("local", "ray"):
     raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
+  overlap = bool(config.get("overlap", False))
+  if overlap and backend != "local":
+    raise ValueError("overlap (collection beside the update) is for the local backend")
+  # Overlapped, the collector acts with its own copy, which the update does not touch.
+  collect_actor = copy.deepcopy(actor) if overlap else actor
 
   def make_collector(seed, frames_per_batch, remaining):
     if backend == "ray":
@@ -149,7 +161,7 @@ def train(
       seed=seed,
       **env_kwargs,
     )
-    return local_collector(env, actor, frames_per_batch, remaining)
+    return local_collector(env, collect_actor, frames_per_batch, remaining)
 
   return optimize(
     config,
@@ -168,6 +180,7 @@ def train(
     init_from=init_from,
     update_threads=update_threads or threads or os.cpu_count(),
     setup_seconds=setup_seconds,
+    collect_policy=collect_actor if overlap else None,
   )
 
 
@@ -192,6 +205,109 @@ def _policy_scale(actor):
   return float("nan")
 
 
+# The largest weight `_decouple` gives one sample (as V-trace truncates its ratios).
+MAX_DECOUPLED_WEIGHT = 2.0
+
+
+def _decouple(actor, batch):
+  """Decoupled PPO (Hilton et al. 2021) for a batch collected by an older policy.
+
+  PPO's clip is taken against the current (proximal) policy, so the update starts at a
+  ratio of 1 as in the synchronous loop; the off-policy correction moves into the
+  advantage, weighted by π_now(a|s) / π_collect(a|s) (truncated). Without it, a batch one
+  update old starts with many ratios outside the clip range, which then give no gradient.
+  """
+  proximal = actor.get_dist(batch.select("observation")).log_prob(batch["action"])
+  behaviour = batch["action_log_prob"]
+  weight = (proximal - behaviour).exp().clamp(max=MAX_DECOUPLED_WEIGHT)
+  advantages = batch["advantage"]
+  advantages = (advantages - advantages.mean()) / advantages.std().clamp_min(1e-8)
+  batch["advantage"] = advantages * weight.reshape(advantages.shape)
+  batch["action_log_prob"] = proximal.reshape(behaviour.shape)
+  return batch
+
+
+class OverlappedCollection:
+  """Collects batch k+1 in a thread while the main thread updates on batch k.
+
+  Beyond the paper's (and TorchRL's single-process) loop: on a small machine the update
+  and the collection each leave cores idle (the policy, rewards and observations run in
+  one Python thread between the physics threads' steps), so running them side by side
+  fills them. The price is a fixed policy lag: batch k+1 is collected with the weights of
+  the update on batch k-1, corrected for as decoupled PPO does (`_decouple`). The schedule is fixed (the thread waits
+  for those weights), so a seeded run replays exactly.
+  """
+
+  def __init__(self, collector, policy):
+    self._collector = collector
+    self._policy = policy
+    self._batches = queue.Queue(maxsize=1)
+    self._weights = queue.Queue()
+    self._stop = threading.Event()
+    self._thread = threading.Thread(target=self._run, name="collection", daemon=True)
+    self._thread.start()
+
+  def _put(self, item):
+    while not self._stop.is_set():
+      try:
+        self._batches.put(item, timeout=0.1)
+        return True
+      except queue.Full:
+        pass
+    return False
+
+  def _run(self):
+    # Interaction types are process-wide by default: without a mode of its own, this
+    # thread would act deterministically whenever the loss (which sets one for its
+    # forward) runs in the main thread. The collector's own setting then stays here.
+    with set_interaction_type(None, thread_local=True):
+      self._collect()
+
+  def _collect(self):
+    try:
+      batches = iter(self._collector)
+      collected = 0
+      while not self._stop.is_set():
+        if collected >= 2:  # batch k+1 waits for the update on batch k-1
+          weights = None
+          while weights is None and not self._stop.is_set():
+            try:
+              weights = self._weights.get(timeout=0.1)
+            except queue.Empty:
+              pass
+          if weights is None:
+            return
+          self._policy.load_state_dict(weights)
+        try:
+          batch = next(batches)
+        except StopIteration:
+          self._put(None)
+          return
+        collected += 1
+        if not self._put(batch):
+          return
+    except BaseException as error:  # noqa: BLE001 - re-raised in the main thread
+      self._put(error)
+
+  def send_weights(self, module):
+    """Hands the weights of `module` (after an update) to the next collection."""
+    self._weights.put({k: v.detach().clone() for k, v in module.state_dict().items()})
+
+  def __iter__(self):
+    while True:
+      item = self._batches.get()
+      if item is None:
+        return
+      if isinstance(item, BaseException):
+        raise item
+      yield item
+
+  def shutdown(self):
+    self._stop.set()
+    self._thread.join()
+    self._collector.shutdown()
+
+
 def optimize(
   config,
   run_dir,
@@ -209,6 +325,7 @@ def optimize(
   init_from=None,
   update_threads=None,
   setup_seconds=0.0,
+  collect_policy=None,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
@@ -219,9 +336,16 @@ def optimize(
   stored in the checkpoint, whose `metadata` gets `samples`, `wall_hours` and the extra
   `metadata` given. update_threads: torch threads for the update (default: the
   caller's). setup_seconds: time the caller spent preparing this run (e.g. entry states),
-  counted in its wall hours. Returns the final checkpoint payload (also in
+  counted in its wall hours. collect_policy: a copy of `actor` that the collector
+  built by make_collector acts with; given, collection overlaps the update
+  (`OverlappedCollection`). Returns the final checkpoint payload (also in
   run_dir/checkpoint.pt).
   """
+  overlap = collect_policy is not None
+  if overlap and config["entropy_coef"] > 0.0:
+    # TanhNormal's entropy is estimated by sampling torch's global generator, which the
+    # collection thread draws its actions from: the run would not replay under a seed.
+    raise ValueError("overlapped collection needs entropy_coef=0")
   loss_module = ClipPPOLoss(
     actor_network=actor,
     critic_network=critic,
@@ -229,7 +353,10 @@ def optimize(
     loss_critic_type="l2",
     entropy_coeff=config["entropy_coef"],
     critic_coeff=0.5,
-    normalize_advantage=True,
+    # Overlapped, advantages are normalized over the batch before their weighting.
+    normalize_advantage=not overlap,
+    # Off when unused, so that the loss draws nothing from torch's global generator.
+    entropy_bonus=not overlap or config["entropy_coef"] > 0.0,
   )
   advantage = GAE(
     gamma=config["gamma"], lmbda=config["lmbda"], value_network=critic, average_gae=False
@@ -271,11 +398,15 @@ def optimize(
   frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
   remaining = max(frames_per_batch, total_frames - frames)
   seed = config["seed"] + iteration  # a resumed run does not replay the same episodes
+  if overlap:
+    collect_policy.load_state_dict(actor.state_dict())
   collector = make_collector(seed, frames_per_batch, remaining)
   buffer = ReplayBuffer(
     storage=LazyTensorStorage(frames_per_batch),
     sampler=SamplerWithoutReplacement(),
     batch_size=config["minibatch"],
+    # Overlapped, the collection thread draws actions from torch's global generator.
+    generator=torch.Generator().manual_seed(seed) if overlap else None,
   )
   os.makedirs(run_dir, exist_ok=True)
   loggers = [
@@ -311,16 +442,23 @@ def optimize(
   iteration_end = time.time()
   tick = time.time()
   collect_threads = torch.get_num_threads()
-  for batch in collector:
+  batches = collector
+  if overlap:  # one torch thread pool serves both threads: set it once, before either runs
+    torch.set_num_threads(update_threads or collect_threads)
+    batches = OverlappedCollection(collector, collect_policy)
+  for batch in batches:
     timings["collect"] = time.time() - tick
     tick = time.time()
     # The update is plain torch on an idle machine (the physics threads wait): all cores.
     # The collection keeps its own count, so that its policy calls stay off the cores
     # the physics threads use.
-    torch.set_num_threads(update_threads or collect_threads)
+    if not overlap:
+      torch.set_num_threads(update_threads or collect_threads)
     normalizer.update(batch["observation"])
     with torch.no_grad():
       batch = advantage(batch)
+      if overlap:
+        batch = _decouple(actor, batch)
     buffer.extend(batch.reshape(-1))
     fraction = min(1.0, frames / max(total_frames, 1))
     for group in optimizer.param_groups:
@@ -335,8 +473,11 @@ def optimize(
         torch.nn.utils.clip_grad_norm_(loss_module.parameters(), 1.0)
         optimizer.step()
         losses.append(loss.detach().select("loss_objective", "loss_critic"))
-    collector.update_policy_weights_()
-    torch.set_num_threads(collect_threads)
+    if overlap:
+      batches.send_weights(actor)
+    else:
+      collector.update_policy_weights_()
+      torch.set_num_threads(collect_threads)
     timings["update"] = time.time() - tick
 
     frames += batch.numel()
@@ -371,7 +512,8 @@ def optimize(
       break
     tick = time.time()
   bar.close()
-  collector.shutdown()
+  batches.shutdown()
+  torch.set_num_threads(collect_threads)
   final = payload(with_optimizer=True)
   checkpoint.save(checkpoint_path, final)
   logging.info("trained %s: %d samples in %.2f h", name, frames, wall_seconds / 3600)

@@ -73,6 +73,12 @@ flags.DEFINE_float(
   0.0,
   "Fraction of episodes whose speed directive is drawn from the outer tenths of the range.",
 )
+flags.DEFINE_bool(
+  "overlap",
+  False,
+  "Collect the next batch while the PPO update runs (policy one update behind; more "
+  "samples per hour on few cores).",
+)
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
@@ -123,6 +129,8 @@ def config_from_flags():
     )
   if FLAGS.directive_edges > 0.0:
     config["directive_edges"] = FLAGS.directive_edges
+  if FLAGS.overlap:
+    config["overlap"] = True
   return config
 
 
