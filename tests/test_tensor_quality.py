@@ -21,6 +21,7 @@ from tmt_dmc.tensor import (
   plan_route,
   quality,
   quality_reference,
+  route_seconds,
   storage,
   top_k,
 )
@@ -447,6 +448,28 @@ def test_plan_route_detours_around_an_unreliable_edge():
     plan_route(tensor, "trot", "jump")
   with pytest.raises(ValueError, match="quality >= 100"):
     plan_route(tensor, "canter", "jump", min_quality=100.0)
+
+
+def test_plan_route_within_a_time_budget():
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 4, 4, 5))
+  alive = np.zeros((4, 4, 5), bool)
+  alive[..., 0] = True
+  fill(tensor, "trot", "jump", alive=alive)
+  (hop, last) = plan_route(tensor, "trot", "jump")  # the detour, when time is no object
+  periods = {"trot": 0.5, "canter": 2.0, "jump": 0.5}
+  expected = hop.wait_s + hop.duration + 1.5 * 2.0 + last.wait_s + last.duration
+  assert route_seconds([hop, last], periods) == pytest.approx(expected)
+  # Playing the canter for 1.5 of its 2 s cycles does not fit 2 s: the direct edge it is.
+  (direct,) = plan_route(tensor, "trot", "jump", periods=periods, max_seconds=2.0)
+  assert (direct.source, direct.destination) == ("trot", "jump")
+  route = plan_route(tensor, "trot", "jump", periods=periods, max_seconds=expected + 0.01)
+  assert [(t.source, t.destination) for t in route] == [("trot", "canter"), ("canter", "jump")]
+  with pytest.raises(ValueError, match="needs periods"):
+    plan_route(tensor, "trot", "jump", max_seconds=2.0)
+  with pytest.raises(ValueError, match="no period for"):
+    plan_route(tensor, "trot", "jump", periods={"trot": 0.5}, max_seconds=2.0)
+  with pytest.raises(ValueError, match="max_seconds"):
+    plan_route(tensor, "trot", "jump", periods=periods, max_seconds=0.0)
 
 
 def test_edge_cost():

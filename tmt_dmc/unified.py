@@ -57,6 +57,7 @@ class UnifiedController:
     route=False,
     speed_ramp=None,
     seed=0,
+    route_max_s=None,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -74,6 +75,11 @@ class UnifiedController:
     # playing each intermediate motion for a cycle before the next hop.
     self.route = bool(route) and selection in ("quality", "outcome", "stability")
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
+    # route_max_s: only routes expected to arrive within this many seconds
+    # (`queries.route_seconds`); None: any.
+    if route_max_s is not None and not route_max_s > 0.0:
+      raise ValueError(f"route_max_s is in seconds, > 0 (or None: any); got {route_max_s}")
+    self.route_max_s = route_max_s
     # Beyond the paper: with speed_ramp (m/s per s) a switch into a moving motion starts
     # its speed directive at the walker's own forward speed (within the destination's
     # range) and raises it to the requested one at that rate, instead of asking a
@@ -151,7 +157,14 @@ class UnifiedController:
         self.routes.pop(world, None)
         source_name = runner.names[int(runner.active[world])]
         if self.route and source_name != motion:
-          hops = [t.destination for t in queries.plan_route(self.tables, source_name, motion)]
+          route = queries.plan_route(
+            self.tables,
+            source_name,
+            motion,
+            periods={name: template.period for name, template in self.templates.items()},
+            max_seconds=self.route_max_s,
+          )
+          hops = [t.destination for t in route]
           if len(hops) > 1:
             self.routes[world] = (hops[1:], directive)
             self.request(runner, [world], hops[0], directive, _hop=True)

@@ -25,6 +25,7 @@ from tmt_dmc.tensor.queries import (
   best_transition,
   edge_cost,
   plan_route,
+  route_seconds,
   tables_of,
   top_k,
 )
@@ -46,6 +47,7 @@ __all__ = [
   "merge",
   "neighbourhood_radius",
   "plan_route",
+  "route_seconds",
   "quality",
   "quality_reference",
   "resume",

@@ -31,6 +31,9 @@ flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
 flags.DEFINE_float(
+  "route_max_s", None, "--route: only routes expected to arrive within this many seconds."
+)
+flags.DEFINE_float(
   "speed_ramp",
   None,
   "Beyond the paper: after a switch, raise the speed directive from the walker's own speed "
@@ -73,6 +76,7 @@ def main(argv):
     max_wait_s=FLAGS.max_wait_s,
     value_threshold=FLAGS.value_threshold,
     route=FLAGS.route,
+    route_max_s=FLAGS.route_max_s,
     speed_ramp=FLAGS.speed_ramp,
     seed=FLAGS.seed,
   )
@@ -88,6 +92,7 @@ def main(argv):
   result = {
     "selection": FLAGS.selection,
     "route": FLAGS.route,
+    "route_max_s": FLAGS.route_max_s,
     "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,

@@ -288,8 +288,30 @@ def edge_cost(transition, best_quality, tie_break=1e-3):
   return -math.log(transition.alive_fraction) + tie_break * (1.0 + shortfall)
 
 
+# An intermediate motion is played for a whole cycle, then the next hop waits for its source
+# phase: on average half a cycle more.
+INTERMEDIATE_CYCLES = 1.5
+
+
+def route_seconds(route, periods):
+  """The expected time a route takes: its hops' waits and durations, and for each motion in
+  between `INTERMEDIATE_CYCLES` of its cycle (`periods`: motion name -> period, s)."""
+  missing = sorted({t.destination for t in route[:-1]} - set(periods))
+  if missing:
+    raise ValueError(f"periods: no period for {missing}; expected one per motion")
+  hops = sum(t.wait_s + t.duration for t in route)
+  return hops + sum(INTERMEDIATE_CYCLES * float(periods[t.destination]) for t in route[:-1])
+
+
 def plan_route(
-  tables_or_tensor, source, destination, preferences=None, min_quality=None, tie_break=1e-3
+  tables_or_tensor,
+  source,
+  destination,
+  preferences=None,
+  min_quality=None,
+  tie_break=1e-3,
+  periods=None,
+  max_seconds=None,
 ):
   """The most reliable chain of transitions from `source` to `destination` (Dijkstra).
 
@@ -304,6 +326,9 @@ def plan_route(
     min_quality: if given, edges of lower quality are left out.
     tie_break: the tie-break's scale (>= 0; keep it well below −log of the alive fractions
       you care to tell apart).
+    periods, max_seconds: if max_seconds is given, only routes expected to take at most
+      that long (`route_seconds`, with the motions' `periods`) are considered; the direct
+      transition always is. A route through stand or sit (2 s cycles) takes over 3 s.
 
   Returns:
     The route's `Transition`s, in order (one for a direct route).
@@ -324,6 +349,8 @@ def plan_route(
     edges = {key: edge for key, edge in edges.items() if edge.quality >= float(min_quality)}
   best_quality = max((edge.quality for edge in edges.values()), default=0.0)
   costs = {key: edge_cost(edge, best_quality, tie_break) for key, edge in edges.items()}
+  if max_seconds is not None:
+    return _timed_route(tables, edges, costs, start, goal, periods, float(max_seconds))
   distance = {start: 0.0}
   previous = {}
   frontier = [(0.0, start)]
@@ -354,3 +381,45 @@ def plan_route(
     route.append(previous[route[-1]])
   route.reverse()
   return [edges[(a, b)] for a, b in zip(route[:-1], route[1:], strict=True)]
+
+
+def _timed_route(tables, edges, costs, start, goal, periods, max_seconds):
+  """`plan_route` under a time budget: every simple path, searched depth first (a
+  vocabulary has a handful of motions), pruned once over the budget."""
+  if periods is None:
+    raise ValueError("max_seconds needs periods: motion name -> cycle period in seconds")
+  if not (math.isfinite(max_seconds) and max_seconds > 0.0):
+    raise ValueError(f"max_seconds must be finite and > 0; got {max_seconds}")
+  names = tables.vocabulary
+  direct = edges.get((start, goal))
+  best = (costs.get((start, goal), math.inf), 1, [direct] if direct is not None else None)
+
+  def visit(node, path, cost, seconds):
+    nonlocal best
+    for after in range(len(names)):
+      step = costs.get((node, after), math.inf)
+      if after in path or math.isinf(step):
+        continue
+      hop = edges[(node, after)]
+      total = seconds + hop.wait_s + hop.duration
+      if node != start:  # `node` is played in between
+        total += INTERMEDIATE_CYCLES * float(periods[names[node]])
+      if total > max_seconds:
+        continue
+      if after == goal:
+        if node != start and (cost + step, len(path)) < best[:2]:
+          hops = [edges[(a, b)] for a, b in zip(path[:-1], path[1:], strict=True)]
+          best = (cost + step, len(path), [*hops, hop])
+      elif cost + step < best[0]:
+        visit(after, path + [after], cost + step, total)
+
+  missing = sorted(set(names) - set(periods))
+  if missing:
+    raise ValueError(f"periods: no period for {missing}; expected one per motion")
+  visit(start, [start], 0.0, 0.0)
+  if best[2] is None or math.isinf(best[0]):
+    raise ValueError(
+      f"no route from {names[start]!r} to {names[goal]!r} whose every transition has "
+      f"survivors within {max_seconds} s"
+    )
+  return best[2]
