@@ -18,6 +18,7 @@ from absl import app, flags
 
 from tmt_dmc import templates, utils
 from tmt_dmc.tensor import evaluation, storage, transitions
+from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.unified import SELECTIONS, UnifiedController
 
 FLAGS = flags.FLAGS
@@ -38,6 +39,11 @@ flags.DEFINE_float(
   None,
   "Beyond the paper: after a switch, raise the speed directive from the walker's own speed "
   "at this rate (m/s per s); unset: the requested speed at once, the paper's protocol.",
+)
+flags.DEFINE_float(
+  "delta",
+  None,
+  "Stability psi's neighbourhood half-width as a phase fraction (default: one cell either side).",
 )
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
@@ -69,9 +75,13 @@ def main(argv):
         f"--vocab={','.join(vocabulary)}"
       )
     tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  tables = None
+  if FLAGS.delta is not None and FLAGS.selection in ("quality", "outcome", "stability"):
+    tables = compute_quality(tensor, delta=FLAGS.delta)
   controller = UnifiedController(
     loaded,
     tensor,
+    tables=tables,
     selection=FLAGS.selection,
     max_wait_s=FLAGS.max_wait_s,
     value_threshold=FLAGS.value_threshold,
@@ -93,6 +103,7 @@ def main(argv):
     "selection": FLAGS.selection,
     "route": FLAGS.route,
     "route_max_s": FLAGS.route_max_s,
+    "delta": FLAGS.delta,
     "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
