@@ -78,7 +78,7 @@ for stage in $STAGES; do
     if wants goal; then
       goal=trot,canter,stand,sit
       record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --cells=12 \
-        --repetitions=2 --noresume
+        --repetitions=4 --noresume
       record "$R/tensor_goal/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=$goal --trials=50 --seed=0 --selection=quality \
         --json_out=$R/tensor_goal/evaluate_quality.json
