@@ -5,6 +5,7 @@ the loop reference, the queries against planted cells, and the file format again
 round trips, failing saves and damaged files.
 """
 
+import json
 import math
 import os
 
@@ -470,6 +471,34 @@ def test_plan_route_within_a_time_budget():
     plan_route(tensor, "trot", "jump", periods={"trot": 0.5}, max_seconds=2.0)
   with pytest.raises(ValueError, match="max_seconds"):
     plan_route(tensor, "trot", "jump", periods=periods, max_seconds=0.0)
+
+
+def test_plan_route_by_measured_reliability(tmp_path):
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 4, 4, 5))  # every edge survives: direct
+  assert len(plan_route(tensor, "trot", "jump")) == 1
+  # Measured: trot -> jump fails a tenth of the time, the detour never does.
+  measured = {("trot", "jump"): 0.9, ("trot", "canter"): 1.0, ("canter", "jump"): 1.0}
+  route = plan_route(tensor, "trot", "jump", reliability=measured)
+  assert [(t.source, t.destination) for t in route] == [("trot", "canter"), ("canter", "jump")]
+  # A detour is no better when a hop of it is measured as unreliable as the direct edge.
+  measured[("canter", "jump")] = 0.9
+  assert len(plan_route(tensor, "trot", "jump", reliability=measured)) == 1
+  with pytest.raises(ValueError, match="motion names"):
+    plan_route(tensor, "trot", "jump", reliability={("trot", "sit"): 0.5})
+  with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+    plan_route(tensor, "trot", "jump", reliability={("trot", "jump"): 1.5})
+  # From a tensor.evaluate JSON.
+  from tmt_dmc.tensor.evaluation import load_reliability
+
+  path = tmp_path / "evaluate.json"
+  path.write_text(json.dumps({"success": {"trot:jump": 0.9, "canter:jump": 1.0}}))
+  assert load_reliability(path, VOCAB) == {("trot", "jump"): 0.9, ("canter", "jump"): 1.0}
+  path.write_text(json.dumps({"success": {"trot:sit": 0.9}}))
+  with pytest.raises(ValueError, match="not of the vocabulary"):
+    load_reliability(path, VOCAB)
+  path.write_text("[1, 2]")
+  with pytest.raises(ValueError, match="tensor.evaluate"):
+    load_reliability(path, VOCAB)
 
 
 def test_edge_cost():

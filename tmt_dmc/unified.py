@@ -58,6 +58,7 @@ class UnifiedController:
     speed_ramp=None,
     seed=0,
     route_max_s=None,
+    route_reliability=None,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -80,6 +81,8 @@ class UnifiedController:
     if route_max_s is not None and not route_max_s > 0.0:
       raise ValueError(f"route_max_s is in seconds, > 0 (or None: any); got {route_max_s}")
     self.route_max_s = route_max_s
+    # route_reliability: measured success rates per pair to rate routes by (`plan_route`).
+    self.route_reliability = route_reliability
     # Beyond the paper: with speed_ramp (m/s per s) a switch into a moving motion starts
     # its speed directive at the walker's own forward speed (within the destination's
     # range) and raises it to the requested one at that rate, instead of asking a
@@ -163,6 +166,7 @@ class UnifiedController:
             motion,
             periods={name: template.period for name, template in self.templates.items()},
             max_seconds=self.route_max_s,
+            reliability=self.route_reliability,
           )
           hops = [t.destination for t in route]
           if len(hops) > 1:

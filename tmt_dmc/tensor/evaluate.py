@@ -34,6 +34,12 @@ flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more r
 flags.DEFINE_float(
   "route_max_s", None, "--route: only routes expected to arrive within this many seconds."
 )
+flags.DEFINE_string(
+  "route_reliability",
+  None,
+  "--route: rate routes by the success rates of this tensor.evaluate JSON (measure them "
+  "with another --seed) instead of the tensor's alive fractions.",
+)
 flags.DEFINE_float(
   "speed_ramp",
   None,
@@ -75,6 +81,12 @@ def main(argv):
         f"--vocab={','.join(vocabulary)}"
       )
     tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  reliability = None
+  if FLAGS.route_reliability:
+    try:
+      reliability = evaluation.load_reliability(FLAGS.route_reliability, vocabulary)
+    except ValueError as error:
+      raise app.UsageError(str(error)) from error
   tables = None
   if FLAGS.delta is not None and FLAGS.selection in ("quality", "outcome", "stability"):
     tables = compute_quality(tensor, delta=FLAGS.delta)
@@ -87,6 +99,7 @@ def main(argv):
     value_threshold=FLAGS.value_threshold,
     route=FLAGS.route,
     route_max_s=FLAGS.route_max_s,
+    route_reliability=reliability,
     speed_ramp=FLAGS.speed_ramp,
     seed=FLAGS.seed,
   )
@@ -103,6 +116,7 @@ def main(argv):
     "selection": FLAGS.selection,
     "route": FLAGS.route,
     "route_max_s": FLAGS.route_max_s,
+    "route_reliability": FLAGS.route_reliability,
     "delta": FLAGS.delta,
     "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,

@@ -38,6 +38,29 @@ def parse_pairs(texts, vocabulary):
   return pairs
 
 
+def load_reliability(path, vocabulary):
+  """{(m, n): success rate} from a `tensor.evaluate` JSON, for `plan_route(reliability=)`.
+
+  Raises ValueError (naming the file) for a file that is not such a JSON, or one whose
+  pairs are not of `vocabulary`.
+  """
+  import json
+
+  try:
+    with open(path) as handle:
+      success = json.load(handle)["success"]
+    pairs = {tuple(key.split(":")): float(rate) for key, rate in success.items()}
+  except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+    raise ValueError(
+      f"{path}: expected the JSON of python -m tmt_dmc.tensor.evaluate (a 'success' map of "
+      f"'source:destination' to rates); {error}"
+    ) from error
+  foreign = sorted(":".join(p) for p in pairs if len(p) != 2 or not set(p) <= set(vocabulary))
+  if foreign:
+    raise ValueError(f"{path}: pairs {foreign} are not of the vocabulary {list(vocabulary)}")
+  return pairs
+
+
 def evaluate_pairs(
   controller,
   vocabulary,

@@ -273,19 +273,21 @@ def top_k(tables_or_tensor, source, destination, k, preferences=None, selection=
   ]
 
 
-def edge_cost(transition, best_quality, tie_break=1e-3):
+def edge_cost(transition, best_quality, tie_break=1e-3, alive=None):
   """The cost of one hop of `plan_route`: −log η_w(δ) + tie_break · (2 − Q_w / Q_best).
 
   −log of the alive fraction at the edge's best cell, so a route's cost is −log of the
   product of its hops' alive fractions (its survival odds, hops taken as independent);
   plus a small tie-break: `tie_break` per hop (fewer hops at equal reliability) and up to
   `tie_break` more as the edge's quality falls below `best_quality`, the best edge's.
-  Non-negative, as Dijkstra needs; infinite for an edge nobody survives.
+  Non-negative, as Dijkstra needs; infinite for an edge nobody survives. alive: a
+  survival rate to use instead of the tensor's (e.g. one measured by `tensor.evaluate`).
   """
-  if transition.alive_fraction <= 0.0:
+  alive = transition.alive_fraction if alive is None else float(alive)
+  if alive <= 0.0:
     return math.inf
   shortfall = 1.0 - transition.quality / best_quality if best_quality > 0.0 else 1.0
-  return -math.log(transition.alive_fraction) + tie_break * (1.0 + shortfall)
+  return -math.log(alive) + tie_break * (1.0 + shortfall)
 
 
 # An intermediate motion is played for a whole cycle, then the next hop waits for its source
@@ -312,6 +314,7 @@ def plan_route(
   tie_break=1e-3,
   periods=None,
   max_seconds=None,
+  reliability=None,
 ):
   """The most reliable chain of transitions from `source` to `destination` (Dijkstra).
 
@@ -329,6 +332,10 @@ def plan_route(
     periods, max_seconds: if max_seconds is given, only routes expected to take at most
       that long (`route_seconds`, with the motions' `periods`) are considered; the direct
       transition always is. A route through stand or sit (2 s cycles) takes over 3 s.
+    reliability: {(source name, destination name): success rate in [0, 1]} to rate those
+      edges by instead of the tensor's neighbourhood alive fraction: the rates a
+      `tensor.evaluate` run measured (`evaluation.load_reliability`), say. Measure them
+      on other trials (another seed) than the ones you judge the routes by.
 
   Returns:
     The route's `Transition`s, in order (one for a direct route).
@@ -348,7 +355,11 @@ def plan_route(
   if min_quality is not None:
     edges = {key: edge for key, edge in edges.items() if edge.quality >= float(min_quality)}
   best_quality = max((edge.quality for edge in edges.values()), default=0.0)
-  costs = {key: edge_cost(edge, best_quality, tie_break) for key, edge in edges.items()}
+  measured = _reliability_by_index(tables.vocabulary, reliability)
+  costs = {
+    key: edge_cost(edge, best_quality, tie_break, alive=measured.get(key))
+    for key, edge in edges.items()
+  }
   if max_seconds is not None:
     return _timed_route(tables, edges, costs, start, goal, periods, float(max_seconds))
   distance = {start: 0.0}
@@ -381,6 +392,23 @@ def plan_route(
     route.append(previous[route[-1]])
   route.reverse()
   return [edges[(a, b)] for a, b in zip(route[:-1], route[1:], strict=True)]
+
+
+def _reliability_by_index(vocabulary, reliability):
+  if reliability is None:
+    return {}
+  out = {}
+  for pair, rate in dict(reliability).items():
+    if not (isinstance(pair, tuple) and len(pair) == 2 and set(pair) <= set(vocabulary)):
+      raise ValueError(
+        f"reliability: keys are (source, destination) motion names of {list(vocabulary)}; "
+        f"got {pair!r}"
+      )
+    rate = float(rate)
+    if not 0.0 <= rate <= 1.0:
+      raise ValueError(f"reliability: a success rate in [0, 1] for {pair}; got {rate}")
+    out[(vocabulary.index(pair[0]), vocabulary.index(pair[1]))] = rate
+  return out
 
 
 def _timed_route(tables, edges, costs, start, goal, periods, max_seconds):
