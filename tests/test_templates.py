@@ -81,11 +81,14 @@ def test_training_is_deterministic_under_a_seed(tmp_path):
   assert first["metadata"]["samples"] == 512 == second["metadata"]["samples"]
 
 
-def test_training_improves_the_reward(tmp_path):
+@pytest.mark.parametrize("overlap", [False, True], ids=["sync", "overlapped"])
+def test_training_improves_the_reward(tmp_path, overlap):
   """A small learning smoke test: PPO raises the trot imitation reward within 80k frames.
 
-  (40k frames raised it by 0.01-0.02 only, within what another CPU's rounding moves it.)"""
+  (40k frames raised it by 0.01-0.02 only, within what another CPU's rounding moves it.)
+  Overlapped too: without the decoupled correction for its one-update lag, it gained 0.01."""
   config = tiny_config(
+    **({"overlap": True} if overlap else {}),
     num_worlds=64,
     steps_per_batch=32,
     hidden=[64, 64],
@@ -506,31 +509,6 @@ def test_overlapped_collection_passes_on_collector_errors():
 def test_overlapped_training_refuses_an_entropy_bonus(tmp_path):
   with pytest.raises(ValueError, match="entropy_coef"):
     train.train(tiny_config(overlap=True, entropy_coef=0.01), str(tmp_path), 256, 1, progress=False)
-
-
-def test_overlapped_training_improves_the_reward(tmp_path):
-  """The learning smoke test of `test_training_improves_the_reward`, overlapped."""
-  config = tiny_config(
-    num_worlds=64,
-    steps_per_batch=32,
-    hidden=[64, 64],
-    minibatch=512,
-    epochs=4,
-    learning_rate=1e-3,
-    init_other_motions=0.0,
-    overlap=True,
-  )
-  train.train(
-    config, str(tmp_path), total_frames=81920, max_hours=1, progress=False, checkpoint_every=100
-  )
-  import csv
-  import glob
-
-  (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
-  with open(path) as handle:
-    rewards = [float(row[1]) for row in csv.reader(handle)]
-  assert len(rewards) == 40
-  assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.03, rewards
 
 
 def test_overlapped_collection_keeps_its_own_exploration_mode():
