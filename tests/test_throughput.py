@@ -117,9 +117,25 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
   )
   assert completed.returncode == 0, completed.stderr[-2000:]
   results = json.loads(out.read_text())
-  # One run with the update on one thread, one on both cores, side by side.
-  assert [run["update_threads"] for run in results["runs"]] == [1, 2]
+  # One run per mode, one after the other: the update on one thread, on both cores, and
+  # overlapped with the collection.
+  assert [run["mode"] for run in results["runs"]] == ["one_thread", "sync", "overlap"]
+  assert [run["update_threads"] for run in results["runs"]] == [1, 2, 2]
   for run in results["runs"]:
     assert run["samples"] >= 64 and run["samples_per_hour"] > 0
     assert run["collect_s_median"] > 0 and run["update_s_median"] > 0
-  assert results["ratio_all_cores_to_one_thread_update"] > 0
+  assert set(results["ratios"]) == {"sync_to_one_thread", "overlap_to_sync"}
+  assert all(ratio > 0 for ratio in results["ratios"].values())
+
+
+def test_training_benchmark_refuses_an_unknown_mode():
+  completed = subprocess.run(
+    [sys.executable, "-m", "benchmarks.training", "--modes=sync,async", "--seconds=1"],
+    cwd=REPO_ROOT,
+    env=dict(os.environ, OMP_NUM_THREADS="1"),
+    capture_output=True,
+    text=True,
+    timeout=120,
+  )
+  assert completed.returncode != 0
+  assert "unknown ['async']" in completed.stderr
