@@ -458,8 +458,12 @@ def test_plan_route_within_a_time_budget():
   fill(tensor, "trot", "jump", alive=alive)
   (hop, last) = plan_route(tensor, "trot", "jump")  # the detour, when time is no object
   periods = {"trot": 0.5, "canter": 2.0, "jump": 0.5}
-  expected = hop.wait_s + hop.duration + 1.5 * 2.0 + last.wait_s + last.duration
+  # Half a trot cycle's wait, the hops, 1.5 canter cycles, a jump cycle to settle.
+  expected = 0.25 + hop.wait_s + hop.duration + 1.5 * 2.0 + last.wait_s + last.duration + 0.5
   assert route_seconds([hop, last], periods) == pytest.approx(expected)
+  from tmt_dmc.tensor import queries, transitions
+
+  assert queries.SETTLE_WINDOW_MAX_S == transitions.STABLE_WINDOW_MAX_S
   # Playing the canter for 1.5 of its 2 s cycles does not fit 2 s: the direct edge it is.
   (direct,) = plan_route(tensor, "trot", "jump", periods=periods, max_seconds=2.0)
   assert (direct.source, direct.destination) == ("trot", "jump")

@@ -293,16 +293,34 @@ def edge_cost(transition, best_quality, tie_break=1e-3, alive=None):
 # An intermediate motion is played for a whole cycle, then the next hop waits for its source
 # phase: on average half a cycle more.
 INTERMEDIATE_CYCLES = 1.5
+# The first hop waits for its source phase: on average half a cycle of the source.
+FIRST_WAIT_CYCLES = 0.5
+# The destination has settled once it has played one stability window: a cycle, at most
+# this long (`transitions.STABLE_WINDOW_MAX_S`, which a test keeps equal).
+SETTLE_WINDOW_MAX_S = 1.0
+
+
+def _fixed_seconds(source, destination, periods):
+  """What every route from source to destination spends outside its hops and intermediates."""
+  return FIRST_WAIT_CYCLES * float(periods[source]) + min(
+    float(periods[destination]), SETTLE_WINDOW_MAX_S
+  )
 
 
 def route_seconds(route, periods):
-  """The expected time a route takes: its hops' waits and durations, and for each motion in
-  between `INTERMEDIATE_CYCLES` of its cycle (`periods`: motion name -> period, s)."""
-  missing = sorted({t.destination for t in route[:-1]} - set(periods))
+  """The expected time from a request until its destination has settled along `route`.
+
+  The first hop's wait for its source phase (half a source cycle), the hops' waits and
+  durations, `INTERMEDIATE_CYCLES` of each motion in between, and one stability window of
+  the destination (`periods`: motion name -> period, s).
+  """
+  names = {route[0].source} | {t.destination for t in route}
+  missing = sorted(names - set(periods))
   if missing:
     raise ValueError(f"periods: no period for {missing}; expected one per motion")
   hops = sum(t.wait_s + t.duration for t in route)
-  return hops + sum(INTERMEDIATE_CYCLES * float(periods[t.destination]) for t in route[:-1])
+  between = sum(INTERMEDIATE_CYCLES * float(periods[t.destination]) for t in route[:-1])
+  return _fixed_seconds(route[0].source, route[-1].destination, periods) + hops + between
 
 
 def plan_route(
@@ -329,9 +347,10 @@ def plan_route(
     min_quality: if given, edges of lower quality are left out.
     tie_break: the tie-break's scale (>= 0; keep it well below −log of the alive fractions
       you care to tell apart).
-    periods, max_seconds: if max_seconds is given, only routes expected to take at most
-      that long (`route_seconds`, with the motions' `periods`) are considered; the direct
-      transition always is. A route through stand or sit (2 s cycles) takes over 3 s.
+    periods, max_seconds: if max_seconds is given, only routes whose destination is
+      expected to have settled within that long (`route_seconds`, with the motions'
+      `periods`) are considered; the direct transition always is. A route through stand or
+      sit (2 s cycles) takes over 3 s.
     reliability: {(source name, destination name): success rate in [0, 1]} to rate those
       edges by instead of the tensor's neighbourhood alive fraction: the rates a
       `tensor.evaluate` run measured (`evaluation.load_reliability`), say. Measure them
@@ -444,7 +463,7 @@ def _timed_route(tables, edges, costs, start, goal, periods, max_seconds):
   missing = sorted(set(names) - set(periods))
   if missing:
     raise ValueError(f"periods: no period for {missing}; expected one per motion")
-  visit(start, [start], 0.0, 0.0)
+  visit(start, [start], 0.0, _fixed_seconds(names[start], names[goal], periods))
   if best[2] is None or math.isinf(best[0]):
     raise ValueError(
       f"no route from {names[start]!r} to {names[goal]!r} whose every transition has "
