@@ -76,13 +76,14 @@ class UnifiedController:
     # playing each intermediate motion for a cycle before the next hop.
     self.route = bool(route) and selection in ("quality", "outcome", "stability")
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
-    # route_max_s: only routes expected to arrive within this many seconds
-    # (`queries.route_seconds`); None: any.
+    # route_max_s: only routes whose destination is expected to have settled within this
+    # many seconds (`queries.route_seconds`); None: any.
     if route_max_s is not None and not route_max_s > 0.0:
       raise ValueError(f"route_max_s is in seconds, > 0 (or None: any); got {route_max_s}")
     self.route_max_s = route_max_s
     # route_reliability: measured success rates per pair to rate routes by (`plan_route`).
     self.route_reliability = route_reliability
+    self._route_of = {}  # (source, destination) -> hops: the tables do not change
     # Beyond the paper: with speed_ramp (m/s per s) a switch into a moving motion starts
     # its speed directive at the walker's own forward speed (within the destination's
     # range) and raises it to the requested one at that rate, instead of asking a
@@ -160,15 +161,7 @@ class UnifiedController:
         self.routes.pop(world, None)
         source_name = runner.names[int(runner.active[world])]
         if self.route and source_name != motion:
-          route = queries.plan_route(
-            self.tables,
-            source_name,
-            motion,
-            periods={name: template.period for name, template in self.templates.items()},
-            max_seconds=self.route_max_s,
-            reliability=self.route_reliability,
-          )
-          hops = [t.destination for t in route]
+          hops = self._route_hops(source_name, motion)
           if len(hops) > 1:
             self.routes[world] = (hops[1:], directive)
             self.request(runner, [world], hops[0], directive, _hop=True)
@@ -184,6 +177,22 @@ class UnifiedController:
         continue
       wait, omega, score = self.plan(runner, world, destination, omega_range, waits)
       self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
+
+  def _route_hops(self, source, destination):
+    """The motions a request from source to destination goes through (`plan_route`), once
+    per pair rather than once per world."""
+    key = (source, destination)
+    if key not in self._route_of:
+      route = queries.plan_route(
+        self.tables,
+        source,
+        destination,
+        periods={name: template.period for name, template in self.templates.items()},
+        max_seconds=self.route_max_s,
+        reliability=self.route_reliability,
+      )
+      self._route_of[key] = [t.destination for t in route]
+    return self._route_of[key]
 
   def clear_requests(self):
     """Forgets every world's pending request and route: for a new batch of episodes in the

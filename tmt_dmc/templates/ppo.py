@@ -234,8 +234,8 @@ class OverlappedCollection:
   and the collection each leave cores idle (the policy, rewards and observations run in
   one Python thread between the physics threads' steps), so running them side by side
   fills them. The price is a fixed policy lag: batch k+1 is collected with the weights of
-  the update on batch k-1, corrected for as decoupled PPO does (`_decouple`). The schedule is fixed (the thread waits
-  for those weights), so a seeded run replays exactly.
+  the update on batch k-1, corrected for as decoupled PPO does (`_decouple`). The
+  schedule is fixed (the thread waits for those weights), so a seeded run replays exactly.
   """
 
   def __init__(self, collector, policy):

@@ -32,7 +32,9 @@ flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
 flags.DEFINE_float(
-  "route_max_s", None, "--route: only routes expected to arrive within this many seconds."
+  "route_max_s",
+  None,
+  "--route: only routes whose destination is expected to have settled within this many seconds.",
 )
 flags.DEFINE_string(
   "route_reliability",
