@@ -39,6 +39,8 @@ TABLES = (
   "variance",
   "stability",
   "quality",
+  "neighbourhood_consolidated",
+  "smoothed_quality",
 )
 
 
@@ -411,6 +413,35 @@ def test_ablation_selections_choose_their_tables_argmax():
     top_k(tables, "canter", "jump", 3, selection="random")
 
 
+def test_smoothed_quality_passes_over_a_lucky_cell():
+  # Everywhere safe and alike (Γ = e^−0.5), except a 3×3 block round (2, 2) of canter→jump
+  # where half the samples fell; its centre's own four samples all survived, fast and
+  # accurate (Γ = 2): the luck of a fine grid. Q trusts the centre's own Γ, Q̄ its block's.
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
+    tensor.set_samples("canter", "jump", i, j, [0, 1], **dead)
+  tensor.set_samples(
+    "canter", "jump", 2, 2, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2
+  )
+  tables = quality(tensor)
+  safe = math.exp(-0.5)
+  near_alive = (4 + 8 * 2) / 36
+  near_gamma = (4 * 2 + 8 * 2 * safe) / 36
+  assert tables.alive_fraction[1, 2, 2, 2] == pytest.approx(near_alive)
+  assert tables.neighbourhood_consolidated[1, 2, 2, 2] == pytest.approx(near_gamma)
+  assert tables.smoothed_quality[1, 2, 2, 2] == pytest.approx(
+    tables.stability[1, 2, 2, 2] * near_gamma
+  )
+  # Far from the block, the neighbourhood's mean is the cell's own.
+  assert tables.neighbourhood_consolidated[1, 6, 2, 6] == pytest.approx(safe)
+  assert best_transition(tables, "canter", "jump").source_cell == 2
+  smoothed = best_transition(tables, "canter", "jump", selection="smoothed")
+  assert smoothed.selection == "smoothed"
+  assert min(abs(smoothed.source_cell - 2), abs(smoothed.destination_cell - 2)) >= 2
+  assert top_k(tables, "canter", "jump", 1, selection="smoothed")[0] == smoothed
+
+
 def test_query_bad_inputs():
   tensor = planted()
   with pytest.raises(ValueError, match=r"unknown motion 'gallop'.*'trot'"):
@@ -638,3 +669,28 @@ def test_merge_update_and_resume_chunk_by_chunk(tmp_path):
   stale.metadata["templates"] = {"trot": "aa", "canter": "zz", "jump": "cc"}
   with pytest.raises(ValueError, match=r"template hashes differ for \['canter'\]"):
     storage.merge(whole, stale)
+
+
+def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
+  from benchmarks import selection_truth
+
+  # The lucky cell of the test above, and a held-out tensor where that cell falls half
+  # the time: Q's pick scores 0.5 there, Q̄'s (a safe cell) 1.0.
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
+    tensor.set_samples("canter", "jump", i, j, [0, 1], **dead)
+  tensor.set_samples(
+    "canter", "jump", 2, 2, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2
+  )
+  truth = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
+  truth.set_samples("canter", "jump", 2, 2, [0, 1], **dead)
+  results, alive = selection_truth.compare(tensor, truth, ["quality", "smoothed"])
+  assert alive[1, 2, 2, 2] == 0.5
+  picked = results["quality"]["pairs"]["canter:jump"]
+  assert picked["cell"] == [2, 2] and picked["in_sample_alive"] == 1.0
+  assert picked["held_out_alive"] == 0.5 and results["quality"]["min"] == 0.5
+  assert results["smoothed"]["pairs"]["canter:jump"]["held_out_alive"] == 1.0
+  assert results["smoothed"]["min"] == 1.0
+  with pytest.raises(ValueError, match="vocabulary and grid"):
+    selection_truth.compare(tensor, TransitionTensor.empty(VOCAB, 6, 8, 4), ["quality"])

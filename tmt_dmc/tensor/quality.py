@@ -17,6 +17,12 @@ the (population) variance of Γ; the stability and the quality are
   ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)),   β = 0.015,
   Q_w = ψ_w(δ) · Γ_w.
 
+Beyond the paper, the smoothed quality Q̄_w = ψ_w(δ) · Γ̄_w(δ) takes Γ's mean over the same
+neighbourhood instead of the cell's own. A cell's Γ is a mean of a few repetitions, so the
+argmax of Q over many fine cells picks the luckiest of them (with 24×24 cells of 4
+repetitions, cells whose four samples all survived where twelve more say 0.67-0.83); the
+neighbourhood's mean is the less noisy estimate of what a switch there will give.
+
 `quality` computes every table at once with cyclic window sums (cumulative sums over a
 circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the
 same by plain loops, for the tests and the benchmark only.
@@ -30,7 +36,7 @@ import numpy as np
 from tmt_dmc.tensor.outcomes import _index
 
 BETA = 0.015
-SELECTIONS = ("quality", "outcome", "stability")
+SELECTIONS = ("quality", "outcome", "stability", "smoothed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +80,8 @@ class QualityTables:
     variance: ζ_w(δ), the variance of Γ over the neighbourhood's valid samples.
     stability: ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)); 0 where the cell has no valid sample.
     quality: Q_w = ψ_w(δ) · Γ_w.
+    neighbourhood_consolidated: Γ̄_w(δ), Γ's mean over the neighbourhood's valid samples.
+    smoothed_quality: Q̄_w = ψ_w(δ) · Γ̄_w(δ) (beyond the paper; see the module docstring).
   """
 
   vocabulary: tuple
@@ -92,6 +100,8 @@ class QualityTables:
   variance: np.ndarray
   stability: np.ndarray
   quality: np.ndarray
+  neighbourhood_consolidated: np.ndarray
+  smoothed_quality: np.ndarray
 
   @property
   def source_phases(self):
@@ -105,9 +115,12 @@ class QualityTables:
     return _index(self.vocabulary, motion)
 
   def table(self, selection="quality"):
-    """The table a selection maximizes: "quality" (Q), "outcome" (Γ) or "stability" (ψ)."""
+    """The table a selection maximizes: "quality" (Q), "outcome" (Γ), "stability" (ψ) or
+    "smoothed" (Q̄)."""
     if selection == "quality":
       return self.quality
+    if selection == "smoothed":
+      return self.smoothed_quality
     if selection == "outcome":
       return self.consolidated
     if selection == "stability":
@@ -235,6 +248,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
   variance = np.maximum(_ratio(window(squares), near_samples, 0.0) - near_mean**2, 0.0)
   alive_fraction = _ratio(window(alive), near_samples, 0.0)
   stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
+  near_consolidated = np.where(near_samples > 0, near_mean + shift[..., 0], 0.0)
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=tensor.source_cells,
@@ -252,6 +266,8 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
     variance=variance,
     stability=stability,
     quality=stability * consolidated,
+    neighbourhood_consolidated=near_consolidated,
+    smoothed_quality=stability * near_consolidated,
   )
 
 
@@ -291,6 +307,8 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
       "variance",
       "stability",
       "quality",
+      "neighbourhood_consolidated",
+      "smoothed_quality",
     )
   }
   for name in ("duration", "effort", "accuracy"):
@@ -337,6 +355,8 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
           tables["variance"][m, i, n, j] = variance
           tables["stability"][m, i, n, j] = stability
           tables["quality"][m, i, n, j] = stability * tables["consolidated"][m, i, n, j]
+          tables["neighbourhood_consolidated"][m, i, n, j] = mean
+          tables["smoothed_quality"][m, i, n, j] = stability * mean
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=sources,
