@@ -4,7 +4,7 @@ r"""How reliable is the cell each selection picks? Scored on a held-out tensor.
       --tensor=out/sit_trot_jump_24x4.npz --truth=out/sit_trot_jump_24x12_seed1.npz \
       --json_out=benchmarks/results/tensor_selection/truth.json --plot=PATH.png
 
-Each selection ("quality", the paper's Q; "smoothed", Q̄; "stability"; "outcome") picks its
+Each selection ("quality", the paper's Q; "cautious", Q̃; "stability"; "outcome") picks its
 argmax cell of every pair from --tensor; the score is that cell's alive fraction in
 --truth, a tensor of the same grid built with another seed (and more repetitions), so
 it was not used to choose. In-sample, every argmax looks perfect: its own few samples
@@ -36,7 +36,7 @@ flags.DEFINE_string("json_out", None, "Where to write the results.")
 flags.DEFINE_string("plot", None, "Where to write the PNG.")
 flags.mark_flag_as_required("truth")
 
-MARKERS = {"quality": "*", "smoothed": "o", "stability": "s", "outcome": "^"}
+MARKERS = {"quality": "*", "cautious": "o", "stability": "s", "outcome": "^"}
 
 
 def held_out_alive(truth):

@@ -219,15 +219,15 @@ def test_controller_drives_a_composer_task_the_same_way(templates):
   env.close()
 
 
-def test_smoothed_selection_follows_its_own_table(templates):
+def test_cautious_selection_follows_its_own_table(templates):
   tables = quality(_populate(templates))
-  # Q and Q̄ disagree: Q's best is the cell at wait 20 (above), Q̄'s the one at once.
+  # Q and Q̃ disagree: Q's best is the cell at wait 20 (above), Q̃'s the one at once.
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
-  tables.smoothed_quality[:] = 0.0
-  tables.smoothed_quality[0, 0, 1, 0] = 1.0
+  tables.cautious_quality[:] = 0.0
+  tables.cautious_quality[0, 0, 1, 0] = 1.0
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
-  for selection, steps, omega in (("quality", 20, 0.5), ("smoothed", 0, 0.0)):
+  for selection, steps, omega in (("quality", 20, 0.5), ("cautious", 0, 0.0)):
     controller = UnifiedController(templates, tables=tables, selection=selection, max_wait_s=2.0)
     worlds.reset_to_reference([0], 0, 0.0)
     controller.request(worlds, 0, "sit")

@@ -40,7 +40,7 @@ TABLES = (
   "stability",
   "quality",
   "neighbourhood_consolidated",
-  "smoothed_quality",
+  "cautious_quality",
 )
 
 
@@ -413,10 +413,10 @@ def test_ablation_selections_choose_their_tables_argmax():
     top_k(tables, "canter", "jump", 3, selection="random")
 
 
-def test_smoothed_quality_passes_over_a_lucky_cell():
-  # Everywhere safe and alike (Γ = e^−0.5), except a 3×3 block round (2, 2) of canter→jump
-  # where half the samples fell; its centre's own four samples all survived, fast and
-  # accurate (Γ = 2): the luck of a fine grid. Q trusts the centre's own Γ, Q̄ its block's.
+def lucky_cell_tensor():
+  """Everywhere safe and alike (Γ = e^−0.5), except a 3×3 block round (2, 2) of canter→jump
+  where half the samples fell; its centre's own four samples all survived, fast and
+  accurate (Γ = 2): the luck of a fine grid."""
   tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
   dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
   for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
@@ -424,22 +424,47 @@ def test_smoothed_quality_passes_over_a_lucky_cell():
   tensor.set_samples(
     "canter", "jump", 2, 2, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2
   )
-  tables = quality(tensor)
+  return tensor
+
+
+def test_cautious_quality_passes_over_a_lucky_cell():
+  # Q trusts the centre's own Γ; Q̃ no further than its block's mean.
+  tables = quality(lucky_cell_tensor())
   safe = math.exp(-0.5)
   near_alive = (4 + 8 * 2) / 36
   near_gamma = (4 * 2 + 8 * 2 * safe) / 36
   assert tables.alive_fraction[1, 2, 2, 2] == pytest.approx(near_alive)
   assert tables.neighbourhood_consolidated[1, 2, 2, 2] == pytest.approx(near_gamma)
-  assert tables.smoothed_quality[1, 2, 2, 2] == pytest.approx(
+  assert tables.cautious_quality[1, 2, 2, 2] == pytest.approx(
     tables.stability[1, 2, 2, 2] * near_gamma
   )
   # Far from the block, the neighbourhood's mean is the cell's own.
   assert tables.neighbourhood_consolidated[1, 6, 2, 6] == pytest.approx(safe)
   assert best_transition(tables, "canter", "jump").source_cell == 2
-  smoothed = best_transition(tables, "canter", "jump", selection="smoothed")
-  assert smoothed.selection == "smoothed"
-  assert min(abs(smoothed.source_cell - 2), abs(smoothed.destination_cell - 2)) >= 2
-  assert top_k(tables, "canter", "jump", 1, selection="smoothed")[0] == smoothed
+  cautious = best_transition(tables, "canter", "jump", selection="cautious")
+  assert cautious.selection == "cautious"
+  assert min(abs(cautious.source_cell - 2), abs(cautious.destination_cell - 2)) >= 2
+  assert top_k(tables, "canter", "jump", 1, selection="cautious")[0] == cautious
+
+
+def test_cautious_quality_keeps_a_cells_own_falls():
+  # The other way round: a cell whose own samples half fell, amid fast, safe neighbours
+  # (Γ = 1 each). Its neighbourhood's mean (0.94) hides the falls; the minimum does not.
+  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
+  for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
+    tensor.set_samples(
+      "canter", "jump", i, j, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=1
+    )
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  tensor.set_samples("canter", "jump", 2, 2, [0, 1], **dead)
+  tensor.set_samples("canter", "jump", 2, 2, [2, 3], alive=True, duration=0, effort=1, accuracy=1)
+  tables = quality(tensor)
+  assert tables.neighbourhood_consolidated[1, 2, 2, 2] == pytest.approx(34 / 36)
+  assert tables.consolidated[1, 2, 2, 2] == pytest.approx(0.5)
+  assert tables.cautious_quality[1, 2, 2, 2] == pytest.approx(tables.stability[1, 2, 2, 2] * 0.5)
+  cautious = best_transition(tables, "canter", "jump", selection="cautious")
+  assert (cautious.source_cell, cautious.destination_cell) != (2, 2)
+  assert tables.cell_alive_fraction[1, cautious.source_cell, 2, cautious.destination_cell] == 1.0
 
 
 def test_query_bad_inputs():
@@ -674,23 +699,18 @@ def test_merge_update_and_resume_chunk_by_chunk(tmp_path):
 def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
   from benchmarks import selection_truth
 
-  # The lucky cell of the test above, and a held-out tensor where that cell falls half
-  # the time: Q's pick scores 0.5 there, Q̄'s (a safe cell) 1.0.
-  tensor = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
+  # The lucky cell, and a held-out tensor where that cell falls half the time: Q's pick
+  # scores 0.5 there, Q̃'s (a safe cell) 1.0.
+  tensor = lucky_cell_tensor()
   dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
-  for i, j in [(1, 1), (1, 2), (1, 3), (2, 1), (2, 3), (3, 1), (3, 2), (3, 3)]:
-    tensor.set_samples("canter", "jump", i, j, [0, 1], **dead)
-  tensor.set_samples(
-    "canter", "jump", 2, 2, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2
-  )
   truth = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
   truth.set_samples("canter", "jump", 2, 2, [0, 1], **dead)
-  results, alive = selection_truth.compare(tensor, truth, ["quality", "smoothed"])
+  results, alive = selection_truth.compare(tensor, truth, ["quality", "cautious"])
   assert alive[1, 2, 2, 2] == 0.5
   picked = results["quality"]["pairs"]["canter:jump"]
   assert picked["cell"] == [2, 2] and picked["in_sample_alive"] == 1.0
   assert picked["held_out_alive"] == 0.5 and results["quality"]["min"] == 0.5
-  assert results["smoothed"]["pairs"]["canter:jump"]["held_out_alive"] == 1.0
-  assert results["smoothed"]["min"] == 1.0
+  assert results["cautious"]["pairs"]["canter:jump"]["held_out_alive"] == 1.0
+  assert results["cautious"]["min"] == 1.0
   with pytest.raises(ValueError, match="vocabulary and grid"):
     selection_truth.compare(tensor, TransitionTensor.empty(VOCAB, 6, 8, 4), ["quality"])

@@ -28,7 +28,7 @@ from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import quality as compute_quality
 
-SELECTIONS = ("quality", "outcome", "stability", "smoothed", "random", "value")
+SELECTIONS = ("quality", "outcome", "stability", "cautious", "random", "value")
 # Destination phases the value-function strategy compares at each step.
 VALUE_PHASES = 24
 
@@ -74,7 +74,7 @@ class UnifiedController:
     # Beyond the paper: with route=True a request whose direct transition is less
     # reliable than a chain through other motions follows that chain (`plan_route`),
     # playing each intermediate motion for a cycle before the next hop.
-    self.route = bool(route) and selection in ("quality", "outcome", "stability", "smoothed")
+    self.route = bool(route) and selection in ("quality", "outcome", "stability", "cautious")
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
     # route_max_s: only routes whose destination is expected to have settled within this
     # many seconds (`queries.route_seconds`); None: any.

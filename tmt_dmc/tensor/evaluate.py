@@ -90,7 +90,7 @@ def main(argv):
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   tables = None
-  if FLAGS.delta is not None and FLAGS.selection in ("quality", "outcome", "stability", "smoothed"):
+  if FLAGS.delta is not None and FLAGS.selection in ("quality", "outcome", "stability", "cautious"):
     tables = compute_quality(tensor, delta=FLAGS.delta)
   controller = UnifiedController(
     loaded,

@@ -17,11 +17,13 @@ the (population) variance of Γ; the stability and the quality are
   ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)),   β = 0.015,
   Q_w = ψ_w(δ) · Γ_w.
 
-Beyond the paper, the smoothed quality Q̄_w = ψ_w(δ) · Γ̄_w(δ) takes Γ's mean over the same
-neighbourhood instead of the cell's own. A cell's Γ is a mean of a few repetitions, so the
-argmax of Q over many fine cells picks the luckiest of them (with 24×24 cells of 4
-repetitions, cells whose four samples all survived where twelve more say 0.67-0.83); the
-neighbourhood's mean is the less noisy estimate of what a switch there will give.
+Beyond the paper, the cautious quality Q̃_w = ψ_w(δ) · min(Γ_w, Γ̄_w(δ)) trusts a cell's Γ no
+further than the mean Γ̄_w(δ) of its neighbourhood. A cell's Γ is a mean of a few
+repetitions, so the argmax of Q over many fine cells picks the luckiest of them: with
+24×24 cells of 4 repetitions, cells whose four samples all survived and stabilized at
+once where twelve more samples say 0.67-0.83 (`benchmarks.selection_truth`). The minimum
+keeps the cell's own evidence too: at 12×12 cells, where neighbours differ for real,
+the neighbourhood's mean alone picked cells whose own samples fell.
 
 `quality` computes every table at once with cyclic window sums (cumulative sums over a
 circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the
@@ -36,7 +38,7 @@ import numpy as np
 from tmt_dmc.tensor.outcomes import _index
 
 BETA = 0.015
-SELECTIONS = ("quality", "outcome", "stability", "smoothed")
+SELECTIONS = ("quality", "outcome", "stability", "cautious")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,7 +83,8 @@ class QualityTables:
     stability: ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)); 0 where the cell has no valid sample.
     quality: Q_w = ψ_w(δ) · Γ_w.
     neighbourhood_consolidated: Γ̄_w(δ), Γ's mean over the neighbourhood's valid samples.
-    smoothed_quality: Q̄_w = ψ_w(δ) · Γ̄_w(δ) (beyond the paper; see the module docstring).
+    cautious_quality: Q̃_w = ψ_w(δ) · min(Γ_w, Γ̄_w(δ)) (beyond the paper; see the module
+      docstring).
   """
 
   vocabulary: tuple
@@ -101,7 +104,7 @@ class QualityTables:
   stability: np.ndarray
   quality: np.ndarray
   neighbourhood_consolidated: np.ndarray
-  smoothed_quality: np.ndarray
+  cautious_quality: np.ndarray
 
   @property
   def source_phases(self):
@@ -116,11 +119,11 @@ class QualityTables:
 
   def table(self, selection="quality"):
     """The table a selection maximizes: "quality" (Q), "outcome" (Γ), "stability" (ψ) or
-    "smoothed" (Q̄)."""
+    "cautious" (Q̃)."""
     if selection == "quality":
       return self.quality
-    if selection == "smoothed":
-      return self.smoothed_quality
+    if selection == "cautious":
+      return self.cautious_quality
     if selection == "outcome":
       return self.consolidated
     if selection == "stability":
@@ -267,7 +270,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
     stability=stability,
     quality=stability * consolidated,
     neighbourhood_consolidated=near_consolidated,
-    smoothed_quality=stability * near_consolidated,
+    cautious_quality=stability * np.minimum(consolidated, near_consolidated),
   )
 
 
@@ -308,7 +311,7 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
       "stability",
       "quality",
       "neighbourhood_consolidated",
-      "smoothed_quality",
+      "cautious_quality",
     )
   }
   for name in ("duration", "effort", "accuracy"):
@@ -356,7 +359,9 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
           tables["stability"][m, i, n, j] = stability
           tables["quality"][m, i, n, j] = stability * tables["consolidated"][m, i, n, j]
           tables["neighbourhood_consolidated"][m, i, n, j] = mean
-          tables["smoothed_quality"][m, i, n, j] = stability * mean
+          tables["cautious_quality"][m, i, n, j] = stability * min(
+            tables["consolidated"][m, i, n, j], mean
+          )
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=sources,
