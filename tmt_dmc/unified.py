@@ -3,7 +3,8 @@
 It takes requests (world, motion, control directive). On a request it looks ahead over
 the source phases its clock will actually visit within `max_wait_s` (one per control
 step), picks the step and destination phase with the best value of the selection's
-table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation), waits
+table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation; the
+cautious Q̃ of `tensor.quality`, beyond the paper, for fine grids), waits
 for that step, and then switches the world to the destination template at omega*. A
 newer request replaces a pending one; `cancel` drops it.
 

@@ -23,7 +23,9 @@ repetitions, so the argmax of Q over many fine cells picks the luckiest of them:
 24×24 cells of 4 repetitions, cells whose four samples all survived and stabilized at
 once where twelve more samples say 0.67-0.83 (`benchmarks.selection_truth`). The minimum
 keeps the cell's own evidence too: at 12×12 cells, where neighbours differ for real,
-the neighbourhood's mean alone picked cells whose own samples fell.
+the neighbourhood's mean alone picked cells whose own samples fell. Even so, at 12×12 Q̃
+does worse than Q (all six motions: 26 of 30 pairs >= 0.95 against 27), so it is meant for
+fine grids; Q stays the default.
 
 `quality` computes every table at once with cyclic window sums (cumulative sums over a
 circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the

@@ -8,7 +8,8 @@ the tables'), and motions by name.
 - `best_reachable`: the same over the source phases reached within a wait from now.
 - `top_k`: the k best cells, best first.
 - `selection=` picks the table maximized, for the paper's ablation: "quality" (Q),
-  "outcome" (Γ alone), "stability" (ψ alone), or "random" (switch at once, to a random
+  "outcome" (Γ alone), "stability" (ψ alone), "cautious" (Q̃, beyond the paper, for fine
+  grids: `tensor.quality`), or "random" (switch at once, to a random
   destination phase; needs `rng`, a `numpy.random.Generator`).
 - `plan_route`: beyond the paper, a route through intermediate motions when the direct
   transition is unreliable (Dijkstra; see its docstring for the edge cost).
@@ -138,7 +139,8 @@ def best_transition(
     source, destination: motion names of the vocabulary, different.
     preferences: `Preferences` for a tensor (or to check the tables').
     selection: "quality" (argmax Q, the paper's), "outcome" (argmax Γ), "stability"
-      (argmax ψ) or "random" (a random source and destination cell, from `rng`).
+      (argmax ψ), "cautious" (argmax Q̃ = ψ·min(Γ, Γ̄), beyond the paper: see
+      `tensor.quality`) or "random" (a random source and destination cell, from `rng`).
     rng: a `numpy.random.Generator`, for "random" only.
 
   Returns:
@@ -250,7 +252,7 @@ def best_reachable(
 def top_k(tables_or_tensor, source, destination, k, preferences=None, selection="quality"):
   """The `k` best cells (φ, ω) from `source` to `destination`, best first (ties: cell order).
 
-  `selection` is "quality", "outcome" or "stability" (see `best_transition`).
+  `selection` is "quality", "outcome", "stability" or "cautious" (see `best_transition`).
   """
   tables = tables_of(tables_or_tensor, preferences)
   m, n = _pair(tables, source, destination)
