@@ -23,9 +23,10 @@ repetitions, so the argmax of Q over many fine cells picks the luckiest of them:
 24×24 cells of 4 repetitions, cells whose four samples all survived and stabilized at
 once where twelve more samples say 0.67-0.83 (`benchmarks.selection_truth`). The minimum
 keeps the cell's own evidence too: at 12×12 cells, where neighbours differ for real,
-the neighbourhood's mean alone picked cells whose own samples fell. Even so, at 12×12 Q̃
-does worse than Q (all six motions: 26 of 30 pairs >= 0.95 against 27), so it is meant for
-fine grids; Q stays the default.
+the neighbourhood's mean alone picked cells whose own samples fell. It is no general cure:
+on all six motions it ties Q at 24×24 (27 of 30 pairs >= 0.95; the pairs out of sit mended,
+stand→jump broken) and loses at 12×12 (26 against 27), so Q stays the default
+(`benchmarks/results/tensor_selection/`).
 
 `quality` computes every table at once with cyclic window sums (cumulative sums over a
 circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the
