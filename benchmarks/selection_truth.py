@@ -19,12 +19,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from tmt_dmc import utils  # noqa: E402
 from tmt_dmc.tensor import storage  # noqa: E402
-from tmt_dmc.tensor.quality import SELECTIONS, quality  # noqa: E402
+from tmt_dmc.tensor.evaluation import compare_selections  # noqa: E402
+from tmt_dmc.tensor.quality import SELECTIONS  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Vocabulary (for the default tensor).")
@@ -37,46 +37,6 @@ flags.DEFINE_string("plot", None, "Where to write the PNG.")
 flags.mark_flag_as_required("truth")
 
 MARKERS = {"quality": "*", "cautious": "o", "stability": "s", "outcome": "^"}
-
-
-def held_out_alive(truth):
-  """(M, P, M, Q) fraction alive over each cell's valid samples (NaN where none)."""
-  valid = truth.valid
-  count = valid.sum(-1)
-  alive = (valid & truth.alive).sum(-1)
-  return np.where(count > 0, alive / np.maximum(count, 1), np.nan)
-
-
-def compare(tensor, truth, selections, delta=None):
-  """{selection: {"m:n": {...}}, plus "min"/"mean"} of the held-out alive at each pick."""
-  if (tensor.vocabulary, tensor.source_cells, tensor.destination_cells) != (
-    truth.vocabulary,
-    truth.source_cells,
-    truth.destination_cells,
-  ):
-    raise ValueError(
-      f"--truth must have --tensor's vocabulary and grid: {truth.vocabulary} "
-      f"{truth.source_cells}x{truth.destination_cells} against {tensor.vocabulary} "
-      f"{tensor.source_cells}x{tensor.destination_cells}"
-    )
-  tables = quality(tensor, delta=delta)
-  truth_alive = held_out_alive(truth)
-  results = {}
-  for selection in selections:
-    table = tables.table(selection)
-    pairs = {}
-    for m, n in itertools.permutations(range(len(tensor.vocabulary)), 2):
-      scores = np.nan_to_num(table[m, :, n, :], nan=-np.inf)
-      i, j = np.unravel_index(np.argmax(scores), scores.shape)
-      pairs[f"{tensor.vocabulary[m]}:{tensor.vocabulary[n]}"] = {
-        "cell": [int(i), int(j)],
-        "in_sample_alive": float(tables.cell_alive_fraction[m, i, n, j]),
-        "neighbourhood_alive": float(tables.alive_fraction[m, i, n, j]),
-        "held_out_alive": float(truth_alive[m, i, n, j]),
-      }
-    held = [p["held_out_alive"] for p in pairs.values()]
-    results[selection] = {"pairs": pairs, "min": float(min(held)), "mean": float(np.mean(held))}
-  return results, truth_alive
 
 
 def plot(results, truth_alive, vocabulary, path):
@@ -121,7 +81,7 @@ def main(argv):
   tensor = storage.load(FLAGS.tensor or storage.default_path(tuple(FLAGS.vocab)))
   truth = storage.load(FLAGS.truth)
   try:
-    results, truth_alive = compare(tensor, truth, FLAGS.selections, FLAGS.delta)
+    results, truth_alive = compare_selections(tensor, truth, FLAGS.selections, FLAGS.delta)
   except ValueError as error:
     raise app.UsageError(str(error)) from error
   for selection, result in results.items():

@@ -697,7 +697,7 @@ def test_merge_update_and_resume_chunk_by_chunk(tmp_path):
 
 
 def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
-  from benchmarks import selection_truth
+  from tmt_dmc.tensor.evaluation import compare_selections
 
   # The lucky cell, and a held-out tensor where that cell falls half the time: Q's pick
   # scores 0.5 there, Q̃'s (a safe cell) 1.0.
@@ -705,7 +705,7 @@ def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
   dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
   truth = fill_all(TransitionTensor.empty(VOCAB, 8, 8, 4), accuracy=1.0)
   truth.set_samples("canter", "jump", 2, 2, [0, 1], **dead)
-  results, alive = selection_truth.compare(tensor, truth, ["quality", "cautious"])
+  results, alive = compare_selections(tensor, truth, ["quality", "cautious"])
   assert alive[1, 2, 2, 2] == 0.5
   picked = results["quality"]["pairs"]["canter:jump"]
   assert picked["cell"] == [2, 2] and picked["in_sample_alive"] == 1.0
@@ -713,4 +713,4 @@ def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
   assert results["cautious"]["pairs"]["canter:jump"]["held_out_alive"] == 1.0
   assert results["cautious"]["min"] == 1.0
   with pytest.raises(ValueError, match="vocabulary and grid"):
-    selection_truth.compare(tensor, TransitionTensor.empty(VOCAB, 6, 8, 4), ["quality"])
+    compare_selections(tensor, TransitionTensor.empty(VOCAB, 6, 8, 4), ["quality"])

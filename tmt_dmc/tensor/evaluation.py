@@ -19,6 +19,7 @@ from tmt_dmc import motions, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import transitions
+from tmt_dmc.tensor.quality import quality
 
 
 def parse_pairs(texts, vocabulary):
@@ -216,3 +217,48 @@ def success_by_speed(success, speed, destination, bins=4):
       }
     )
   return rows
+
+
+def held_out_alive(truth):
+  """(M, P, M, Q) fraction alive over each cell's valid samples (NaN where none)."""
+  valid = truth.valid
+  count = valid.sum(-1)
+  alive = (valid & truth.alive).sum(-1)
+  return np.where(count > 0, alive / np.maximum(count, 1), np.nan)
+
+
+def compare_selections(tensor, truth, selections, delta=None):
+  """Each selection's argmax cell per pair in `tensor`, scored by its alive fraction in
+  `truth` (a tensor of the same grid, another seed: `benchmarks.selection_truth`).
+
+  Returns ({selection: {"pairs": {"m:n": {...}}, "min", "mean"}}, truth's (M, P, M, Q)
+  alive fractions); a `truth` of another vocabulary or grid is a ValueError.
+  """
+  if (tensor.vocabulary, tensor.source_cells, tensor.destination_cells) != (
+    truth.vocabulary,
+    truth.source_cells,
+    truth.destination_cells,
+  ):
+    raise ValueError(
+      f"--truth must have --tensor's vocabulary and grid: {truth.vocabulary} "
+      f"{truth.source_cells}x{truth.destination_cells} against {tensor.vocabulary} "
+      f"{tensor.source_cells}x{tensor.destination_cells}"
+    )
+  tables = quality(tensor, delta=delta)
+  truth_alive = held_out_alive(truth)
+  results = {}
+  for selection in selections:
+    table = tables.table(selection)
+    pairs = {}
+    for m, n in itertools.permutations(range(len(tensor.vocabulary)), 2):
+      scores = np.nan_to_num(table[m, :, n, :], nan=-np.inf)
+      i, j = np.unravel_index(np.argmax(scores), scores.shape)
+      pairs[f"{tensor.vocabulary[m]}:{tensor.vocabulary[n]}"] = {
+        "cell": [int(i), int(j)],
+        "in_sample_alive": float(tables.cell_alive_fraction[m, i, n, j]),
+        "neighbourhood_alive": float(tables.alive_fraction[m, i, n, j]),
+        "held_out_alive": float(truth_alive[m, i, n, j]),
+      }
+    held = [p["held_out_alive"] for p in pairs.values()]
+    results[selection] = {"pairs": pairs, "min": float(min(held)), "mean": float(np.mean(held))}
+  return results, truth_alive
