@@ -27,9 +27,11 @@ from tmt_dmc import motions as motion_library
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
+from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 
-SELECTIONS = ("quality", "outcome", "stability", "cautious", "random", "value")
+# The quality tables' selections, then the two that need no tensor.
+SELECTIONS = TABLE_SELECTIONS + ("random", "value")
 # Destination phases the value-function strategy compares at each step.
 VALUE_PHASES = 24
 
@@ -75,7 +77,7 @@ class UnifiedController:
     # Beyond the paper: with route=True a request whose direct transition is less
     # reliable than a chain through other motions follows that chain (`plan_route`),
     # playing each intermediate motion for a cycle before the next hop.
-    self.route = bool(route) and selection in ("quality", "outcome", "stability", "cautious")
+    self.route = bool(route) and selection in TABLE_SELECTIONS
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
     # route_max_s: only routes whose destination is expected to have settled within this
     # many seconds (`queries.route_seconds`); None: any.

@@ -18,6 +18,7 @@ from absl import app, flags
 
 from tmt_dmc import templates, utils
 from tmt_dmc.tensor import evaluation, storage, transitions
+from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.unified import SELECTIONS, UnifiedController
 
@@ -90,7 +91,7 @@ def main(argv):
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   tables = None
-  if FLAGS.delta is not None and FLAGS.selection in ("quality", "outcome", "stability", "cautious"):
+  if FLAGS.delta is not None and FLAGS.selection in TABLE_SELECTIONS:
     tables = compute_quality(tensor, delta=FLAGS.delta)
   controller = UnifiedController(
     loaded,

@@ -11,6 +11,7 @@ invalid: counted apart, not as failures.
 """
 
 import itertools
+import json
 
 import numpy as np
 from tqdm import tqdm
@@ -45,8 +46,6 @@ def load_reliability(path, vocabulary):
   Raises ValueError (naming the file) for a file that is not such a JSON, or one whose
   pairs are not of `vocabulary`.
   """
-  import json
-
   try:
     with open(path) as handle:
       success = json.load(handle)["success"]
