@@ -4,7 +4,8 @@ r"""How reliable is the cell each selection picks? Scored on a held-out tensor.
       --tensor=out/sit_trot_jump_24x4.npz --truth=out/sit_trot_jump_24x12_seed1.npz \
       --json_out=benchmarks/results/tensor_selection/truth.json --plot=PATH.png
 
-Each selection ("quality", the paper's Q; "cautious", Q̃; "stability"; "outcome") picks its
+Each selection ("quality", the paper's Q; "cautious", Q̃; "verified", with --verification;
+"stability"; "outcome") picks its
 argmax cell of every pair from --tensor; the score is that cell's alive fraction in
 --truth, a tensor of the same grid built with another seed (and more repetitions), so
 it was not used to choose. In-sample, every argmax looks perfect: its own few samples
@@ -30,13 +31,18 @@ FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Vocabulary (for the default tensor).")
 flags.DEFINE_string("tensor", None, "Tensor to select from (default: the shipped one).")
 flags.DEFINE_string("truth", None, "Held-out tensor of the same grid to score the picks on.")
-flags.DEFINE_list("selections", list(SELECTIONS), "Selections to compare.")
+flags.DEFINE_list(
+  "selections", None, "Selections to compare (default: all; verified with --verification)."
+)
+flags.DEFINE_string(
+  "verification", None, "The tensor's verification (tmt_dmc.tensor.verify), for 'verified'."
+)
 flags.DEFINE_float("delta", None, "Neighbourhood half-width as a phase fraction (default 1 cell).")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 flags.DEFINE_string("plot", None, "Where to write the PNG.")
 flags.mark_flag_as_required("truth")
 
-MARKERS = {"quality": "*", "cautious": "o", "stability": "s", "outcome": "^"}
+MARKERS = {"quality": "*", "cautious": "o", "stability": "s", "outcome": "^", "verified": "D"}
 
 
 def plot(results, truth_alive, vocabulary, path):
@@ -75,13 +81,17 @@ def plot(results, truth_alive, vocabulary, path):
 
 def main(argv):
   del argv
-  unknown = sorted(set(FLAGS.selections) - set(SELECTIONS))
+  selections = FLAGS.selections or [s for s in SELECTIONS if s != "verified" or FLAGS.verification]
+  unknown = sorted(set(selections) - set(SELECTIONS))
   if unknown:
     raise app.UsageError(f"--selections takes some of {list(SELECTIONS)}; got {unknown}")
   tensor = storage.load(FLAGS.tensor or storage.default_path(tuple(FLAGS.vocab)))
   truth = storage.load(FLAGS.truth)
+  fresh = storage.load(FLAGS.verification) if FLAGS.verification else None
   try:
-    results, truth_alive = compare_selections(tensor, truth, FLAGS.selections, FLAGS.delta)
+    results, truth_alive = compare_selections(
+      tensor, truth, selections, FLAGS.delta, verification=fresh
+    )
   except ValueError as error:
     raise app.UsageError(str(error)) from error
   for selection, result in results.items():

@@ -421,7 +421,26 @@ def test_build_command_line_writes_a_complete_tensor(tmp_path):
   )
   assert result.returncode == 0, result.stderr[-2000:]
   assert json.loads(result.stdout[result.stdout.index("{") :])["fill_fraction"] == 1.0
-  assert storage.load(str(out)).is_complete()
+  tensor = storage.load(str(out))
+  assert tensor.is_complete()
+  # Its best cells verified on fresh samples, written next to it.
+  command = [
+    sys.executable,
+    "-m",
+    "tmt_dmc.tensor.verify",
+    "--vocab=trot,canter",
+    f"--tensor={out}",
+  ]
+  command += ["--repetitions=2", "--max_cells=1", "--num_worlds=8"]
+  result = subprocess.run(
+    command, capture_output=True, text=True, timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1")
+  )
+  assert result.returncode == 0, result.stderr[-2000:]
+  summary = json.loads(result.stdout[result.stdout.index("{\n") :])
+  assert summary["samples"] == 2 * 2 and summary["rounds"] == 1
+  fresh = storage.load(str(tmp_path / "tc_verified.npz"))
+  assert fresh.metadata["verifies"] == tensor.fingerprint()
+  assert quality(tensor, verification=fresh).verified.sum() == 2
 
 
 def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
@@ -477,3 +496,55 @@ def test_evaluate_command_line_pairs_are_checked():
   for bad in ("stand", "stand:stand", "stand:gallop", "stand:sit:stand"):
     with pytest.raises(ValueError, match="--pairs takes source:destination"):
       parse_pairs([bad], VOCABULARY)
+
+
+def _verify(templates, tensor, path=None, **kwargs):
+  from tmt_dmc.tensor import verification
+
+  settings = dict(repetitions=3, seed=11, max_cells=3, cells_per_round=2, num_worlds=4)
+  settings.update(kwargs)
+  return verification.verify(templates, tensor, path=path, progress=False, **settings)
+
+
+def test_verification_is_deterministic_resumable_and_verifies_each_argmax(templates, tmp_path):
+  tensor = _populate(templates)
+  whole = _verify(templates, tensor)
+  tables = quality(tensor, verification=whole)
+  for m, n in ((0, 1), (1, 0)):
+    i, j = np.unravel_index(np.argmax(tables.verified_quality[m, :, n, :]), (2, 2))
+    # Done: the pair's argmax is verified, or its budget of cells is spent.
+    assert tables.verified[m, i, n, j] or tables.verified[m, :, n, :].sum() == 3
+  assert whole.metadata["rounds"] >= 1
+  # Fresh samples, not the tensor's own: the seed differs.
+  cells = tables.verified
+  assert not np.array_equal(
+    whole.effort[cells][..., :2], tensor.effort[cells][..., :2], equal_nan=True
+  )
+  path = str(tmp_path / "verified.npz")
+  partial = _verify(templates, tensor, path=path, max_chunks=2)  # "killed" mid-round
+  assert partial.metadata["rounds"] == 0 and partial.metadata["pending"]
+  assert 0 < partial.filled.sum() < whole.filled.sum()
+  resumed = _verify(templates, tensor, path=path)
+  for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
+    np.testing.assert_array_equal(getattr(resumed, field), getattr(whole, field), err_msg=field)
+  with pytest.raises(ValueError, match="made with"):
+    _verify(templates, tensor, path=path, seed=12)
+  with pytest.raises(ValueError, match="other templates"):
+    _verify({"stand": templates["sit"], "sit": templates["stand"]}, tensor, path=path)
+
+
+def test_verified_selection_follows_its_own_table(templates):
+  tensor = _populate(templates)
+  fresh = _verify(templates, tensor)
+  tables = quality(tensor, verification=fresh)
+  tables.verified_quality[:] = 0.0
+  tables.verified_quality[0, 1, 1, 1] = 1.0
+  worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+  controller = UnifiedController(templates, tables=tables, selection="verified", max_wait_s=2.0)
+  worlds.reset_to_reference([0], 0, 0.0)
+  controller.request(worlds, 0, "sit")
+  pending = controller.status(worlds, 0)["pending"]
+  assert (pending["in_steps"], pending["destination_phase"]) == (20, 0.5)
+  worlds.close()
+  with pytest.raises(ValueError, match="tmt_dmc.tensor.verify"):
+    UnifiedController(templates, tensor, selection="verified")

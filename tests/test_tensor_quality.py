@@ -714,3 +714,117 @@ def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
   assert results["cautious"]["min"] == 1.0
   with pytest.raises(ValueError, match="vocabulary and grid"):
     compare_selections(tensor, TransitionTensor.empty(VOCAB, 6, 8, 4), ["quality"])
+
+
+# The verified quality: the best cells re-measured on fresh samples.
+
+
+def verification_of(tensor, repetitions=4):
+  return TransitionTensor.empty(
+    tensor.vocabulary,
+    tensor.source_cells,
+    tensor.destination_cells,
+    repetitions,
+    metadata={"verifies": tensor.fingerprint()},
+  )
+
+
+def test_verified_quality_measures_a_lucky_cell_on_its_fresh_samples():
+  tensor = lucky_cell_tensor()
+  fresh = verification_of(tensor)
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  # Fresh samples of the lucky cell: half fall, half settle in 0.5 s.
+  fresh.set_samples("canter", "jump", 2, 2, [0, 1], **dead)
+  fresh.set_samples("canter", "jump", 2, 2, [2, 3], alive=True, duration=0.5, effort=1, accuracy=1)
+  # A cell with only some fresh samples is not verified.
+  fresh.set_samples("canter", "jump", 5, 5, [0], alive=True, duration=0.0, effort=1, accuracy=9)
+  tables = quality(tensor, verification=fresh)
+  assert tables.verified.sum() == 1 and tables.verified[1, 2, 2, 2]
+  assert tables.verified_consolidated[1, 2, 2, 2] == pytest.approx(math.exp(-0.5) / 2)
+  assert math.isnan(tables.verified_consolidated[1, 5, 2, 5])
+  assert tables.verified_quality[1, 2, 2, 2] == pytest.approx(
+    tables.stability[1, 2, 2, 2] * math.exp(-0.5) / 2
+  )
+  np.testing.assert_array_equal(tables.verified_quality[0], tables.quality[0])
+  assert best_transition(tables, "canter", "jump").source_cell == 2  # Q still takes it
+  verified = best_transition(tables, "canter", "jump", selection="verified")
+  assert (verified.source_cell, verified.destination_cell) != (2, 2)
+  assert not verified.verified and verified.verified_outcome is None
+  lucky = best_transition(tables, "canter", "jump")
+  assert lucky.verified and lucky.verified_outcome == pytest.approx(math.exp(-0.5) / 2)
+  # Without a verification, the selection says what to run.
+  with pytest.raises(ValueError, match="tmt_dmc.tensor.verify --vocab=trot,canter,jump"):
+    best_transition(quality(tensor), "canter", "jump", selection="verified")
+
+
+def test_verified_quality_matches_reference():
+  tensor = random_tensor(cells=5)
+  fresh = verification_of(tensor, repetitions=3)
+  rng = np.random.default_rng(4)
+  for m, n in tensor.pairs():
+    for i, j in rng.integers(0, 5, size=(4, 2)):
+      count = int(rng.integers(1, 4))  # 1 or 2 of 3: not verified; 3: verified
+      alive = rng.random(count) > 0.4
+      fresh.set_samples(
+        m,
+        n,
+        i,
+        j,
+        np.arange(count),
+        alive=alive,
+        diverged=rng.random(count) < 0.2,
+        duration=np.where(alive, rng.uniform(0.1, 2.0, count), np.nan),
+        effort=rng.uniform(0.5, 3.0, count),
+        accuracy=rng.uniform(0.0, 20.0, count),
+      )
+  for preferences in (None, Preferences(2.0, 0.5, 1.5)):
+    vectorized = quality(tensor, preferences, verification=fresh)
+    reference = quality_reference(tensor, preferences, verification=fresh)
+    assert 0 < vectorized.verified.sum() < fresh.filled.any(axis=-1).sum()  # not vacuous
+    np.testing.assert_array_equal(vectorized.verified, reference.verified)
+    for name in ("verified_consolidated", "verified_quality"):
+      np.testing.assert_allclose(
+        getattr(vectorized, name), getattr(reference, name), rtol=0, atol=1e-9, err_msg=name
+      )
+
+
+def test_verification_must_be_of_the_same_tensor():
+  tensor = lucky_cell_tensor()
+  with pytest.raises(ValueError, match="grid"):
+    quality(tensor, verification=TransitionTensor.empty(VOCAB, 6, 8, 4))
+  fresh = verification_of(tensor)
+  changed = tensor.copy()
+  changed.set_samples("trot", "jump", 0, 0, 0, alive=False, duration=np.nan, effort=1, accuracy=1)
+  with pytest.raises(ValueError, match="fingerprint .* rebuilt or changed since"):
+    quality(changed, verification=fresh)
+  assert tensor.fingerprint() == lucky_cell_tensor().fingerprint() != changed.fingerprint()
+
+
+def test_verification_candidates_are_each_pairs_best_unverified_cells():
+  from tmt_dmc.tensor import verification
+
+  tensor = lucky_cell_tensor()
+  fresh = verification_of(tensor)
+  tables = quality(tensor, verification=fresh)
+  cells = verification.candidates(tables, max_cells=3, cells_per_round=2)
+  assert len(cells) == 6 * 2  # every pair's argmax is unverified
+  canter_jump = [cell[1::2] for cell in cells if cell[0] == 1 and cell[2] == 2]
+  assert canter_jump[0] == [2, 2]  # Q's argmax first
+  order = np.argsort(-tables.quality[1, :, 2, :].ravel(), kind="stable")
+  assert canter_jump[1] == list(divmod(int(order[1]), 8))
+  # Verify canter→jump's lucky cell and find it bad: its next round goes on down Q;
+  # with the argmax verified and good, a pair is done.
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  fresh.set_samples("canter", "jump", 2, 2, [0, 1, 2, 3], **dead)
+  for m, n in tensor.pairs():
+    if (m, n) != ("canter", "jump"):
+      i, j = (
+        best_transition(tables, m, n).source_cell,
+        best_transition(tables, m, n).destination_cell,
+      )
+      fresh.set_samples(m, n, i, j, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2)
+  tables = quality(tensor, verification=fresh)
+  cells = verification.candidates(tables, max_cells=3, cells_per_round=4)
+  assert [cell[0::2] for cell in cells] == [[1, 2], [1, 2]]  # the budget leaves two
+  assert [2, 2] not in [cell[1::2] for cell in cells]
+  assert verification.candidates(tables, max_cells=1, cells_per_round=4) == []

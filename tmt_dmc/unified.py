@@ -62,13 +62,17 @@ class UnifiedController:
     seed=0,
     route_max_s=None,
     route_reliability=None,
+    verification=None,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
-      tables = compute_quality(tensor, preferences)
+      # verification: fresh samples of the best cells, for selection="verified".
+      tables = compute_quality(tensor, preferences, verification=verification)
+    if selection in TABLE_SELECTIONS:
+      tables.table(selection)  # fails now, naming what is missing, not at the first request
     self.templates = templates
     self.tables = tables
     self.selection = selection

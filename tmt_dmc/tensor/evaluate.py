@@ -5,7 +5,9 @@
 
 `--selection` picks how the switch timing is chosen: `quality` (argmax Q), `outcome`
 (argmax Γ alone), `stability` (argmax ψ alone), or `random` (switch at once, at a random
-destination phase): the paper's ablation; `value` is the Value Function strategy (the
+destination phase): the paper's ablation; `cautious` and `verified` (argmax Q with the best
+cells re-measured on fresh samples, `--verification`, made by `tmt_dmc.tensor.verify`) go
+beyond it; `value` is the Value Function strategy (the
 destination template's V(s, omega) decides, no tensor). The protocol is
 `tmt_dmc.tensor.evaluation`'s.
 """
@@ -17,7 +19,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import templates, utils
-from tmt_dmc.tensor import evaluation, storage, transitions
+from tmt_dmc.tensor import evaluation, storage, transitions, verification
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.unified import SELECTIONS, UnifiedController
@@ -53,6 +55,11 @@ flags.DEFINE_float(
   "delta",
   None,
   "Stability psi's neighbourhood half-width as a phase fraction (default: one cell either side).",
+)
+flags.DEFINE_string(
+  "verification",
+  None,
+  "--selection=verified: the verification file (default: the tensor's, <tensor>_verified.npz).",
 )
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
@@ -90,9 +97,23 @@ def main(argv):
       reliability = evaluation.load_reliability(FLAGS.route_reliability, vocabulary)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
+  fresh = None
+  if FLAGS.selection == "verified":
+    fresh_path = FLAGS.verification or path[: -len(".npz")] + verification.SUFFIX
+    if not os.path.exists(fresh_path):
+      raise app.UsageError(
+        f"no verification at {fresh_path}; make it with python -m tmt_dmc.tensor.verify "
+        f"--vocab={','.join(vocabulary)}" + (f" --tensor={path}" if FLAGS.tensor else "")
+      )
+    fresh = storage.load(
+      fresh_path, expected_templates={n: t.content_hash for n, t in loaded.items()}
+    )
   tables = None
-  if FLAGS.delta is not None and FLAGS.selection in TABLE_SELECTIONS:
-    tables = compute_quality(tensor, delta=FLAGS.delta)
+  if FLAGS.selection in TABLE_SELECTIONS:
+    try:
+      tables = compute_quality(tensor, delta=FLAGS.delta, verification=fresh)
+    except ValueError as error:
+      raise app.UsageError(str(error)) from error
   controller = UnifiedController(
     loaded,
     tensor,
@@ -121,6 +142,7 @@ def main(argv):
     "route_max_s": FLAGS.route_max_s,
     "route_reliability": FLAGS.route_reliability,
     "delta": FLAGS.delta,
+    "verification": os.path.relpath(fresh_path) if fresh is not None else None,
     "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,

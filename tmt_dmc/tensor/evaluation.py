@@ -226,9 +226,11 @@ def held_out_alive(truth):
   return np.where(count > 0, alive / np.maximum(count, 1), np.nan)
 
 
-def compare_selections(tensor, truth, selections, delta=None):
+def compare_selections(tensor, truth, selections, delta=None, verification=None):
   """Each selection's argmax cell per pair in `tensor`, scored by its alive fraction in
   `truth` (a tensor of the same grid, another seed: `benchmarks.selection_truth`).
+  `verification` (fresh samples of `tensor`'s best cells, with a seed other than the
+  truth's) is for the "verified" selection.
 
   Returns ({selection: {"pairs": {"m:n": {...}}, "min", "mean"}}, truth's (M, P, M, Q)
   alive fractions); a `truth` of another vocabulary or grid is a ValueError.
@@ -243,7 +245,7 @@ def compare_selections(tensor, truth, selections, delta=None):
       f"{truth.source_cells}x{truth.destination_cells} against {tensor.vocabulary} "
       f"{tensor.source_cells}x{tensor.destination_cells}"
     )
-  tables = quality(tensor, delta=delta)
+  tables = quality(tensor, delta=delta, verification=verification)
   truth_alive = held_out_alive(truth)
   results = {}
   for selection in selections:

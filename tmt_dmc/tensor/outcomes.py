@@ -18,6 +18,8 @@ Diagonal entries (m == n) are unused and never filled. `metadata` is a free-form
 JSON-serializable dict (template hashes, seed, code version, β, δ, ...).
 """
 
+import hashlib
+
 import numpy as np
 
 from tmt_dmc.motions.motion import check_phase
@@ -226,6 +228,13 @@ class TransitionTensor:
   def pairs(self):
     """The ordered pairs of distinct motions (source, destination), in vocabulary order."""
     return [(m, n) for m in self.vocabulary for n in self.vocabulary if m != n]
+
+  def fingerprint(self):
+    """A short hash of the outcome arrays: which tensor a verification (`tensor.verification`) is of."""
+    digest = hashlib.sha256()
+    for name in FIELDS:
+      digest.update(np.ascontiguousarray(getattr(self, name)).tobytes())
+    return digest.hexdigest()[:16]
 
   def copy(self):
     return TransitionTensor(

@@ -28,6 +28,11 @@ on all six motions it ties Q at 24×24 (27 of 30 pairs >= 0.95; the pairs out of
 stand→jump broken) and loses at 12×12 (26 against 27), so Q stays the default
 (`benchmarks/results/tensor_selection/`).
 
+Also beyond the paper, the verified quality takes the other way out of the winner's curse:
+fresh samples. Given a verification (`tensor.verification.verify`: each pair's best cells
+simulated again with another seed), a verified cell's quality is ψ_w(δ) · Γ_v, with Γ_v the
+mean Γ over its fresh samples alone, and every other cell keeps Q_w.
+
 `quality` computes every table at once with cyclic window sums (cumulative sums over a
 circularly padded axis) of per-cell counts, Σ Γ and Σ Γ²; `quality_reference` is the
 same by plain loops, for the tests and the benchmark only.
@@ -41,7 +46,7 @@ import numpy as np
 from tmt_dmc.tensor.outcomes import _index
 
 BETA = 0.015
-SELECTIONS = ("quality", "outcome", "stability", "cautious")
+SELECTIONS = ("quality", "outcome", "stability", "cautious", "verified")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +93,9 @@ class QualityTables:
     neighbourhood_consolidated: Γ̄_w(δ), Γ's mean over the neighbourhood's valid samples.
     cautious_quality: Q̃_w = ψ_w(δ) · min(Γ_w, Γ̄_w(δ)) (beyond the paper; see the module
       docstring).
+    verified: cells whose fresh samples the verification holds (all False without one).
+    verified_consolidated: Γ_v, Γ's mean over a verified cell's fresh samples (NaN elsewhere).
+    verified_quality: ψ_w(δ) · Γ_v on verified cells, Q_w elsewhere.
   """
 
   vocabulary: tuple
@@ -108,6 +116,18 @@ class QualityTables:
   quality: np.ndarray
   neighbourhood_consolidated: np.ndarray
   cautious_quality: np.ndarray
+  verified: np.ndarray = None
+  verified_consolidated: np.ndarray = None
+  verified_quality: np.ndarray = None
+
+  def __post_init__(self):
+    # Tables made without a verification: nothing verified, the verified quality is Q.
+    if self.verified is None:
+      object.__setattr__(self, "verified", np.zeros(self.quality.shape, dtype=bool))
+    if self.verified_consolidated is None:
+      object.__setattr__(self, "verified_consolidated", np.full(self.quality.shape, np.nan))
+    if self.verified_quality is None:
+      object.__setattr__(self, "verified_quality", self.quality)
 
   @property
   def source_phases(self):
@@ -121,10 +141,18 @@ class QualityTables:
     return _index(self.vocabulary, motion)
 
   def table(self, selection="quality"):
-    """The table a selection maximizes: "quality" (Q), "outcome" (Γ), "stability" (ψ) or
-    "cautious" (Q̃)."""
+    """The table a selection maximizes: "quality" (Q), "outcome" (Γ), "stability" (ψ),
+    "cautious" (Q̃) or "verified" (ψ · Γ_v where verified, else Q)."""
     if selection == "quality":
       return self.quality
+    if selection == "verified":
+      if not self.verified.any():
+        raise ValueError(
+          'selection "verified" needs tables computed with a verification '
+          "(quality(tensor, verification=...)); make one with python -m tmt_dmc.tensor.verify "
+          f"--vocab={','.join(self.vocabulary)}"
+        )
+      return self.verified_quality
     if selection == "cautious":
       return self.cautious_quality
     if selection == "outcome":
@@ -207,7 +235,41 @@ def _ratio(numerator, denominator, empty):
   return out
 
 
-def quality(tensor, preferences=None, beta=BETA, delta=None):
+def check_verification(tensor, verification):
+  """Raises ValueError unless `verification` was made for `tensor` (same grid and outcomes)."""
+  from tmt_dmc.tensor.outcomes import TransitionTensor
+
+  command = f"python -m tmt_dmc.tensor.verify --vocab={','.join(tensor.vocabulary)}"
+  if not isinstance(verification, TransitionTensor):
+    raise ValueError(f"a verification is a TransitionTensor; got {type(verification).__name__}")
+  if verification.vocabulary != tensor.vocabulary or verification.shape[:4] != tensor.shape[:4]:
+    raise ValueError(
+      f"the verification covers {list(verification.vocabulary)} on a "
+      f"{verification.source_cells}×{verification.destination_cells} grid, the tensor "
+      f"{list(tensor.vocabulary)} on {tensor.source_cells}×{tensor.destination_cells}: "
+      f"rerun {command}"
+    )
+  made_for = verification.metadata.get("verifies")
+  if made_for != tensor.fingerprint():
+    raise ValueError(
+      f"the verification was made for the tensor of fingerprint {made_for}, not for this one "
+      f"({tensor.fingerprint()}): the tensor was rebuilt or changed since; rerun {command} "
+      "--noresume"
+    )
+
+
+def _verified(tensor, verification, preferences, stability, quality_table):
+  """(verified, Γ_v, verified quality) of a checked verification."""
+  check_verification(tensor, verification)
+  gamma = consolidated_samples(verification, preferences)
+  verified = verification.filled.all(axis=-1)
+  count = verification.valid.sum(axis=-1)
+  mean = _ratio(np.where(verification.valid, gamma, 0.0).sum(axis=-1), count, 0.0)
+  consolidated = np.where(verified, mean, np.nan)
+  return verified, consolidated, np.where(verified, stability * mean, quality_table)
+
+
+def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
   """Every quality table of `tensor`, vectorized (see the module docstring).
 
   Args:
@@ -215,6 +277,8 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
     preferences: `Preferences` (or a dict of its fields); default (1, 1, 1), the paper's.
     beta: β of the stability, >= 0.
     delta: δ, the neighbourhood's half-width as a phase fraction; default one cell.
+    verification: optional, the fresh samples of `tensor.verification.verify` for this
+      tensor (checked by its fingerprint).
 
   Returns:
     `QualityTables`.
@@ -255,6 +319,15 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
   alive_fraction = _ratio(window(alive), near_samples, 0.0)
   stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
   near_consolidated = np.where(near_samples > 0, near_mean + shift[..., 0], 0.0)
+  verified = {}
+  if verification is not None:
+    verified = dict(
+      zip(
+        ("verified", "verified_consolidated", "verified_quality"),
+        _verified(tensor, verification, preferences, stability, stability * consolidated),
+        strict=True,
+      )
+    )
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=tensor.source_cells,
@@ -274,10 +347,11 @@ def quality(tensor, preferences=None, beta=BETA, delta=None):
     quality=stability * consolidated,
     neighbourhood_consolidated=near_consolidated,
     cautious_quality=stability * np.minimum(consolidated, near_consolidated),
+    **verified,
   )
 
 
-def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
+def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verification=None):
   """`quality` by plain loops over cells, neighbours and repetitions: slow, obviously right.
 
   For the tests and the benchmark only (the original release filters its sample table
@@ -365,6 +439,32 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None):
           tables["cautious_quality"][m, i, n, j] = stability * min(
             tables["consolidated"][m, i, n, j], mean
           )
+  if verification is not None:
+    check_verification(tensor, verification)
+    fresh = {
+      field: getattr(verification, field).tolist()
+      for field in ("valid", "alive", "duration", "effort", "accuracy", "filled")
+    }
+    verified = np.zeros(shape, dtype=bool)
+    tables["verified_consolidated"] = np.full(shape, np.nan)
+    tables["verified_quality"] = tables["quality"].copy()
+    for m, i, n, j in np.ndindex(shape):
+      if m == n or not all(fresh["filled"][m][i][n][j]):
+        continue
+      gammas = [
+        0.0
+        if not (fresh["alive"][m][i][n][j][r] and math.isfinite(fresh["duration"][m][i][n][j][r]))
+        else math.pow(fresh["accuracy"][m][i][n][j][r], preferences.accuracy)
+        / math.pow(fresh["effort"][m][i][n][j][r], preferences.effort)
+        * math.exp(-preferences.duration * fresh["duration"][m][i][n][j][r])
+        for r in range(verification.repetitions)
+        if fresh["valid"][m][i][n][j][r]
+      ]
+      mean = sum(gammas) / len(gammas) if gammas else 0.0
+      verified[m, i, n, j] = True
+      tables["verified_consolidated"][m, i, n, j] = mean
+      tables["verified_quality"][m, i, n, j] = tables["stability"][m, i, n, j] * mean
+    tables["verified"] = verified
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=sources,

@@ -9,7 +9,8 @@ the tables'), and motions by name.
 - `top_k`: the k best cells, best first.
 - `selection=` picks the table maximized, for the paper's ablation: "quality" (Q),
   "outcome" (Γ alone), "stability" (ψ alone), "cautious" (Q̃, beyond the paper, for fine
-  grids: `tensor.quality`), or "random" (switch at once, to a random
+  grids: `tensor.quality`), "verified" (Q with the best cells' Γ re-measured on fresh
+  samples, beyond the paper: `tensor.verification`), or "random" (switch at once, to a random
   destination phase; needs `rng`, a `numpy.random.Generator`).
 - `plan_route`: beyond the paper, a route through intermediate motions when the direct
   transition is unreliable (Dijkstra; see its docstring for the edge cost).
@@ -46,6 +47,8 @@ class Transition:
     duration, effort, accuracy: means over the cell's alive, stabilized samples (NaN if none).
     wait_s: seconds to wait in the source motion before switching (`best_reachable`).
     selection: the rule that chose it.
+    verified, verified_outcome: whether fresh samples verified the cell, and their mean Γ_v
+      (None if not verified; `tensor.verification`).
   """
 
   source: str
@@ -64,6 +67,8 @@ class Transition:
   accuracy: float
   wait_s: float = 0.0
   selection: str = "quality"
+  verified: bool = False
+  verified_outcome: float | None = None
 
 
 def tables_of(tables_or_tensor, preferences=None):
@@ -126,6 +131,8 @@ def _transition(tables, m, n, i, j, selection, wait_s=0.0):
     accuracy=float(tables.accuracy[w]),
     wait_s=float(wait_s),
     selection=selection,
+    verified=bool(tables.verified[w]),
+    verified_outcome=float(tables.verified_consolidated[w]) if tables.verified[w] else None,
   )
 
 

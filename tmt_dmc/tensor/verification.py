@@ -1,0 +1,263 @@
+"""Verifying the best cells of a tensor with fresh samples, against the winner's curse.
+
+Beyond the paper. A cell's Γ is the mean of its few repetitions, so the argmax of Q over
+many cells lands on a lucky cell more often than on a good one: on 24×24 cells of 4
+repetitions, the paper's picks for sit→trot and sit→jump survived 0.83 and 0.67 on twelve
+held-out samples, against the 1.00 of their own four (`benchmarks.selection_truth`).
+The samples that chose a cell cannot also vouch for it.
+
+`verify` simulates each pair's best cells again, `repetitions` times each, with a seed of
+its own, and keeps those samples apart in a second, sparsely filled `TransitionTensor` of
+the same grid (the "verification"). A verified cell's quality is then ψ_w(δ) · Γ_v, with
+Γ_v the mean Γ over its fresh samples alone; unverified cells keep Q_w
+(`quality.quality(tensor, verification=...)`, selection "verified"). Round by round, each
+pair whose argmax is not yet verified gets its `cells_per_round` best unverified cells
+verified, until the argmax of every pair is a verified cell or the pair has had
+`max_cells` verified. ψ still comes from the original samples: it pools a neighbourhood
+of cells, so one lucky cell moves it little.
+
+The result is the same for a run killed and resumed: each round's cells are recorded
+before they are simulated, and its chunks are seeded by their global index, as in
+population.
+"""
+
+import os
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from tmt_dmc import utils
+from tmt_dmc.tensor import population, storage
+from tmt_dmc.tensor.outcomes import TransitionTensor
+from tmt_dmc.tensor.quality import BETA, _preferences, quality
+
+DEFAULT_SEED = 100
+SUFFIX = "_verified.npz"
+
+
+def default_path(vocabulary):
+  """Where the shipped verification of `vocabulary`'s tensor lives: data/<vocab>_verified.npz."""
+  return storage.default_path(vocabulary)[: -len(".npz")] + SUFFIX
+
+
+def candidates(tables, max_cells, cells_per_round):
+  """The cells [m, i, n, j] to verify next: for each pair whose argmax is unverified, its
+  best unverified cells (at most `cells_per_round`, and `max_cells` verified in all)."""
+  cells = []
+  count = len(tables.vocabulary)
+  for m in range(count):
+    for n in range(count):
+      if m == n:
+        continue
+      scores = tables.verified_quality[m, :, n, :].ravel()
+      verified = tables.verified[m, :, n, :].ravel()
+      budget = max_cells - int(verified.sum())
+      if verified[np.argmax(scores)] or budget <= 0:
+        continue
+      order = [k for k in np.argsort(-scores, kind="stable") if not verified[k]]
+      for k in order[: min(cells_per_round, budget)]:
+        i, j = divmod(int(k), tables.destination_cells)
+        cells.append([m, i, n, j])
+  return cells
+
+
+def summary(tables):
+  """Per pair "m:n": the verified pick and the paper's, each with Q, Γ and (if verified)
+  ψ · Γ_v and Γ_v, and how many cells were verified."""
+
+  def cell(m, n, i, j):
+    w = (m, i, n, j)
+    return {
+      "cell": [int(i), int(j)],
+      "verified": bool(tables.verified[w]),
+      "quality": float(tables.quality[w]),
+      "outcome": float(tables.consolidated[w]),
+      "verified_quality": float(tables.verified_quality[w]) if tables.verified[w] else None,
+      "verified_outcome": float(tables.verified_consolidated[w]) if tables.verified[w] else None,
+    }
+
+  rows = {}
+  for m, source in enumerate(tables.vocabulary):
+    for n, destination in enumerate(tables.vocabulary):
+      if m == n:
+        continue
+      shape = tables.quality[m, :, n, :].shape
+      pick = np.unravel_index(np.argmax(tables.verified_quality[m, :, n, :]), shape)
+      paper = np.unravel_index(np.argmax(tables.quality[m, :, n, :]), shape)
+      rows[f"{source}:{destination}"] = {
+        "cells_verified": int(tables.verified[m, :, n, :].sum()),
+        "pick": cell(m, n, *pick),
+        "paper_pick": cell(m, n, *paper),
+      }
+  return rows
+
+
+def verify(
+  templates,
+  tensor,
+  repetitions=16,
+  seed=DEFAULT_SEED,
+  max_cells=16,
+  cells_per_round=4,
+  preferences=None,
+  delta=None,
+  beta=None,
+  num_worlds=256,
+  path=None,
+  resume=True,
+  progress=True,
+  num_threads=None,
+  workers=None,
+  max_chunks=None,
+):
+  """Verifies (or resumes verifying) `tensor`'s best cells; returns the verification tensor.
+
+  Args:
+    templates: dict motion -> template, those the tensor was built with (checked by hash).
+    tensor: the `TransitionTensor` to verify.
+    repetitions: fresh samples per verified cell.
+    seed: the fresh samples' seed; use one the tensor was not built with.
+    max_cells, cells_per_round: see the module docstring.
+    preferences, delta, beta: of the quality whose argmax is verified.
+    path: where to save after every chunk (and resume from).
+    max_chunks: stop after simulating this many chunks (None: until done), as a kill would.
+
+  Raises:
+    ValueError: for templates other than the tensor's, a bad setting, or a file at
+      `path` made with other settings or for another tensor.
+  """
+  beta = BETA if beta is None else beta
+  for name, value in (
+    ("repetitions", repetitions),
+    ("max_cells", max_cells),
+    ("cells_per_round", cells_per_round),
+  ):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+      raise ValueError(f"{name} must be a positive integer; got {value!r}")
+  vocabulary = tensor.vocabulary
+  missing = [name for name in vocabulary if name not in templates]
+  if missing:
+    raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
+  hashes = population.template_hashes(templates, vocabulary)
+  storage.check_templates(tensor, hashes)
+  if not tensor.filled.any():
+    raise ValueError("the tensor is empty: build it first")
+  settings = {
+    "verifies": tensor.fingerprint(),
+    "seed": int(seed),
+    "max_cells": int(max_cells),
+    "cells_per_round": int(cells_per_round),
+    "preferences": None if preferences is None else dict(vars(_preferences(preferences))),
+    "delta": delta,
+    "beta": float(beta),
+  }
+  started = time.time()
+  if path and resume and os.path.exists(path):
+    verification = storage.load(path, expected_templates=hashes)
+    recorded = {key: verification.metadata.get(key) for key in settings}
+    if recorded != settings or verification.repetitions != repetitions:
+      raise ValueError(
+        f"{path} holds a verification made with {recorded} and {verification.repetitions} "
+        f"repetitions; asked for {settings} and {repetitions}: delete the file, pass "
+        "--noresume, or pass the same settings"
+      )
+  else:
+    verification = TransitionTensor.empty(
+      vocabulary,
+      tensor.source_cells,
+      tensor.destination_cells,
+      repetitions,
+      metadata={
+        **settings,
+        "templates": hashes,
+        "code_version": utils.code_version(),
+        "steady_state": tensor.metadata["steady_state"],
+        "warmup_s": tensor.metadata.get("warmup_s", 1.0),
+        "horizon_s": tensor.metadata.get("horizon_s", 5.0),
+        "rounds": 0,
+        "next_chunk": 0,
+        "pending": None,
+      },
+    )
+  meta = verification.metadata
+  spent_before = float(meta.get("population_wall_s", 0.0))
+  simulation = {
+    "num_worlds": num_worlds,
+    "seed": int(seed),
+    "warmup_s": meta["warmup_s"],
+    "horizon_s": meta["horizon_s"],
+    "steady": meta["steady_state"],
+    "vocabulary": vocabulary,
+    "source_phases": tensor.source_phases,
+    "destination_phases": tensor.destination_phases,
+  }
+
+  def save():
+    meta["population_wall_s"] = spent_before + time.time() - started
+    if path:
+      storage.save(verification, path)
+
+  local = None
+  budget = np.inf if max_chunks is None else max_chunks
+  try:
+    while True:
+      if meta["pending"] is None:
+        tables = quality(tensor, preferences, beta, delta, verification=verification)
+        cells = candidates(tables, max_cells, cells_per_round)
+        if not cells:
+          break
+        meta["pending"] = cells
+        save()
+      cells = np.asarray(meta["pending"], dtype=np.int64)
+      samples = np.array(
+        [(m, i, n, j, r) for m, i, n, j in cells for r in range(repetitions)], dtype=np.int64
+      )
+      first = int(meta["next_chunk"])
+      chunks = {
+        first + c: samples[start : start + num_worlds]
+        for c, start in enumerate(range(0, len(samples), num_worlds))
+      }
+      todo = [k for k, chunk in chunks.items() if not verification.filled[tuple(chunk.T)].all()]
+      if len(todo) > budget:
+        todo = todo[: int(budget)]
+      budget -= len(todo)
+      if local is None:
+        local = population.LocalWorkers(vocabulary, num_worlds, seed, num_threads, workers)
+      bar = tqdm(
+        total=len(chunks),
+        initial=len(chunks) - len(todo),
+        unit="chunk",
+        desc=f"verifying, round {meta['rounds'] + 1}: {len(cells)} cells",
+        disable=not progress,
+      )
+      try:
+        for k, outcome in local.run(templates, chunks, todo, simulation):
+          count = len(chunks[k])
+          m, i, n, j, r = chunks[k].T
+          verification.set_samples(
+            m,
+            n,
+            i,
+            j,
+            r,
+            alive=outcome["alive"][:count],
+            diverged=outcome["diverged"][:count],
+            duration=outcome["duration"][:count],
+            effort=outcome["effort"][:count],
+            accuracy=outcome["accuracy"][:count],
+          )
+          save()
+          bar.update(1)
+      finally:
+        bar.close()
+      if not all(verification.filled[tuple(chunk.T)].all() for chunk in chunks.values()):
+        break  # out of max_chunks: the round stays pending, for a resumed run
+      meta["next_chunk"] = first + len(chunks)
+      meta["rounds"] += 1
+      meta["pending"] = None
+      save()
+  finally:
+    if local is not None:
+      local.close()
+  return verification

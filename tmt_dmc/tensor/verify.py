@@ -1,0 +1,105 @@
+"""Verifies the best cells of a tensor with fresh samples (`tensor.verification`).
+
+    python -m tmt_dmc.tensor.verify --vocab=trot,canter,jump,pace,stand,sit
+    python -m tmt_dmc.tensor.evaluate --vocab=... --selection=verified
+
+Reads the tensor (default: the shipped one of --vocab), writes the verification next to
+it (`<vocab>_verified.npz`) after every chunk, and resumes from it when killed (same
+flags). Prints, per pair, whether the argmax is verified and how the paper's pick fared on
+its fresh samples.
+"""
+
+import json
+import os
+
+import torch
+from absl import app, flags
+
+from tmt_dmc import motions, templates, utils
+from tmt_dmc.tensor import storage, verification
+from tmt_dmc.tensor.quality import BETA, quality
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
+flags.DEFINE_string("out", None, "Verification file (default: next to the shipped tensor).")
+flags.DEFINE_integer("repetitions", 16, "Fresh samples per verified cell.")
+flags.DEFINE_integer("seed", verification.DEFAULT_SEED, "Seed of the fresh samples.")
+flags.DEFINE_integer("max_cells", 16, "Most cells verified per pair.")
+flags.DEFINE_integer("cells_per_round", 4, "Cells verified per pair and round.")
+flags.DEFINE_float(
+  "delta", None, "psi's neighbourhood half-width (phase fraction; default a cell)."
+)
+flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
+flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
+flags.DEFINE_string("json_out", None, "Where to write the per-pair summary.")
+
+
+def _number(value):
+  return "unverified" if value is None else f"{value:.2f}"
+
+
+def main(argv):
+  del argv
+  torch.set_num_threads(1)
+  unknown = [m for m in FLAGS.vocab if m not in motions.MOTIONS]
+  if unknown:
+    raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
+  vocabulary = tuple(FLAGS.vocab)
+  path = FLAGS.tensor or storage.default_path(vocabulary)
+  if not os.path.exists(path):
+    raise app.UsageError(
+      f"no tensor at {path}; build it with {storage.rebuild_command(vocabulary)}"
+    )
+  loaded = {name: templates.load(name) for name in vocabulary}
+  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  if tensor.vocabulary != vocabulary:
+    raise app.UsageError(f"{path} holds {list(tensor.vocabulary)}, not --vocab={list(vocabulary)}")
+  out = FLAGS.out or (
+    verification.default_path(vocabulary)
+    if FLAGS.tensor is None
+    else FLAGS.tensor[: -len(".npz")] + verification.SUFFIX
+  )
+  fresh = verification.verify(
+    loaded,
+    tensor,
+    repetitions=FLAGS.repetitions,
+    seed=FLAGS.seed,
+    max_cells=FLAGS.max_cells,
+    cells_per_round=FLAGS.cells_per_round,
+    delta=FLAGS.delta,
+    beta=BETA,
+    num_worlds=FLAGS.num_worlds,
+    path=out,
+    resume=FLAGS.resume,
+    num_threads=FLAGS.threads,
+  )
+  tables = quality(tensor, delta=FLAGS.delta, verification=fresh)
+  pairs = verification.summary(tables)
+  result = {
+    "tensor": os.path.relpath(path),
+    "verification": os.path.relpath(out),
+    "rounds": fresh.metadata["rounds"],
+    "samples": int(fresh.filled.sum()),
+    "wall_s": fresh.metadata.get("population_wall_s"),
+    "argmax_verified": sum(row["pick"]["verified"] for row in pairs.values()),
+    "picks_changed": sum(
+      row["pick"]["cell"] != row["paper_pick"]["cell"] for row in pairs.values()
+    ),
+    "pairs": pairs,
+  }
+  for key, row in pairs.items():
+    pick, paper = row["pick"], row["paper_pick"]
+    print(
+      f"{key:>14}: {row['cells_verified']:2d} cells verified; pick {pick['cell']} "
+      f"Q {pick['quality']:.2f} -> {_number(pick['verified_quality'])}; paper's "
+      f"{paper['cell']} Q {paper['quality']:.2f} -> {_number(paper['verified_quality'])}"
+    )
+  print(json.dumps({k: v for k, v in result.items() if k != "pairs"}, indent=2))
+  if FLAGS.json_out:
+    utils.write_json(FLAGS.json_out, result)
+
+
+if __name__ == "__main__":
+  app.run(main)
