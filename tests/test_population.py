@@ -431,16 +431,17 @@ def test_build_command_line_writes_a_complete_tensor(tmp_path):
     "--vocab=trot,canter",
     f"--tensor={out}",
   ]
-  command += ["--repetitions=2", "--max_cells=1", "--num_worlds=8"]
+  command += ["--repetitions=2", "--max_cells=1", "--num_worlds=8", f"--plot={tmp_path / 'v.png'}"]
   result = subprocess.run(
     command, capture_output=True, text=True, timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1")
   )
   assert result.returncode == 0, result.stderr[-2000:]
-  summary = json.loads(result.stdout[result.stdout.index("{\n") :])
+  summary, _ = json.JSONDecoder().raw_decode(result.stdout[result.stdout.index("{\n") :])
   assert summary["samples"] == 2 * 2 and summary["rounds"] == 1
   fresh = storage.load(str(tmp_path / "tc_verified.npz"))
   assert fresh.metadata["verifies"] == tensor.fingerprint()
   assert quality(tensor, verification=fresh).verified.sum() == 2
+  assert (tmp_path / "v.png").stat().st_size > 10_000
 
 
 def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():

@@ -34,6 +34,52 @@ flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
 flags.DEFINE_string("json_out", None, "Where to write the per-pair summary.")
+flags.DEFINE_string(
+  "plot", None, "Where to write a PNG of every verified cell's Q against its fresh ψ·Γ_v."
+)
+
+
+def plot(tables, pairs, path):
+  """Q from the cell's own samples against ψ·Γ_v from its fresh ones, every verified cell:
+  the winner's curse shows as the top cells falling below the diagonal."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  cells = tables.verified
+  first, fresh = tables.quality[cells], tables.verified_quality[cells]
+  figure, ax = plt.subplots(figsize=(6.4, 5.6))
+  ax.scatter(first, fresh, s=12, color="0.6", label="verified cells")
+  for key, marker, colour, label in (
+    ("paper_pick", "*", "tab:red", "the paper's pick (argmax Q)"),
+    ("pick", "D", "tab:blue", "the verified pick"),
+  ):
+    xs = [row[key]["quality"] for row in pairs.values()]
+    ys = [row[key]["verified_quality"] for row in pairs.values()]
+    ax.scatter(
+      xs,
+      ys,
+      s=60 if marker == "*" else 28,
+      marker=marker,
+      facecolor="none",
+      edgecolor=colour,
+      label=label,
+    )
+  top = max(first.max(), fresh.max()) * 1.05
+  ax.plot([0, top], [0, top], color="black", linewidth=0.8, label="fresh = own samples")
+  ax.set_xlim(0, top)
+  ax.set_ylim(0, top)
+  ax.set_xlabel("Q = ψ·Γ from the cell's own samples")
+  ax.set_ylabel("ψ·Γ_v from fresh samples")
+  ax.set_title(
+    f"{len(first)} verified cells of {len(pairs)} pairs ({', '.join(tables.vocabulary)})",
+    fontsize=10,
+  )
+  ax.legend(fontsize=8, loc="upper left")
+  figure.tight_layout()
+  figure.savefig(path, dpi=90)
+  plt.close(figure)
 
 
 def _number(value):
@@ -97,6 +143,9 @@ def main(argv):
       f"{paper['cell']} Q {paper['quality']:.2f} -> {_number(paper['verified_quality'])}"
     )
   print(json.dumps({k: v for k, v in result.items() if k != "pairs"}, indent=2))
+  if FLAGS.plot:
+    plot(tables, pairs, FLAGS.plot)
+    print(f"wrote {FLAGS.plot}")
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)
 
