@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -549,3 +550,27 @@ def test_verified_selection_follows_its_own_table(templates):
   worlds.close()
   with pytest.raises(ValueError, match="tmt_dmc.tensor.verify"):
     UnifiedController(templates, tensor, selection="verified")
+
+
+def test_source_jitter_spreads_a_chunks_switches_over_each_source_cell(monkeypatch):
+  seen = []
+
+  def simulate(worlds, templates, m, source_phase, *args, **kwargs):
+    seen.append(np.array(source_phase))
+    zeros = np.zeros(len(m), dtype=bool)
+    return transitions.Outcomes(zeros, zeros, zeros, *(np.full(len(m), np.nan),) * 4)
+
+  monkeypatch.setattr(transitions, "simulate", simulate)
+  chunk = np.array([(0, i, 1, 0, r) for i in range(4) for r in range(64)])
+  settings = {"num_worlds": 256, "seed": 5, "warmup_s": 1.0, "horizon_s": 1.0, "steady": {}}
+  settings.update(source_phases=np.arange(4) / 4, destination_phases=np.arange(2) / 2)
+  worlds = types.SimpleNamespace(rng=None)
+  population.simulate_chunk(worlds, {}, chunk, 0, dict(settings, source_jitter=False))
+  population.simulate_chunk(worlds, {}, chunk, 0, dict(settings, source_jitter=True))
+  population.simulate_chunk(worlds, {}, chunk, 0, dict(settings, source_jitter=True))
+  grid_phase = chunk[:, 1] / 4
+  np.testing.assert_array_equal(seen[0], grid_phase)
+  offset = (seen[1] - grid_phase + 0.5) % 1.0 - 0.5  # cyclic
+  assert np.abs(offset).max() <= 1 / 8  # within the cell: the phases that round to it
+  assert np.abs(offset).min() < 0.01 and np.abs(offset).max() > 0.1  # spread over it
+  np.testing.assert_array_equal(seen[1], seen[2])  # seeded by the chunk

@@ -244,11 +244,17 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
   padded = np.resize(chunk, (num_worlds, 5))
   m, i, n, j, _ = padded.T
   worlds.rng = np.random.default_rng([settings["seed"], k])
+  source_phases = settings["source_phases"][i]
+  if settings.get("source_jitter"):
+    # Anywhere in the source cell (the phases that round to it), as the controller's
+    # switch, made at a control step, lands (`tensor.verification`).
+    offsets = np.random.default_rng([settings["seed"], k, 1]).random(num_worlds) - 0.5
+    source_phases = (source_phases + offsets / len(settings["source_phases"])) % 1.0
   outcome = transitions.simulate(
     worlds,
     templates,
     m,
-    settings["source_phases"][i],
+    source_phases,
     n,
     settings["destination_phases"][j],
     settings["steady"],

@@ -16,6 +16,13 @@ verified, until the argmax of every pair is a verified cell or the pair has had
 `max_cells` verified. ψ still comes from the original samples: it pools a neighbourhood
 of cells, so one lucky cell moves it little.
 
+The fresh samples also ask a cell what the controller asks of it. Population switches at
+the cell's grid phase φ_i exactly; the `UnifiedController` switches at a control step,
+whose phase is anywhere among those that round to the cell (a jump's 0.025 s step is
+5% of its cycle, a 12-cell grid's cell 8%). Jump→stand at (10/12, 5/12) survives 0.98 at
+φ_i and 0.85-0.88 at 0.02-0.04 of a cycle off it (256 switches each). So by default each
+fresh sample's source phase is drawn uniformly from the cell (`source_jitter`).
+
 The result is the same for a run killed and resumed: each round's cells are recorded
 before they are simulated, and its chunks are seeded by their global index, as in
 population.
@@ -110,6 +117,7 @@ def verify(
   num_threads=None,
   workers=None,
   max_chunks=None,
+  source_jitter=True,
 ):
   """Verifies (or resumes verifying) `tensor`'s best cells; returns the verification tensor.
 
@@ -122,6 +130,9 @@ def verify(
     preferences, delta, beta: of the quality whose argmax is verified.
     path: where to save after every chunk (and resume from).
     max_chunks: stop after simulating this many chunks (None: until done), as a kill would.
+    source_jitter: sample each fresh switch at a source phase drawn uniformly from the
+      cell (the phases that round to it), where the controller's switches land, rather
+      than at the cell's grid phase, where population samples.
 
   Raises:
     ValueError: for templates other than the tensor's, a bad setting, or a file at
@@ -151,6 +162,7 @@ def verify(
     "preferences": None if preferences is None else dict(vars(_preferences(preferences))),
     "delta": delta,
     "beta": float(beta),
+    "source_jitter": bool(source_jitter),
   }
   started = time.time()
   if path and resume and os.path.exists(path):
@@ -191,6 +203,7 @@ def verify(
     "vocabulary": vocabulary,
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
+    "source_jitter": bool(source_jitter),
   }
 
   def save():

@@ -30,6 +30,9 @@ flags.DEFINE_integer("cells_per_round", 4, "Cells verified per pair and round.")
 flags.DEFINE_float(
   "delta", None, "psi's neighbourhood half-width (phase fraction; default a cell)."
 )
+flags.DEFINE_bool(
+  "source_jitter", True, "Fresh samples anywhere in the source cell, not at its grid phase."
+)
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
@@ -120,6 +123,7 @@ def main(argv):
     path=out,
     resume=FLAGS.resume,
     num_threads=FLAGS.threads,
+    source_jitter=FLAGS.source_jitter,
   )
   tables = quality(tensor, delta=FLAGS.delta, verification=fresh)
   pairs = verification.summary(tables)
