@@ -574,3 +574,15 @@ def test_source_jitter_spreads_a_chunks_switches_over_each_source_cell(monkeypat
   assert np.abs(offset).max() <= 1 / 8  # within the cell: the phases that round to it
   assert np.abs(offset).min() < 0.01 and np.abs(offset).max() > 0.1  # spread over it
   np.testing.assert_array_equal(seen[1], seen[2])  # seeded by the chunk
+
+
+def test_preferences_flag_is_checked():
+  from tmt_dmc.tensor.quality import Preferences
+
+  assert evaluation.parse_preferences(None) == Preferences()
+  assert evaluation.parse_preferences(["0", "0.5", "2"]) == Preferences(0.0, 0.5, 2.0)
+  for bad in (["1", "1"], ["1", "x", "1"]):
+    with pytest.raises(ValueError, match="--preferences takes three weights"):
+      evaluation.parse_preferences(bad)
+  with pytest.raises(ValueError, match="duration must be finite and >= 0"):
+    evaluation.parse_preferences(["-1", "0", "0"])

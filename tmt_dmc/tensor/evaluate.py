@@ -31,6 +31,12 @@ flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
+flags.DEFINE_list(
+  "preferences",
+  None,
+  "Weights duration,effort,accuracy of the consolidated outcome (default 1,1,1, the paper's; "
+  "0,0,0: survival alone).",
+)
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
@@ -111,7 +117,8 @@ def main(argv):
   tables = None
   if FLAGS.selection in TABLE_SELECTIONS:
     try:
-      tables = compute_quality(tensor, delta=FLAGS.delta, verification=fresh)
+      preferences = evaluation.parse_preferences(FLAGS.preferences)
+      tables = compute_quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   controller = UnifiedController(
@@ -142,6 +149,7 @@ def main(argv):
     "route_max_s": FLAGS.route_max_s,
     "route_reliability": FLAGS.route_reliability,
     "delta": FLAGS.delta,
+    "preferences": FLAGS.preferences and [float(w) for w in FLAGS.preferences],
     "verification": os.path.relpath(fresh_path) if fresh is not None else None,
     "speed_ramp": FLAGS.speed_ramp,
     "trials": FLAGS.trials,

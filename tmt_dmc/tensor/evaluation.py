@@ -40,6 +40,25 @@ def parse_pairs(texts, vocabulary):
   return pairs
 
 
+def parse_preferences(texts):
+  """`Preferences` from "duration,effort,accuracy" weights (`--preferences=1,1,1`, the
+  paper's; 0,0,0 ranks by survival alone); bad input is a ValueError naming what is expected."""
+  from tmt_dmc.tensor.quality import Preferences
+
+  if texts is None:
+    return Preferences()
+  try:
+    weights = [float(text) for text in texts]
+  except ValueError:
+    weights = []
+  if len(weights) != 3:
+    raise ValueError(
+      "--preferences takes three weights >= 0, duration,effort,accuracy (1,1,1 is the "
+      f"paper's Γ); got {','.join(texts)!r}"
+    )
+  return Preferences(*weights)
+
+
 def load_reliability(path, vocabulary):
   """{(m, n): success rate} from a `tensor.evaluate` JSON, for `plan_route(reliability=)`.
 

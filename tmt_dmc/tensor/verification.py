@@ -159,7 +159,7 @@ def verify(
     "seed": int(seed),
     "max_cells": int(max_cells),
     "cells_per_round": int(cells_per_round),
-    "preferences": None if preferences is None else dict(vars(_preferences(preferences))),
+    "preferences": dict(vars(_preferences(preferences))),
     "delta": delta,
     "beta": float(beta),
     "source_jitter": bool(source_jitter),

@@ -16,7 +16,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import motions, templates, utils
-from tmt_dmc.tensor import storage, verification
+from tmt_dmc.tensor import evaluation, storage, verification
 from tmt_dmc.tensor.quality import BETA, quality
 
 FLAGS = flags.FLAGS
@@ -32,6 +32,12 @@ flags.DEFINE_float(
 )
 flags.DEFINE_bool(
   "source_jitter", True, "Fresh samples anywhere in the source cell, not at its grid phase."
+)
+flags.DEFINE_list(
+  "preferences",
+  None,
+  "Weights duration,effort,accuracy of the consolidated outcome (default 1,1,1, the paper's; "
+  "0,0,0: survival alone).",
 )
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
@@ -110,6 +116,10 @@ def main(argv):
     if FLAGS.tensor is None
     else FLAGS.tensor[: -len(".npz")] + verification.SUFFIX
   )
+  try:
+    preferences = evaluation.parse_preferences(FLAGS.preferences)
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
   fresh = verification.verify(
     loaded,
     tensor,
@@ -117,6 +127,7 @@ def main(argv):
     seed=FLAGS.seed,
     max_cells=FLAGS.max_cells,
     cells_per_round=FLAGS.cells_per_round,
+    preferences=preferences,
     delta=FLAGS.delta,
     beta=BETA,
     num_worlds=FLAGS.num_worlds,
@@ -125,7 +136,7 @@ def main(argv):
     num_threads=FLAGS.threads,
     source_jitter=FLAGS.source_jitter,
   )
-  tables = quality(tensor, delta=FLAGS.delta, verification=fresh)
+  tables = quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
   pairs = verification.summary(tables)
   result = {
     "tensor": os.path.relpath(path),
