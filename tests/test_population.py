@@ -90,6 +90,19 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path):
   assert loaded.metadata["population_wall_s"] > partial.metadata["population_wall_s"] > 0.0
 
 
+def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(templates, tmp_path):
+  path = str(tmp_path / "tensor.npz")
+  partial = _populate(templates, path=path, max_chunks=1, source_jitter=True)
+  assert partial.metadata["source_jitter"] is True
+  with pytest.raises(ValueError, match="source jitter True"):
+    _populate(templates, path=path)
+  jittered = _populate(templates, path=path, source_jitter=True)
+  assert jittered.is_complete()
+  plain = _populate(templates)
+  assert plain.metadata["source_jitter"] is False
+  assert not np.array_equal(jittered.effort, plain.effort, equal_nan=True)
+
+
 def test_worker_threads_give_the_same_tensor(templates):
   # Chunks run concurrently on two worker threads, finishing in any order: the tensor
   # must be the one a single worker makes.

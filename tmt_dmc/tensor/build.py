@@ -34,6 +34,12 @@ flags.DEFINE_integer(
   transitions.STEADY_SPEED_BINS,
   "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
 )
+flags.DEFINE_bool(
+  "source_jitter",
+  False,
+  "Beyond the paper: switch anywhere in each source cell (where the controller's switches "
+  "land), not at its grid phase.",
+)
 flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
 flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
@@ -64,6 +70,7 @@ def main(argv):
     backend=FLAGS.backend,
     ray_address=FLAGS.address,
     steady_speed_bins=FLAGS.steady_speed_bins,
+    source_jitter=FLAGS.source_jitter,
   )
   summary = {
     "path": os.path.relpath(path),

@@ -58,6 +58,7 @@ def populate(
   backend="local",
   ray_address=None,
   steady_speed_bins=transitions.STEADY_SPEED_BINS,
+  source_jitter=False,
   _fail_once=None,
 ):
   """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.
@@ -68,7 +69,9 @@ def populate(
   to the Ray cluster at `ray_address` (a new local instance when None), where a shard
   whose worker dies is retried. Both give the same tensor, bit for bit. `_fail_once`
   (tests only) names a file whose absence makes the first Ray worker to see it die
-  mid-shard.
+  mid-shard. source_jitter (beyond the paper): each sample switches at a source phase drawn
+  uniformly from its cell, where the controller's control-step switches land, instead of
+  at the cell's grid phase (`tensor.verification`).
   """
   vocabulary = tuple(vocabulary)
   missing = [name for name in vocabulary if name not in templates]
@@ -79,10 +82,16 @@ def populate(
   if path and resume and os.path.exists(path):
     tensor = storage.load(path, expected_templates=hashes)
     grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
-    if grid != (source_cells, destination_cells, repetitions) or tensor.metadata["seed"] != seed:
+    jitter = bool(tensor.metadata.get("source_jitter", False))
+    if (
+      grid != (source_cells, destination_cells, repetitions)
+      or tensor.metadata["seed"] != seed
+      or jitter != bool(source_jitter)
+    ):
       raise ValueError(
-        f"{path} holds a tensor of grid {grid} and seed {tensor.metadata['seed']}; asked for "
-        f"{(source_cells, destination_cells, repetitions)} and seed {seed}: delete the file or "
+        f"{path} holds a tensor of grid {grid}, seed {tensor.metadata['seed']} and source "
+        f"jitter {jitter}; asked for {(source_cells, destination_cells, repetitions)}, seed "
+        f"{seed} and source jitter {bool(source_jitter)}: delete the file or "
         "pass the same settings"
       )
   else:
@@ -97,6 +106,7 @@ def populate(
       metadata={
         "templates": hashes,
         "seed": seed,
+        "source_jitter": bool(source_jitter),
         "code_version": utils.code_version(),
         # Per destination: effort normalizer and what "stable" means for it.
         "steady_state": steady,
@@ -150,6 +160,7 @@ def populate(
     "vocabulary": vocabulary,
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
+    "source_jitter": bool(source_jitter),
   }
   try:
     if backend == "local":
