@@ -599,3 +599,18 @@ def test_preferences_flag_is_checked():
       evaluation.parse_preferences(bad)
   with pytest.raises(ValueError, match="duration must be finite and >= 0"):
     evaluation.parse_preferences(["-1", "0", "0"])
+
+
+def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates):
+  tables = quality(_populate(templates))
+  tables.quality[:] = 0.0
+  tables.quality[0, 1, 1, 1] = 1.0  # stand at phase 1/2 (cell 1 of 2) -> sit at 1/2
+  worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+  # stand's 2 s cycle at 0.025 s steps: phase 0.0125 a step; from phase 0, cell 1 starts
+  # at 0.25 (step 20, the first that rounds to it) and its grid phase is at step 40.
+  for nearest, steps in ((False, 20), (True, 40)):
+    controller = UnifiedController(templates, tables=tables, max_wait_s=2.0, nearest_phase=nearest)
+    worlds.reset_to_reference([0], 0, 0.0)
+    controller.request(worlds, 0, "sit")
+    assert controller.status(worlds, 0)["pending"]["in_steps"] == steps, nearest
+  worlds.close()

@@ -63,6 +63,7 @@ class UnifiedController:
     route_max_s=None,
     route_reliability=None,
     verification=None,
+    nearest_phase=False,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -98,6 +99,12 @@ class UnifiedController:
     if speed_ramp is not None and not speed_ramp > 0.0:
       raise ValueError(f"speed_ramp is in m/s per second, > 0 (or None: off); got {speed_ramp}")
     self.speed_ramp = speed_ramp
+    # Beyond the paper: with nearest_phase the switch waits, among the control steps whose
+    # source phase rounds to the chosen cell within one source cycle of the first, for the
+    # one nearest the cell's grid phase, where the tensor sampled it; by default the first.
+    # A jump's step is 5% of its cycle, and 0.02 of a cycle off the grid phase can cost a
+    # tenth of its switches (`tensor.verification`).
+    self.nearest_phase = bool(nearest_phase)
     self.ramps = {}  # world -> the speed directive it is being raised to
     self._arrived = {}  # world -> step of its last switch
     self.rng = np.random.default_rng(seed)
@@ -148,6 +155,12 @@ class UnifiedController:
     best_cell = rows.argmax(axis=1)
     best = rows[np.arange(len(rows)), best_cell]
     wait = int(np.argmax(best >= best.max()))  # the earliest of the best
+    if self.nearest_phase:
+      cycle = int(np.ceil(1.0 / step_phase))
+      ties = np.flatnonzero(best[: wait + cycle + 1] >= best.max())
+      ties = ties[(cells[ties] == cells[wait]) & (best_cell[ties] == best_cell[wait])]
+      offset = (phases[ties] * self.tables.source_cells - cells[ties] + 0.5) % 1.0 - 0.5
+      wait = int(ties[np.argmin(np.abs(offset))])
     omega = best_cell[wait] / self.tables.destination_cells
     return wait, float(omega), float(best[wait])
 

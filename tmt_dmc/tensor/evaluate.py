@@ -67,6 +67,12 @@ flags.DEFINE_string(
   None,
   "--selection=verified: the verification file (default: the tensor's, <tensor>_verified.npz).",
 )
+flags.DEFINE_bool(
+  "nearest_phase",
+  False,
+  "Beyond the paper: switch at the control step nearest the chosen cell's grid phase "
+  "(within a source cycle), not the first that rounds to it.",
+)
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
@@ -133,6 +139,7 @@ def main(argv):
     route_reliability=reliability,
     speed_ramp=FLAGS.speed_ramp,
     seed=FLAGS.seed,
+    nearest_phase=FLAGS.nearest_phase,
   )
   pairs = evaluation.evaluate_pairs(
     controller,
@@ -152,6 +159,7 @@ def main(argv):
     "preferences": FLAGS.preferences and [float(w) for w in FLAGS.preferences],
     "verification": os.path.relpath(fresh_path) if fresh is not None else None,
     "speed_ramp": FLAGS.speed_ramp,
+    "nearest_phase": FLAGS.nearest_phase,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,
