@@ -31,12 +31,7 @@ flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
 flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
-flags.DEFINE_list(
-  "preferences",
-  None,
-  "Weights duration,effort,accuracy of the consolidated outcome (default 1,1,1, the paper's; "
-  "0,0,0: survival alone).",
-)
+flags.DEFINE_list("preferences", None, evaluation.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")

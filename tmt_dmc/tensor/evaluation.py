@@ -40,6 +40,12 @@ def parse_pairs(texts, vocabulary):
   return pairs
 
 
+PREFERENCES_HELP = (
+  "Weights duration,effort,accuracy of the consolidated outcome (default 1,1,1, the paper's; "
+  "0,0,0: survival alone)."
+)
+
+
 def parse_preferences(texts):
   """`Preferences` from "duration,effort,accuracy" weights (`--preferences=1,1,1`, the
   paper's; 0,0,0 ranks by survival alone); bad input is a ValueError naming what is expected."""

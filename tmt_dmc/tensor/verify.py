@@ -33,12 +33,7 @@ flags.DEFINE_float(
 flags.DEFINE_bool(
   "source_jitter", True, "Fresh samples anywhere in the source cell, not at its grid phase."
 )
-flags.DEFINE_list(
-  "preferences",
-  None,
-  "Weights duration,effort,accuracy of the consolidated outcome (default 1,1,1, the paper's; "
-  "0,0,0: survival alone).",
-)
+flags.DEFINE_list("preferences", None, evaluation.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
