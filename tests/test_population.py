@@ -620,3 +620,23 @@ def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates):
     controller.request(worlds, 0, "sit")
     assert controller.status(worlds, 0)["pending"]["in_steps"] == steps, nearest
   worlds.close()
+
+
+def test_simulate_takes_the_destination_directive_asked(templates):
+  steady = transitions.steady_state(templates, VOCABULARY, num_worlds=4, seconds=1.0)
+  worlds = SwitchingWorlds(VOCABULARY, 4, seed=0)
+  asked = np.array([[0.0, 0.1], [0.0, -0.1], [0.0, 0.2], [0.0, 0.0]])
+  transitions.simulate(
+    worlds,
+    templates,
+    np.zeros(4, int),
+    np.zeros(4),
+    np.ones(4, int),
+    np.zeros(4),
+    steady,
+    warmup_s=0.25,
+    horizon_s=0.25,
+    destination_directive=asked,
+  )
+  np.testing.assert_array_equal(worlds.directive, asked)
+  worlds.close()

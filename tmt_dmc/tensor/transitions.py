@@ -243,13 +243,15 @@ def simulate(
   warmup_s=1.0,
   horizon_s=5.0,
   noise=0.02,
+  destination_directive=None,
 ):
   """Runs one batch of transition samples, one per world; returns their `Outcomes`.
 
   source, destination: (K,) motion ids of `worlds`' vocabulary; the phases (K,) in
   [0, 1). K must equal `worlds.num_worlds`. The source starts from its reference (with
   `noise`) at the phase that reaches `source_phase` after `warmup_s` (at least two of
-  its cycles), so the switch falls exactly on the grid's phase.
+  its cycles), so the switch falls exactly on the grid's phase. destination_directive:
+  (K, 2) directives for the destination (default: drawn at random within its range).
   """
   dt = worlds.control_timestep
   count = worlds.num_worlds
@@ -265,7 +267,10 @@ def simulate(
     invalid |= result["diverged"] | result["fell"]
   alive = np.ones(count, dtype=bool)
   diverged = invalid.copy()
-  destination_directive = worlds.random_directive(destination)
+  if destination_directive is None:
+    destination_directive = worlds.random_directive(destination)
+  else:
+    destination_directive = np.asarray(destination_directive, dtype=np.float64)
   worlds.switch(np.arange(count), destination, destination_phase, destination_directive)
 
   horizon = int(round(horizon_s / dt))
