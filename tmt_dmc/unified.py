@@ -29,6 +29,7 @@ from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
+from tmt_dmc.tensor.quality import restrict, speed_bin_masks
 
 # The quality tables' selections, then the two that need no tensor.
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
@@ -64,6 +65,7 @@ class UnifiedController:
     route_reliability=None,
     verification=None,
     nearest_phase=False,
+    speed_bins=None,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -74,6 +76,22 @@ class UnifiedController:
       tables = compute_quality(tensor, preferences, verification=verification)
     if selection in TABLE_SELECTIONS:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
+    # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
+    # speed range, from the samples whose destination speed lay in it; a request is
+    # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`).
+    self.speed_tables = None
+    if speed_bins is not None:
+      if tensor is None or selection not in ("quality", "outcome", "stability", "cautious"):
+        raise ValueError(
+          "speed_bins needs the tensor itself (its samples' speeds) and a table selection "
+          f"other than 'verified'; got selection={selection!r}, tensor={type(tensor).__name__}"
+        )
+      if isinstance(speed_bins, bool) or not isinstance(speed_bins, int) or speed_bins < 1:
+        raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
+      self.speed_tables = [
+        compute_quality(restrict(tensor, mask), preferences)
+        for mask in speed_bin_masks(tensor, speed_bins)
+      ]
     self.templates = templates
     self.tables = tables
     self.selection = selection
@@ -112,16 +130,26 @@ class UnifiedController:
     self.steps = 0
     self.switches = []  # (step, world, source, destination, source phase, destination phase)
 
-  def _table(self):
-    return self.tables.table(self.selection)
+  def _table(self, destination_name=None, speed=None):
+    if self.speed_tables is None or speed is None:
+      return self.tables.table(self.selection)
+    low, high = directive_range(motion_library.get(destination_name))
+    bins = len(self.speed_tables)
+    b = (
+      0
+      if high[0] <= low[0]
+      else int(np.clip((speed - low[0]) / (high[0] - low[0]) * bins, 0, bins - 1))
+    )
+    return self.speed_tables[b].table(self.selection)
 
-  def plan(self, runner, world, destination, omega_range=None, waits=None):
+  def plan(self, runner, world, destination, omega_range=None, waits=None, speed=None):
     """(steps to wait, destination phase, score) for switching `world` to `destination`.
 
     omega_range: optional (low, high) cyclic window of destination phases to choose from
     (a task's preference, e.g. a jump that must take off soon after the switch).
     waits: optional control-step waits to choose among (a task's preference on *when*,
     e.g. where a jump must take off); each must lie within `max_wait_s`.
+    speed: the destination's forward-speed directive, for `speed_bins`.
     """
     source = int(runner.active[world])
     if self.selection == "random":
@@ -129,7 +157,7 @@ class UnifiedController:
     if self.selection == "value":
       # Decided step by step in `_fire`; the wait is only an upper bound here.
       return int(self.max_wait_s / runner.control_timestep), 0.0, 0.0
-    table = self._table()
+    table = self._table(runner.names[destination], speed)
     src = self.tables.index(runner.names[source])
     dst = self.tables.index(runner.names[destination])
     step_phase = runner.control_timestep / runner.periods[source]
@@ -195,7 +223,9 @@ class UnifiedController:
         runner.directive[world] = new_directive
         self.pending.pop(world, None)
         continue
-      wait, omega, score = self.plan(runner, world, destination, omega_range, waits)
+      wait, omega, score = self.plan(
+        runner, world, destination, omega_range, waits, speed=float(new_directive[0])
+      )
       self.pending[world] = Pending(destination, self.steps + wait, omega, new_directive, score)
 
   def _route_hops(self, source, destination):

@@ -68,6 +68,12 @@ flags.DEFINE_bool(
   "Beyond the paper: switch at the control step nearest the chosen cell's grid phase "
   "(within a source cycle), not the first that rounds to it.",
 )
+flags.DEFINE_integer(
+  "speed_bins",
+  None,
+  "Beyond the paper: plan each request on tables of the samples whose destination speed lay "
+  "in the same B-th of its range as the speed asked (needs a tensor that records speeds).",
+)
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
@@ -104,6 +110,8 @@ def main(argv):
       reliability = evaluation.load_reliability(FLAGS.route_reliability, vocabulary)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
+  if FLAGS.speed_bins is not None and (FLAGS.delta is not None or FLAGS.selection == "verified"):
+    raise app.UsageError("--speed_bins takes neither --delta nor --selection=verified")
   fresh = None
   if FLAGS.selection == "verified":
     fresh_path = FLAGS.verification or path[: -len(".npz")] + verification.SUFFIX
@@ -135,6 +143,7 @@ def main(argv):
     speed_ramp=FLAGS.speed_ramp,
     seed=FLAGS.seed,
     nearest_phase=FLAGS.nearest_phase,
+    speed_bins=FLAGS.speed_bins,
   )
   pairs = evaluation.evaluate_pairs(
     controller,
@@ -155,6 +164,7 @@ def main(argv):
     "verification": os.path.relpath(fresh_path) if fresh is not None else None,
     "speed_ramp": FLAGS.speed_ramp,
     "nearest_phase": FLAGS.nearest_phase,
+    "speed_bins": FLAGS.speed_bins,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,

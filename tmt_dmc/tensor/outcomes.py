@@ -14,6 +14,12 @@ template of n (started at phase ω_j of its reference). Arrays, shape (M, P, M, 
   accuracy  float  α, the sum of control rewards over the first stable cycle (>= 0).
   filled    bool   the sample has been simulated.
 
+Optional (None in tensors built before it was recorded):
+
+  speed     float  the destination's forward-speed directive of the sample, m/s (NaN
+                   where not filled), for queries at the speed asked (`quality`'s
+                   `sample_mask`, `UnifiedController(speed_bins=...)`).
+
 Diagonal entries (m == n) are unused and never filled. `metadata` is a free-form,
 JSON-serializable dict (template hashes, seed, code version, β, δ, ...).
 """
@@ -101,11 +107,21 @@ class TransitionTensor:
     source_cells, destination_cells, repetitions: P, Q and R.
     alive, diverged, duration, effort, accuracy, filled: the (M, P, M, Q, R) arrays (see
       the module docstring).
+    speed: the optional (M, P, M, Q, R) destination speeds, or None.
     metadata: a JSON-serializable dict.
   """
 
   def __init__(
-    self, vocabulary, alive, diverged, duration, effort, accuracy, filled, metadata=None
+    self,
+    vocabulary,
+    alive,
+    diverged,
+    duration,
+    effort,
+    accuracy,
+    filled,
+    metadata=None,
+    speed=None,
   ):
     """A tensor from full arrays (see `empty` for a fresh one), validated.
 
@@ -152,6 +168,14 @@ class TransitionTensor:
       self.effort[filled],
       self.accuracy[filled],
     )
+    self.speed = None
+    if speed is not None:
+      speed = np.asarray(speed)
+      if speed.shape != shape or not np.issubdtype(speed.dtype, np.floating):
+        raise ValueError(
+          f"speed must be a float array of shape {shape}; got {speed.dtype} {speed.shape}"
+        )
+      self.speed = np.array(speed, dtype=np.float64)
     if metadata is None:
       metadata = {}
     if not isinstance(metadata, dict):
@@ -234,6 +258,8 @@ class TransitionTensor:
     digest = hashlib.sha256()
     for name in FIELDS:
       digest.update(np.ascontiguousarray(getattr(self, name)).tobytes())
+    if self.speed is not None:
+      digest.update(np.ascontiguousarray(self.speed).tobytes())
     return digest.hexdigest()[:16]
 
   def copy(self):
@@ -246,6 +272,7 @@ class TransitionTensor:
       self.accuracy,
       self.filled,
       dict(self.metadata),
+      speed=self.speed,
     )
 
   def set_samples(
@@ -261,8 +288,11 @@ class TransitionTensor:
     effort,
     accuracy,
     diverged=False,
+    speed=None,
   ):
     """Records simulated samples and marks them filled (vectorized; overwrites).
+
+    speed: the samples' destination speed directives (optional; recorded in `speed`).
 
     The indices broadcast together (m and n: motion names or indices, scalars or arrays;
     the rest: cell and repetition indices), and the outcomes broadcast to their shape.
@@ -309,6 +339,10 @@ class TransitionTensor:
     check_outcomes(**values, where="set_samples")
     for name, value in values.items():
       getattr(self, name)[index] = value
+    if speed is not None:
+      if self.speed is None:
+        self.speed = np.full(self.shape, np.nan)
+      self.speed[index] = np.broadcast_to(np.asarray(speed, dtype=np.float64), m_idx.shape)
     self.filled[index] = True
 
   def is_complete(self):

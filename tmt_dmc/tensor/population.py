@@ -145,6 +145,7 @@ def populate(
       duration=outcome["duration"][:count],
       effort=outcome["effort"][:count],
       accuracy=outcome["accuracy"][:count],
+      speed=outcome["speed"][:count],
     )
     tensor.metadata["population_wall_s"] = spent_before + time.time() - started
     if path:
@@ -280,4 +281,5 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
     "duration": outcome.duration,
     "effort": outcome.effort,
     "accuracy": outcome.accuracy,
+    "speed": outcome.speed,
   }

@@ -269,6 +269,47 @@ def _verified(tensor, verification, preferences, stability, quality_table):
   return verified, consolidated, np.where(verified, stability * mean, quality_table)
 
 
+def restrict(tensor, sample_mask):
+  """A copy of `tensor` whose samples outside `sample_mask` ((M, P, M, Q, R) bool) are unfilled."""
+  mask = np.asarray(sample_mask)
+  if mask.shape != tensor.shape or mask.dtype != np.bool_:
+    raise ValueError(
+      f"sample_mask must be a bool array of shape {tensor.shape}; got {mask.dtype} {mask.shape}"
+    )
+  restricted = tensor.copy()
+  restricted.filled &= mask
+  return restricted
+
+
+def speed_bin_masks(tensor, bins):
+  """Per bin b of `bins` equal parts of each destination's speed range, the (M, P, M, Q, R)
+  mask of the samples whose destination speed lies in it. A destination without a speed
+  range (stand, sit) keeps all its samples in every bin.
+
+  Raises:
+    ValueError: if the tensor records no speeds (built before they were recorded).
+  """
+  from tmt_dmc import motions
+  from tmt_dmc.sim.env import directive_range
+
+  if tensor.speed is None:
+    raise ValueError(
+      "this tensor records no destination speeds (built before they were); rebuild it with "
+      f"python -m tmt_dmc.tensor.build --vocab={','.join(tensor.vocabulary)}"
+    )
+  masks = np.zeros((bins,) + tensor.shape, dtype=bool)
+  for n, name in enumerate(tensor.vocabulary):
+    low, high = directive_range(motions.get(name))
+    speed = tensor.speed[:, :, n]
+    if high[0] <= low[0]:
+      masks[:, :, :, n] = True
+      continue
+    index = np.clip(np.floor((speed - low[0]) / (high[0] - low[0]) * bins), 0, bins - 1)
+    for b in range(bins):
+      masks[b, :, :, n] = index == b
+  return masks
+
+
 def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
   """Every quality table of `tensor`, vectorized (see the module docstring).
 

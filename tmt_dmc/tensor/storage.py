@@ -79,6 +79,8 @@ def save(tensor, path):
       f"{path}: the tensor's metadata must be JSON-serializable ({error})"
     ) from error
   arrays = {name: getattr(tensor, name) for name in FIELDS}
+  if tensor.speed is not None:
+    arrays["speed"] = tensor.speed
   arrays["header"] = np.array(text)
   with utils.atomic_write(path) as file:
     np.savez_compressed(file, **arrays)
@@ -174,7 +176,10 @@ def load(path, expected_templates=None):
     raise ValueError(f"{path}: header 'metadata' must be a JSON object")
   try:
     tensor = TransitionTensor(
-      vocabulary, **{name: arrays[name] for name in FIELDS}, metadata=header["metadata"]
+      vocabulary,
+      **{name: arrays[name] for name in FIELDS},
+      metadata=header["metadata"],
+      speed=arrays.get("speed"),
     )
   except ValueError as error:
     raise ValueError(f"{path}: {error}") from error
@@ -255,6 +260,10 @@ def merge(*tensors, overwrite=False):
     taken = tensor.filled
     for name in FIELDS:
       getattr(result, name)[taken] = getattr(tensor, name)[taken]
+    if tensor.speed is not None:
+      if result.speed is None:
+        result.speed = np.full(result.shape, np.nan)
+      result.speed[taken] = tensor.speed[taken]
   return result
 
 

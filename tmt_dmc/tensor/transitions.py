@@ -44,6 +44,7 @@ class Outcomes:
   effort: np.ndarray  # e: sum |torque| dt over the transition / destination's per cycle
   accuracy: np.ndarray  # alpha: mean control reward over the first stable cycle
   raw_effort: np.ndarray  # N m s, before normalization
+  speed: np.ndarray = None  # the destination's forward-speed directive, m/s
 
 
 def act_all(worlds, templates, observation):
@@ -315,4 +316,5 @@ def simulate(
     effort=raw_effort / normalizer,
     accuracy=np.where(stable, accuracy, np.nan),
     raw_effort=raw_effort,
+    speed=destination_directive[:, 0].copy(),
   )

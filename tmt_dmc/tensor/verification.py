@@ -259,6 +259,7 @@ def verify(
             duration=outcome["duration"][:count],
             effort=outcome["effort"][:count],
             accuracy=outcome["accuracy"][:count],
+            speed=None if outcome.get("speed") is None else outcome["speed"][:count],
           )
           save()
           bar.update(1)
