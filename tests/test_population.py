@@ -640,3 +640,44 @@ def test_simulate_takes_the_destination_directive_asked(templates):
   )
   np.testing.assert_array_equal(worlds.directive, asked)
   worlds.close()
+
+
+def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates):
+  from tmt_dmc import motions
+  from tmt_dmc.sim.env import directive_range
+  from tmt_dmc.tensor.outcomes import TransitionTensor
+
+  # trot→jump: cell (1, 1) of 4×4 is good at the jump's slow speeds, (3, 3) at its fast ones.
+  tensor = TransitionTensor.empty(("trot", "jump"), 4, 4, 4)
+  for m, n in tensor.pairs():
+    tensor.set_samples(
+      m,
+      n,
+      np.arange(4)[:, None, None],
+      np.arange(4)[None, :, None],
+      np.arange(4)[None, None, :],
+      alive=True,
+      duration=2.0,
+      effort=1.0,
+      accuracy=1.0,
+    )
+  low, high = directive_range(motions.get("jump"))
+  slow, fast = low[0] + 0.1, high[0] - 0.1
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  good = dict(alive=True, duration=0.0, effort=1.0, accuracy=1.0)
+  tensor.set_samples("trot", "jump", 1, 1, [0, 1], speed=slow, **good)
+  tensor.set_samples("trot", "jump", 1, 1, [2, 3], speed=fast, **dead)
+  tensor.set_samples("trot", "jump", 3, 3, [0, 1], speed=slow, **dead)
+  tensor.set_samples("trot", "jump", 3, 3, [2, 3], speed=fast, **good)
+  worlds = SwitchingWorlds(("trot", "jump"), 1, seed=0)
+  controller = UnifiedController({}, tensor, speed_bins=2, max_wait_s=2.0)
+  for speed, omega in ((slow, 0.25), (fast, 0.75)):
+    worlds.reset_to_reference([0], 0, 0.0)
+    controller.request(worlds, 0, "jump", directive=[speed, 0.0])
+    assert controller.status(worlds, 0)["pending"]["destination_phase"] == omega, speed
+  worlds.close()
+  plain = _populate(templates)
+  assert plain.speed is not None and np.isfinite(plain.speed[plain.filled]).all()  # recorded
+  plain.speed = None  # as in a tensor built before speeds were recorded
+  with pytest.raises(ValueError, match="records no destination speeds"):
+    UnifiedController(templates, plain, speed_bins=2)

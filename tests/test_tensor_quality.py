@@ -828,3 +828,76 @@ def test_verification_candidates_are_each_pairs_best_unverified_cells():
   assert [cell[0::2] for cell in cells] == [[1, 2], [1, 2]]  # the budget leaves two
   assert [2, 2] not in [cell[1::2] for cell in cells]
   assert verification.candidates(tables, max_cells=1, cells_per_round=4) == []
+
+
+# The destination speed of each sample, and tables per part of the speed range.
+
+
+def speed_tensor():
+  """trot→jump: cell (1, 1) is safe at the jump's slow speeds and falls at its fast ones,
+  cell (3, 3) the other way round; every other cell settles slowly."""
+  from tmt_dmc import motions
+  from tmt_dmc.sim.env import directive_range
+
+  tensor = fill_all(TransitionTensor.empty(("trot", "jump"), 4, 4, 4), duration=2.0)
+  low, high = directive_range(motions.get("jump"))
+  slow, fast = low[0] + 0.1, high[0] - 0.1
+  speeds = np.array([slow, slow, fast, fast])
+  dead = dict(alive=False, duration=np.nan, effort=np.nan, accuracy=np.nan)
+  good = dict(alive=True, duration=0.0, effort=1.0, accuracy=1.0)
+  for (i, j), fast_ok in (((1, 1), False), ((3, 3), True)):
+    tensor.set_samples("trot", "jump", i, j, [0, 1], speed=slow, **(dead if fast_ok else good))
+    tensor.set_samples("trot", "jump", i, j, [2, 3], speed=fast, **(good if fast_ok else dead))
+  return tensor, speeds, (slow, fast)
+
+
+def test_speeds_are_recorded_saved_merged_and_fingerprinted(tmp_path):
+  from tmt_dmc.tensor.outcomes import FIELDS
+
+  plain = lucky_cell_tensor()
+  assert plain.speed is None
+  digest = __import__("hashlib").sha256()
+  for name in FIELDS:
+    digest.update(np.ascontiguousarray(getattr(plain, name)).tobytes())
+  assert plain.fingerprint() == digest.hexdigest()[:16]  # unchanged for tensors without speeds
+  tensor, _, (slow, fast) = speed_tensor()
+  assert tensor.speed[0, 1, 1, 1].tolist() == [slow, slow, fast, fast]
+  assert np.isnan(tensor.speed[0, 0, 1, 0]).all()  # filled without a speed
+  storage.save(tensor, tmp_path / "t.npz")
+  loaded = storage.load(tmp_path / "t.npz")
+  np.testing.assert_array_equal(loaded.speed, tensor.speed)
+  assert loaded.fingerprint() == tensor.fingerprint() != restrict_nothing(tensor)
+  storage.save(plain, tmp_path / "p.npz")
+  assert storage.load(tmp_path / "p.npz").speed is None
+  half = TransitionTensor.empty(("trot", "jump"), 4, 4, 4)
+  half.set_samples(
+    "trot", "jump", 1, 1, [0, 1, 2, 3], speed=2.0, alive=True, duration=0.0, effort=1, accuracy=1
+  )
+  merged = storage.merge(
+    fill_all(TransitionTensor.empty(("trot", "jump"), 4, 4, 4)), half, overwrite=True
+  )
+  assert merged.speed[0, 1, 1, 1].tolist() == [2.0] * 4 and np.isnan(merged.speed[0, 0, 1, 0]).all()
+
+
+def restrict_nothing(tensor):
+  copy = tensor.copy()
+  copy.speed = None
+  return copy.fingerprint()
+
+
+def test_tables_per_speed_bin_pick_the_cell_of_the_speed_asked():
+  from tmt_dmc.tensor.quality import restrict, speed_bin_masks
+
+  tensor, _, _ = speed_tensor()
+  masks = speed_bin_masks(tensor, 2)
+  assert masks.shape == (2,) + tensor.shape
+  assert masks[0, 0, 1, 1, 1].tolist() == [True, True, False, False]
+  assert masks[1, 0, 1, 1, 1].tolist() == [False, False, True, True]
+  assert masks[:, 1, :, 0].all()  # into trot: no speeds recorded, so in every bin
+  slow_tables, fast_tables = (quality(restrict(tensor, mask)) for mask in masks)
+  assert best_transition(slow_tables, "trot", "jump").source_cell == 1
+  assert best_transition(fast_tables, "trot", "jump").source_cell == 3
+  with pytest.raises(ValueError, match="records no destination speeds"):
+    speed_bin_masks(lucky_cell_tensor(), 2)
+  with pytest.raises(ValueError, match="sample_mask must be a bool array"):
+    restrict(tensor, masks[0, ..., 0])

@@ -284,7 +284,7 @@ def restrict(tensor, sample_mask):
 def speed_bin_masks(tensor, bins):
   """Per bin b of `bins` equal parts of each destination's speed range, the (M, P, M, Q, R)
   mask of the samples whose destination speed lies in it. A destination without a speed
-  range (stand, sit) keeps all its samples in every bin.
+  range (stand, sit), or a sample without a recorded speed, counts in every bin.
 
   Raises:
     ValueError: if the tensor records no speeds (built before they were recorded).
@@ -306,7 +306,8 @@ def speed_bin_masks(tensor, bins):
       continue
     index = np.clip(np.floor((speed - low[0]) / (high[0] - low[0]) * bins), 0, bins - 1)
     for b in range(bins):
-      masks[b, :, :, n] = index == b
+      # A sample without a recorded speed (NaN) says nothing of it: it counts in every bin.
+      masks[b, :, :, n] = (index == b) | np.isnan(speed)
   return masks
 
 
