@@ -1,7 +1,8 @@
 """One self-describing `.npz` file per transition tensor, written atomically.
 
 The archive holds the (M, P, M, Q, R) arrays `alive`, `diverged`, `duration`, `effort`,
-`accuracy` and `filled`, and `header`, a 0-d string array of JSON:
+`accuracy` and `filled`, optionally `speed` (each sample's destination speed directive; a
+tensor built before it was recorded has none), and `header`, a 0-d string array of JSON:
 
   {"format": "tmt_dmc.transition_tensor", "format_version": 1,
    "vocabulary": [...], "source_cells": P, "destination_cells": Q, "repetitions": R,
