@@ -295,7 +295,7 @@ def speed_bin_masks(tensor, bins):
   if tensor.speed is None:
     raise ValueError(
       "this tensor records no destination speeds (built before they were); rebuild it with "
-      f"python -m tmt_dmc.tensor.build --vocab={','.join(tensor.vocabulary)}"
+      f"python -m tmt_dmc.tensor.build --vocab={','.join(tensor.vocabulary)} --noresume"
     )
   masks = np.zeros((bins,) + tensor.shape, dtype=bool)
   for n, name in enumerate(tensor.vocabulary):
