@@ -897,6 +897,11 @@ def test_tables_per_speed_bin_pick_the_cell_of_the_speed_asked():
   slow_tables, fast_tables = (quality(restrict(tensor, mask)) for mask in masks)
   assert best_transition(slow_tables, "trot", "jump").source_cell == 1
   assert best_transition(fast_tables, "trot", "jump").source_cell == 3
+  wide = speed_bin_masks(tensor, 4, reach=1)
+  # The slow samples lie in bin 0 of 4, the fast ones in bin 3: bins 0-1 and 2-3 reach them.
+  assert [wide[b, 0, 1, 1, 1].tolist() for b in range(4)] == [[True, True, False, False]] * 2 + [
+    [False, False, True, True]
+  ] * 2
   with pytest.raises(ValueError, match="records no destination speeds"):
     speed_bin_masks(lucky_cell_tensor(), 2)
   with pytest.raises(ValueError, match="sample_mask must be a bool array"):

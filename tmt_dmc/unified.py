@@ -66,6 +66,7 @@ class UnifiedController:
     verification=None,
     nearest_phase=False,
     speed_bins=None,
+    speed_reach=0,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -78,7 +79,8 @@ class UnifiedController:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
     # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
     # speed range, from the samples whose destination speed lay in it; a request is
-    # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`).
+    # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`);
+    # speed_reach=k also counts the samples of the k bins either side.
     self.speed_tables = None
     if speed_bins is not None:
       if tensor is None or selection not in ("quality", "outcome", "stability", "cautious"):
@@ -90,7 +92,7 @@ class UnifiedController:
         raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
       self.speed_tables = [
         compute_quality(restrict(tensor, mask), preferences)
-        for mask in speed_bin_masks(tensor, speed_bins)
+        for mask in speed_bin_masks(tensor, speed_bins, reach=int(speed_reach))
       ]
     self.templates = templates
     self.tables = tables

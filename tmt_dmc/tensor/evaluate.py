@@ -74,6 +74,9 @@ flags.DEFINE_integer(
   "Beyond the paper: plan each request on tables of the samples whose destination speed lay "
   "in the same B-th of its range as the speed asked (needs a tensor that records speeds).",
 )
+flags.DEFINE_integer(
+  "speed_reach", 0, "--speed_bins: also count the samples of this many bins either side."
+)
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
@@ -144,6 +147,7 @@ def main(argv):
     seed=FLAGS.seed,
     nearest_phase=FLAGS.nearest_phase,
     speed_bins=FLAGS.speed_bins,
+    speed_reach=FLAGS.speed_reach,
   )
   pairs = evaluation.evaluate_pairs(
     controller,
@@ -165,6 +169,7 @@ def main(argv):
     "speed_ramp": FLAGS.speed_ramp,
     "nearest_phase": FLAGS.nearest_phase,
     "speed_bins": FLAGS.speed_bins,
+    "speed_reach": FLAGS.speed_reach,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,

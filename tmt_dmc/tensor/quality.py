@@ -281,10 +281,11 @@ def restrict(tensor, sample_mask):
   return restricted
 
 
-def speed_bin_masks(tensor, bins):
+def speed_bin_masks(tensor, bins, reach=0):
   """Per bin b of `bins` equal parts of each destination's speed range, the (M, P, M, Q, R)
-  mask of the samples whose destination speed lies in it. A destination without a speed
-  range (stand, sit), or a sample without a recorded speed, counts in every bin.
+  mask of the samples whose destination speed lies in it, or within `reach` bins of it
+  (more samples per table, a coarser speed). A destination without a speed range (stand,
+  sit), or a sample without a recorded speed, counts in every bin.
 
   Raises:
     ValueError: if the tensor records no speeds (built before they were recorded).
@@ -307,7 +308,7 @@ def speed_bin_masks(tensor, bins):
     index = np.clip(np.floor((speed - low[0]) / (high[0] - low[0]) * bins), 0, bins - 1)
     for b in range(bins):
       # A sample without a recorded speed (NaN) says nothing of it: it counts in every bin.
-      masks[b, :, :, n] = (index == b) | np.isnan(speed)
+      masks[b, :, :, n] = (np.abs(index - b) <= reach) | np.isnan(speed)
   return masks
 
 
