@@ -3,8 +3,9 @@
 It takes requests (world, motion, control directive). On a request it looks ahead over
 the source phases its clock will actually visit within `max_wait_s` (one per control
 step), picks the step and destination phase with the best value of the selection's
-table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation; the
-cautious Q̃ of `tensor.quality`, beyond the paper, for fine grids), waits
+table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation; beyond
+the paper, the cautious Q̃ of `tensor.quality` or the verified quality of
+`tensor.verification`, and tables per destination-speed bin with `speed_bins`), waits
 for that step, and then switches the world to the destination template at omega*. A
 newer request replaces a pending one; `cancel` drops it.
 
@@ -29,7 +30,7 @@ from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
-from tmt_dmc.tensor.quality import restrict, speed_bin_masks
+from tmt_dmc.tensor.quality import restrict, speed_bin, speed_bin_masks
 
 # The quality tables' selections, then the two that need no tensor.
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
@@ -83,7 +84,7 @@ class UnifiedController:
     # speed_reach=k also counts the samples of the k bins either side.
     self.speed_tables = None
     if speed_bins is not None:
-      if tensor is None or selection not in ("quality", "outcome", "stability", "cautious"):
+      if tensor is None or selection not in TABLE_SELECTIONS or selection == "verified":
         raise ValueError(
           "speed_bins needs the tensor itself (its samples' speeds) and a table selection "
           f"other than 'verified'; got selection={selection!r}, tensor={type(tensor).__name__}"
@@ -135,14 +136,8 @@ class UnifiedController:
   def _table(self, destination_name=None, speed=None):
     if self.speed_tables is None or speed is None:
       return self.tables.table(self.selection)
-    low, high = directive_range(motion_library.get(destination_name))
-    bins = len(self.speed_tables)
-    b = (
-      0
-      if high[0] <= low[0]
-      else int(np.clip((speed - low[0]) / (high[0] - low[0]) * bins, 0, bins - 1))
-    )
-    return self.speed_tables[b].table(self.selection)
+    b = speed_bin(speed, motion_library.get(destination_name), len(self.speed_tables))
+    return self.speed_tables[0 if b is None else int(b)].table(self.selection)
 
   def plan(self, runner, world, destination, omega_range=None, waits=None, speed=None):
     """(steps to wait, destination phase, score) for switching `world` to `destination`.

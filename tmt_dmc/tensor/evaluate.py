@@ -117,7 +117,7 @@ def main(argv):
     raise app.UsageError("--speed_bins takes neither --delta nor --selection=verified")
   fresh = None
   if FLAGS.selection == "verified":
-    fresh_path = FLAGS.verification or path[: -len(".npz")] + verification.SUFFIX
+    fresh_path = FLAGS.verification or verification.path_for(path)
     if not os.path.exists(fresh_path):
       raise app.UsageError(
         f"no verification at {fresh_path}; make it with python -m tmt_dmc.tensor.verify "
@@ -126,10 +126,13 @@ def main(argv):
     fresh = storage.load(
       fresh_path, expected_templates={n: t.content_hash for n, t in loaded.items()}
     )
+  try:
+    preferences = evaluation.parse_preferences(FLAGS.preferences)
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
   tables = None
   if FLAGS.selection in TABLE_SELECTIONS:
     try:
-      preferences = evaluation.parse_preferences(FLAGS.preferences)
       tables = compute_quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
@@ -138,6 +141,7 @@ def main(argv):
     tensor,
     tables=tables,
     selection=FLAGS.selection,
+    preferences=preferences,  # the speed bins' tables are computed with them too
     max_wait_s=FLAGS.max_wait_s,
     value_threshold=FLAGS.value_threshold,
     route=FLAGS.route,

@@ -281,6 +281,17 @@ def restrict(tensor, sample_mask):
   return restricted
 
 
+def speed_bin(speed, motion, bins):
+  """Which of `bins` equal parts of `motion`'s forward-speed directive range `speed` lies
+  in (clipped to the ends; NaN where `speed` is NaN); None for a motion without a range."""
+  from tmt_dmc.sim.env import directive_range
+
+  low, high = directive_range(motion)
+  if high[0] <= low[0]:
+    return None
+  return np.clip(np.floor((np.asarray(speed) - low[0]) / (high[0] - low[0]) * bins), 0, bins - 1)
+
+
 def speed_bin_masks(tensor, bins, reach=0):
   """Per bin b of `bins` equal parts of each destination's speed range, the (M, P, M, Q, R)
   mask of the samples whose destination speed lies in it, or within `reach` bins of it
@@ -291,7 +302,6 @@ def speed_bin_masks(tensor, bins, reach=0):
     ValueError: if the tensor records no speeds (built before they were recorded).
   """
   from tmt_dmc import motions
-  from tmt_dmc.sim.env import directive_range
 
   if tensor.speed is None:
     raise ValueError(
@@ -300,12 +310,11 @@ def speed_bin_masks(tensor, bins, reach=0):
     )
   masks = np.zeros((bins,) + tensor.shape, dtype=bool)
   for n, name in enumerate(tensor.vocabulary):
-    low, high = directive_range(motions.get(name))
     speed = tensor.speed[:, :, n]
-    if high[0] <= low[0]:
+    index = speed_bin(speed, motions.get(name), bins)
+    if index is None:
       masks[:, :, :, n] = True
       continue
-    index = np.clip(np.floor((speed - low[0]) / (high[0] - low[0]) * bins), 0, bins - 1)
     for b in range(bins):
       # A sample without a recorded speed (NaN) says nothing of it: it counts in every bin.
       masks[b, :, :, n] = (np.abs(index - b) <= reach) | np.isnan(speed)

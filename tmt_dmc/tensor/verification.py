@@ -43,9 +43,9 @@ DEFAULT_SEED = 100
 SUFFIX = "_verified.npz"
 
 
-def default_path(vocabulary):
-  """Where the shipped verification of `vocabulary`'s tensor lives: data/<vocab>_verified.npz."""
-  return storage.default_path(vocabulary)[: -len(".npz")] + SUFFIX
+def path_for(tensor_path):
+  """Where the verification of the tensor at `tensor_path` lives: <tensor>_verified.npz."""
+  return os.fspath(tensor_path).removesuffix(".npz") + SUFFIX
 
 
 def candidates(tables, max_cells, cells_per_round):

@@ -106,11 +106,7 @@ def main(argv):
   tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
   if tensor.vocabulary != vocabulary:
     raise app.UsageError(f"{path} holds {list(tensor.vocabulary)}, not --vocab={list(vocabulary)}")
-  out = FLAGS.out or (
-    verification.default_path(vocabulary)
-    if FLAGS.tensor is None
-    else FLAGS.tensor[: -len(".npz")] + verification.SUFFIX
-  )
+  out = FLAGS.out or verification.path_for(path)
   try:
     preferences = evaluation.parse_preferences(FLAGS.preferences)
   except ValueError as error:
