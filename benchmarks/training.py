@@ -5,7 +5,11 @@ settings (its flags apply: --motion, --num_worlds, --epochs, --minibatch, ...), 
 --modes setting, one after the other: `one_thread` (the update on one torch thread),
 `sync` (the update on all cores while the physics threads wait: the default loop) and
 `overlap` (the next batch collected while the update runs, `ppo.OverlappedCollection`,
-as `--overlap` trains). Reports samples/h over the whole run (start-up included) and per
+as `--overlap` trains) and `multiprocess` (`--backend=multiprocess`: `--collectors` worker
+processes, each stepping its share of the worlds on one core, the update in the main
+process). With `--rounds` above 1 the settings alternate, round after round, and each
+setting's figure is the median over its rounds (this machine's neighbours move single
+figures by a third). Reports samples/h over the whole run (start-up included) and per
 iteration (the median), with the collect/update split (overlapped, "collect" is the wait
 for the next batch). Target: 3e7 samples/h here.
 
@@ -33,7 +37,8 @@ FLAGS = flags.FLAGS
 flags.DEFINE_float("seconds", 120.0, "Wall-clock seconds of training per setting.")
 flags.DEFINE_string("json_out", None, "Where to write the results as JSON.")
 flags.DEFINE_list("modes", ["one_thread", "sync", "overlap"], "Settings to run, in order.")
-MODES = ("one_thread", "sync", "overlap")
+flags.DEFINE_integer("rounds", 1, "Times the --modes sequence runs, alternating.")
+MODES = ("one_thread", "sync", "overlap", "multiprocess")
 
 TARGET_SAMPLES_PER_HOUR = 3e7
 
@@ -55,6 +60,8 @@ def measure(config, seconds, threads, update_threads, mode="sync"):
       threads=threads,
       progress=False,
       update_threads=update_threads,
+      backend="multiprocess" if mode == "multiprocess" else "local",
+      collectors=FLAGS.collectors,
     )
     collect = _column(run_dir, config["motion"], "time_collect_s")
     update = _column(run_dir, config["motion"], "time_update_s")
@@ -87,22 +94,35 @@ def main(argv):
   unknown = sorted(set(FLAGS.modes) - set(MODES))
   if unknown:
     raise app.UsageError(f"--modes: unknown {unknown}; expected some of {list(MODES)}")
+  if FLAGS.rounds < 1:
+    raise app.UsageError(f"--rounds is at least 1, got {FLAGS.rounds}")
   runs = [
-    measure(config, FLAGS.seconds, FLAGS.threads, 1 if mode == "one_thread" else cores, mode)
+    dict(
+      measure(config, FLAGS.seconds, FLAGS.threads, 1 if mode == "one_thread" else cores, mode),
+      round=k,
+    )
+    for k in range(FLAGS.rounds)
     for mode in FLAGS.modes
   ]
-  per_mode = {run["mode"]: run["samples_per_hour_per_iteration_median"] for run in runs}
+  per_mode = {
+    mode: float(
+      np.median([r["samples_per_hour_per_iteration_median"] for r in runs if r["mode"] == mode])
+    )
+    for mode in FLAGS.modes
+  }
   best = max(per_mode.values())
-  ratios = {}
-  if "sync" in per_mode and "one_thread" in per_mode:
-    ratios["sync_to_one_thread"] = per_mode["sync"] / per_mode["one_thread"]
-  if "sync" in per_mode and "overlap" in per_mode:
-    ratios["overlap_to_sync"] = per_mode["overlap"] / per_mode["sync"]
+  ratios = {
+    f"{mode}_to_sync": per_mode[mode] / per_mode["sync"]
+    for mode in per_mode
+    if mode != "sync" and "sync" in per_mode
+  }
   results = {
     "motion": config["motion"],
     "config": config,
     "seconds_per_run": FLAGS.seconds,
+    "rounds": FLAGS.rounds,
     "runs": runs,
+    "samples_per_hour_by_mode": per_mode,
     "ratios": ratios,
     "targets": {"samples_per_hour": f">= {TARGET_SAMPLES_PER_HOUR:.0e}"},
     "meets_target": bool(best >= TARGET_SAMPLES_PER_HOUR),

@@ -380,6 +380,38 @@ def test_training_on_a_local_ray_cluster(tmp_path):
     ray.shutdown()
 
 
+def test_training_with_worker_processes_replays_under_a_seed(tmp_path):
+  """--backend=multiprocess: TorchRL's MultiSyncCollector, two worker processes each with
+  half the worlds; the same seed gives the same weights, another seed others."""
+
+  def weights(run_dir, seed):
+    payload = train.train(
+      tiny_config(num_worlds=8, steps_per_batch=8, seed=seed),
+      str(run_dir),
+      total_frames=2 * 64,
+      max_hours=1,
+      progress=False,
+      backend="multiprocess",
+      collectors=2,
+    )
+    assert payload["metadata"]["samples"] == 2 * 64 and payload["iteration"] == 2
+    return payload["actor"]
+
+  first, again, other = (weights(tmp_path / n, s) for n, s in (("a", 0), ("b", 0), ("c", 1)))
+  assert all(torch.equal(first[k], again[k]) for k in first)
+  assert not all(torch.equal(first[k], other[k]) for k in first)
+  with pytest.raises(ValueError, match="divide"):
+    train.train(
+      tiny_config(num_worlds=9),
+      str(tmp_path / "d"),
+      total_frames=128,
+      max_hours=1,
+      progress=False,
+      backend="multiprocess",
+      collectors=2,
+    )
+
+
 def test_unknown_backend_is_refused(tmp_path):
   with pytest.raises(ValueError, match="backend"):
     train.train(

@@ -107,24 +107,27 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
       "--minibatch=32",
       "--threads=2",
       "--seconds=3",
+      "--modes=one_thread,sync,overlap,multiprocess",
       f"--json_out={out}",
     ],
     cwd=REPO_ROOT,
     env=dict(os.environ, OMP_NUM_THREADS="1"),
     capture_output=True,
     text=True,
-    timeout=180,
+    timeout=240,
   )
   assert completed.returncode == 0, completed.stderr[-2000:]
   results = json.loads(out.read_text())
-  # One run per mode, one after the other: the update on one thread, on both cores, and
-  # overlapped with the collection.
-  assert [run["mode"] for run in results["runs"]] == ["one_thread", "sync", "overlap"]
-  assert [run["update_threads"] for run in results["runs"]] == [1, 2, 2]
+  # One run per mode, one after the other: the update on one thread, on both cores,
+  # overlapped with the collection, and with two worker processes collecting.
+  modes = ["one_thread", "sync", "overlap", "multiprocess"]
+  assert [run["mode"] for run in results["runs"]] == modes
+  assert [run["update_threads"] for run in results["runs"]] == [1, 2, 2, 2]
   for run in results["runs"]:
     assert run["samples"] >= 64 and run["samples_per_hour"] > 0
     assert run["collect_s_median"] > 0 and run["update_s_median"] > 0
-  assert set(results["ratios"]) == {"sync_to_one_thread", "overlap_to_sync"}
+  assert set(results["samples_per_hour_by_mode"]) == set(modes)
+  assert set(results["ratios"]) == {"one_thread_to_sync", "overlap_to_sync", "multiprocess_to_sync"}
   assert all(ratio > 0 for ratio in results["ratios"].values())
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from absl import logging
 from tensordict.nn import set_interaction_type
-from torchrl.collectors import Collector
+from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -28,6 +28,9 @@ from tqdm import tqdm
 from tmt_dmc import motions, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv
 from tmt_dmc.templates import checkpoint, networks
+
+
+BACKENDS = ("local", "multiprocess", "ray")
 
 
 def make_ray_collector(
@@ -69,6 +72,63 @@ def make_ray_collector(
   )
 
 
+def seeded_env(torch_seed, **env_kwargs):
+  """A `BatchedQuadrupedEnv` built after seeding torch: in a collector's worker process,
+  the generator that the policy samples its actions from then differs from worker to
+  worker and replays under the same seed (a fresh process otherwise starts every worker
+  from torch's one default seed, the same exploration noise in each)."""
+  torch.manual_seed(torch_seed)
+  return BatchedQuadrupedEnv(**env_kwargs)
+
+
+def make_multiprocess_collector(
+  actor, env_kwargs, num_worlds, seed, frames_per_batch, total_frames, num_collectors
+):
+  """TorchRL's `MultiSyncCollector`: `num_collectors` worker processes on this machine,
+  each stepping its share of the worlds on one physics thread with its own policy copy.
+
+  Beyond TorchRL's single-process loop: there, one Python thread runs the policy, the
+  rewards and the observations between the physics threads' steps, and a core idles
+  meanwhile; a worker per core keeps each core busy with its own worlds. Synchronous:
+  nothing is stepped while the update runs, and the workers act with the weights of the
+  last `update_policy_weights_()`, so PPO stays on-policy.
+  """
+  import functools
+
+  from torchrl.weight_update import SharedMemWeightSyncScheme
+
+  if num_collectors < 1:
+    raise ValueError(f"num_collectors must be at least 1, got {num_collectors}")
+  if num_worlds % num_collectors:
+    raise ValueError(f"num_worlds={num_worlds} must divide among {num_collectors} collectors")
+  factories = [
+    functools.partial(
+      seeded_env,
+      seed + 1000 * k,
+      num_worlds=num_worlds // num_collectors,
+      num_threads=1,
+      seed=seed + 1000 * k,
+      **env_kwargs,
+    )
+    for k in range(num_collectors)
+  ]
+  return MultiSyncCollector(
+    factories,
+    actor,
+    frames_per_batch=frames_per_batch,
+    total_frames=total_frames,
+    # One (worlds, time) batch, as the single-process collector gives.
+    cat_results=0,
+    use_buffers=True,
+    num_sub_threads=1,
+    trust_policy=True,
+    auto_register_policy_transforms=False,
+    # Workers keep their own copy of the weights, refreshed only by
+    # update_policy_weights_(): never a mix of two versions mid-step.
+    weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+  )
+
+
 def train(
   config,
   run_dir,
@@ -83,6 +143,7 @@ def train(
   ray_collectors=2,
   init_from=None,
   update_threads=None,
+  collectors=2,
 ):
   """Runs PPO; returns the final checkpoint payload (also written to run_dir).
 
@@ -95,9 +156,11 @@ def train(
   config["overlap"] (absent: off): collect the next batch while the update runs
   (`OverlappedCollection`).
 
-  backend: "local" steps the batched env in this process (no Ray needed); "ray" runs
-  `ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at `ray_address`
-  (a new local instance when None), each with its share of the worlds.
+  backend: "local" steps the batched env in this process (no Ray needed);
+  "multiprocess" in `collectors` worker processes on this machine
+  (`make_multiprocess_collector`); "ray" runs `ray_collectors` TorchRL `RayCollector`
+  workers on the Ray cluster at `ray_address` (a new local instance when None), each with
+  its share of the worlds.
   """
   torch.manual_seed(config["seed"])
   np.random.seed(config["seed"])
@@ -135,8 +198,8 @@ def train(
   actor, critic, normalizer = networks.make_networks(
     config["observation_size"], hidden=config["hidden"]
   )
-  if backend not in ("local", "ray"):
-    raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
+  if backend not in BACKENDS:
+    raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
   overlap = bool(config.get("overlap", False))
   if overlap and backend != "local":
     raise ValueError("overlap (collection beside the update) is for the local backend")
@@ -154,6 +217,10 @@ def train(
         remaining,
         ray_address,
         ray_collectors,
+      )
+    if backend == "multiprocess":
+      return make_multiprocess_collector(
+        actor, env_kwargs, config["num_worlds"], seed, frames_per_batch, remaining, collectors
       )
     env = BatchedQuadrupedEnv(
       num_worlds=config["num_worlds"],

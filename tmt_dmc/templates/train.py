@@ -2,6 +2,7 @@
 
     python -m tmt_dmc.templates.train --motion=trot
     python -m tmt_dmc.templates.train --motion=trot --resume   # after a kill
+    python -m tmt_dmc.templates.train --motion=trot --backend=multiprocess  # a worker per core
     python -m tmt_dmc.templates.train --motion=trot --backend=ray --address=HOST:6379
 
 Built from TorchRL parts, as its `sota-implementations/ppo` scripts are: `Collector`
@@ -21,7 +22,7 @@ from tensordict import TensorDict
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import checkpoint
-from tmt_dmc.templates.ppo import train
+from tmt_dmc.templates.ppo import BACKENDS, train
 
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Motion to imitate.")
@@ -83,7 +84,14 @@ flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
 flags.DEFINE_bool("resume", False, "Continue from <run_dir>/checkpoint.pt.")
-flags.DEFINE_enum("backend", "local", ["local", "ray"], "Collect locally or on a Ray cluster.")
+flags.DEFINE_enum(
+  "backend",
+  "local",
+  list(BACKENDS),
+  "Collect in this process (local), in --collectors worker processes on this machine "
+  "(multiprocess), or on a Ray cluster (ray).",
+)
+flags.DEFINE_integer("collectors", 2, "--backend=multiprocess: worker processes (one per core).")
 flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
 flags.DEFINE_integer("ray_collectors", 2, "--backend=ray: remote collector workers.")
 flags.DEFINE_string(
@@ -164,6 +172,7 @@ def main(argv):
     backend=FLAGS.backend,
     ray_address=FLAGS.address,
     ray_collectors=FLAGS.ray_collectors,
+    collectors=FLAGS.collectors,
     init_from=_init_payload(),
   )
   if FLAGS.ship:
