@@ -186,7 +186,7 @@ def test_a_target_inside_the_turning_circle_is_recognised():
 
 def test_leap_statistics_measure_the_shipped_jump():
   """The figure that bounds the hole jump: the shipped jump moves forward and leaps a gap
-  short of its reference's 0.77 m (the README's explanation, kept honest)."""
+  short of its reference's 0.77 m (docs/tasks.md's explanation, kept honest)."""
   from benchmarks.jump_leap import reference_gap
   from tmt_dmc import templates
   from tmt_dmc.templates.evaluation import leap_statistics

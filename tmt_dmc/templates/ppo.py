@@ -29,7 +29,6 @@ from tmt_dmc import motions, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv
 from tmt_dmc.templates import checkpoint, networks
 
-
 BACKENDS = ("local", "multiprocess", "ray")
 
 
