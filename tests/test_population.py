@@ -670,11 +670,13 @@ def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates):
   tensor.set_samples("trot", "jump", 3, 3, [0, 1], speed=slow, **dead)
   tensor.set_samples("trot", "jump", 3, 3, [2, 3], speed=fast, **good)
   worlds = SwitchingWorlds(("trot", "jump"), 1, seed=0)
-  controller = UnifiedController({}, tensor, speed_bins=2, max_wait_s=2.0)
-  for speed, omega in ((slow, 0.25), (fast, 0.75)):
-    worlds.reset_to_reference([0], 0, 0.0)
-    controller.request(worlds, 0, "jump", directive=[speed, 0.0])
-    assert controller.status(worlds, 0)["pending"]["destination_phase"] == omega, speed
+  # The other bin's samples at weight 0.25 (speed_outside) still leave each speed its cell.
+  for outside in (0.0, 0.25):
+    controller = UnifiedController({}, tensor, speed_bins=2, speed_outside=outside, max_wait_s=2.0)
+    for speed, omega in ((slow, 0.25), (fast, 0.75)):
+      worlds.reset_to_reference([0], 0, 0.0)
+      controller.request(worlds, 0, "jump", directive=[speed, 0.0])
+      assert controller.status(worlds, 0)["pending"]["destination_phase"] == omega, speed
   worlds.close()
   plain = _populate(templates)
   assert plain.speed is not None and np.isfinite(plain.speed[plain.filled]).all()  # recorded

@@ -906,3 +906,35 @@ def test_tables_per_speed_bin_pick_the_cell_of_the_speed_asked():
     speed_bin_masks(lucky_cell_tensor(), 2)
   with pytest.raises(ValueError, match="sample_mask must be a bool array"):
     restrict(tensor, masks[0, ..., 0])
+
+
+def test_weighted_quality_is_the_plain_one_at_unit_weights_and_restrict_at_zero():
+  from tmt_dmc.tensor.quality import restrict, speed_bin_masks, speed_weights
+
+  tensor, _, _ = speed_tensor()
+  fields = ("quality", "cautious_quality", "stability", "consolidated", "alive_fraction")
+  plain, unit = quality(tensor), quality(tensor, weights=np.ones(tensor.shape))
+  for name in fields + ("duration", "samples"):
+    np.testing.assert_array_equal(getattr(unit, name), getattr(plain, name))
+  masks = speed_bin_masks(tensor, 2)
+  for mask, weights in zip(masks, speed_weights(tensor, 2, outside=0.0), strict=True):
+    hard, weighted = quality(restrict(tensor, mask)), quality(tensor, weights=weights)
+    for name in fields + ("samples",):
+      np.testing.assert_allclose(getattr(weighted, name), getattr(hard, name), atol=1e-12)
+  # In between, by hand: cell (1, 1) of trot→jump has two good slow samples (Γ = 1) and two
+  # fast falls (Γ = 0); the slow bin weighs the falls w.
+  w = 0.25
+  slow = quality(tensor, weights=speed_weights(tensor, 2, outside=w)[0])
+  assert slow.consolidated[0, 1, 1, 1] == pytest.approx(2 / (2 + 2 * w))
+  assert slow.cell_alive_fraction[0, 1, 1, 1] == pytest.approx(2 / (2 + 2 * w))
+  assert slow.samples[0, 1, 1, 1] == 4
+  # Still the slow cell in the slow bin, the fast one in the fast bin.
+  fast = quality(tensor, weights=speed_weights(tensor, 2, outside=w)[1])
+  assert best_transition(slow, "trot", "jump").source_cell == 1
+  assert best_transition(fast, "trot", "jump").source_cell == 3
+  with pytest.raises(ValueError, match="weights must be finite"):
+    quality(tensor, weights=-np.ones(tensor.shape))
+  with pytest.raises(ValueError, match="weights must be finite"):
+    quality(tensor, weights=np.ones(tensor.shape[:-1]))
+  with pytest.raises(ValueError, match="outside is the weight"):
+    speed_weights(tensor, 2, outside=1.5)

@@ -30,7 +30,7 @@ from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
-from tmt_dmc.tensor.quality import restrict, speed_bin, speed_bin_masks
+from tmt_dmc.tensor.quality import speed_bin, speed_weights
 
 # The quality tables' selections, then the two that need no tensor.
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
@@ -68,6 +68,7 @@ class UnifiedController:
     nearest_phase=False,
     speed_bins=None,
     speed_reach=0,
+    speed_outside=0.0,
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
@@ -81,7 +82,8 @@ class UnifiedController:
     # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
     # speed range, from the samples whose destination speed lay in it; a request is
     # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`);
-    # speed_reach=k also counts the samples of the k bins either side.
+    # speed_reach=k also counts the samples of the k bins either side, and speed_outside=w
+    # the samples of the other bins at weight w (`speed_weights`: 0 leaves them out).
     self.speed_tables = None
     if speed_bins is not None:
       if tensor is None or selection not in TABLE_SELECTIONS or selection == "verified":
@@ -92,8 +94,10 @@ class UnifiedController:
       if isinstance(speed_bins, bool) or not isinstance(speed_bins, int) or speed_bins < 1:
         raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
       self.speed_tables = [
-        compute_quality(restrict(tensor, mask), preferences)
-        for mask in speed_bin_masks(tensor, speed_bins, reach=int(speed_reach))
+        compute_quality(tensor, preferences, weights=weights)
+        for weights in speed_weights(
+          tensor, speed_bins, outside=float(speed_outside), reach=int(speed_reach)
+        )
       ]
     self.templates = templates
     self.tables = tables

@@ -77,6 +77,12 @@ flags.DEFINE_integer(
 flags.DEFINE_integer(
   "speed_reach", 0, "--speed_bins: also count the samples of this many bins either side."
 )
+flags.DEFINE_float(
+  "speed_outside",
+  0.0,
+  "--speed_bins: the weight, in [0, 1], of the samples of the other bins (0: left out; 1: "
+  "every sample alike, as the paper's Q).",
+)
 flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
 flags.DEFINE_integer(
   "steady_speed_bins",
@@ -152,6 +158,7 @@ def main(argv):
     nearest_phase=FLAGS.nearest_phase,
     speed_bins=FLAGS.speed_bins,
     speed_reach=FLAGS.speed_reach,
+    speed_outside=FLAGS.speed_outside,
   )
   pairs = evaluation.evaluate_pairs(
     controller,
@@ -174,6 +181,7 @@ def main(argv):
     "nearest_phase": FLAGS.nearest_phase,
     "speed_bins": FLAGS.speed_bins,
     "speed_reach": FLAGS.speed_reach,
+    "speed_outside": FLAGS.speed_outside,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,

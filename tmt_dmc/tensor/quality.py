@@ -321,7 +321,21 @@ def speed_bin_masks(tensor, bins, reach=0):
   return masks
 
 
-def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
+def speed_weights(tensor, bins, outside=0.0, reach=0):
+  """Per bin b of `bins`, (M, P, M, Q, R) sample weights for `quality(weights=...)`: 1 for
+  the samples of `speed_bin_masks(tensor, bins, reach)[b]`, `outside` for the others.
+
+  outside = 0 keeps a bin's own samples alone (as `restrict` does); 1 weighs every sample
+  alike (the paper's Q for every bin); between them each bin's table leans on its own
+  speeds without dropping the rest of the range's samples, whose numbers it needs against
+  the winner's curse.
+  """
+  if not 0.0 <= outside <= 1.0:
+    raise ValueError(f"outside is the weight of the other bins' samples, in [0, 1]; got {outside}")
+  return np.where(speed_bin_masks(tensor, bins, reach=reach), 1.0, float(outside))
+
+
+def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, weights=None):
   """Every quality table of `tensor`, vectorized (see the module docstring).
 
   Args:
@@ -331,6 +345,9 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
     delta: δ, the neighbourhood's half-width as a phase fraction; default one cell.
     verification: optional, the fresh samples of `tensor.verification.verify` for this
       tensor (checked by its fingerprint).
+    weights: optional (M, P, M, Q, R) weights >= 0 of the samples (beyond the paper, e.g.
+      `speed_weights`): every mean, fraction and variance is then weighted by them, and a
+      sample of weight 0 counts as absent. None: every sample weighs 1, the paper's.
 
   Returns:
     `QualityTables`.
@@ -343,22 +360,39 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
   )
   gamma = consolidated_samples(tensor, preferences)
   valid = tensor.valid
+  if weights is None:
+    weight = valid.astype(np.float64)
+  else:
+    weight = np.asarray(weights, dtype=np.float64)
+    if weight.shape != tensor.shape or not np.all(np.isfinite(weight) & (weight >= 0.0)):
+      raise ValueError(
+        f"weights must be finite, >= 0 and of the tensor's shape {tensor.shape}; got "
+        f"shape {weight.shape}"
+      )
+    weight = np.where(valid, weight, 0.0)
+    valid = weight > 0.0
   stable = valid & tensor.alive & np.isfinite(tensor.duration)
   # Shift Γ by each pair's mean before squaring: E[x²] − E[x]² then loses little precision.
   with np.errstate(invalid="ignore"):
     counts = valid.sum(axis=(1, 3, 4))
-    shift = _ratio(np.nansum(gamma, axis=(1, 3, 4)), counts, 0.0)[:, None, :, None, None]
+    shift = _ratio(np.where(valid, gamma, 0.0).sum(axis=(1, 3, 4)), counts, 0.0)
+    shift = shift[:, None, :, None, None]
   centred = np.where(valid, gamma - shift, 0.0)
 
-  samples = valid.sum(axis=-1).astype(np.float64)
-  alive = (valid & tensor.alive).sum(axis=-1).astype(np.float64)
-  total = centred.sum(axis=-1)
-  squares = (centred**2).sum(axis=-1)
-  consolidated = _ratio(np.where(valid, gamma, 0.0).sum(axis=-1), samples, 0.0)
+  samples = weight.sum(axis=-1)
+  alive = np.where(valid & tensor.alive, weight, 0.0).sum(axis=-1)
+  total = (weight * centred).sum(axis=-1)
+  squares = (weight * centred**2).sum(axis=-1)
+  consolidated = _ratio((weight * np.where(valid, gamma, 0.0)).sum(axis=-1), samples, 0.0)
   cell_alive_fraction = _ratio(alive, samples, 0.0)
-  stable_count = stable.sum(axis=-1)
+  stable_weight = np.where(stable, weight, 0.0)
+  stable_count = stable_weight.sum(axis=-1)
   means = {
-    name: _ratio(np.where(stable, getattr(tensor, name), 0.0).sum(axis=-1), stable_count, np.nan)
+    name: _ratio(
+      (stable_weight * np.where(stable, getattr(tensor, name), 0.0)).sum(axis=-1),
+      stable_count,
+      np.nan,
+    )
     for name in ("duration", "effort", "accuracy")
   }
 
@@ -387,7 +421,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None):
     preferences=preferences,
     beta=beta,
     radius=radius,
-    samples=samples.astype(np.int64),
+    samples=valid.sum(axis=-1).astype(np.int64),
     consolidated=consolidated,
     cell_alive_fraction=cell_alive_fraction,
     duration=means["duration"],
