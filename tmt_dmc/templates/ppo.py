@@ -36,29 +36,15 @@ def make_ray_collector(
   actor, env_kwargs, num_worlds, seed, frames_per_batch, total_frames, address, num_collectors
 ):
   """A TorchRL `RayCollector`: `num_collectors` remote workers, each a batched env."""
-  import functools
-
   import ray
   from torchrl.collectors.distributed import RayCollector
 
-  if num_worlds % num_collectors:
-    raise ValueError(f"num_worlds={num_worlds} must divide among {num_collectors} collectors")
+  factories = worker_env_factories(env_kwargs, num_worlds, seed, num_collectors)
   if not ray.is_initialized():
     if address:
       ray.init(address=address)
     else:
       ray.init(num_cpus=num_collectors, include_dashboard=False)
-  # One physics thread per worker: the workers themselves are the parallelism.
-  factories = [
-    functools.partial(
-      BatchedQuadrupedEnv,
-      num_worlds=num_worlds // num_collectors,
-      num_threads=1,
-      seed=seed + 1000 * k,
-      **env_kwargs,
-    )
-    for k in range(num_collectors)
-  ]
   return RayCollector(
     factories,
     policy=actor,
@@ -69,6 +55,28 @@ def make_ray_collector(
     remote_configs={"num_cpus": 1, "memory": 1024**3},
     collector_kwargs={"trust_policy": True, "auto_register_policy_transforms": False},
   )
+
+
+def worker_env_factories(env_kwargs, num_worlds, seed, num_collectors):
+  """Per worker process, a picklable factory of its share of the worlds (`seeded_env`,
+  seed + 1000 k): one physics thread each, since the workers are the parallelism."""
+  import functools
+
+  if num_collectors < 1:
+    raise ValueError(f"num_collectors must be at least 1, got {num_collectors}")
+  if num_worlds % num_collectors:
+    raise ValueError(f"num_worlds={num_worlds} must divide among {num_collectors} collectors")
+  return [
+    functools.partial(
+      seeded_env,
+      seed + 1000 * k,
+      num_worlds=num_worlds // num_collectors,
+      num_threads=1,
+      seed=seed + 1000 * k,
+      **env_kwargs,
+    )
+    for k in range(num_collectors)
+  ]
 
 
 def seeded_env(torch_seed, **env_kwargs):
@@ -92,27 +100,10 @@ def make_multiprocess_collector(
   nothing is stepped while the update runs, and the workers act with the weights of the
   last `update_policy_weights_()`, so PPO stays on-policy.
   """
-  import functools
-
   from torchrl.weight_update import SharedMemWeightSyncScheme
 
-  if num_collectors < 1:
-    raise ValueError(f"num_collectors must be at least 1, got {num_collectors}")
-  if num_worlds % num_collectors:
-    raise ValueError(f"num_worlds={num_worlds} must divide among {num_collectors} collectors")
-  factories = [
-    functools.partial(
-      seeded_env,
-      seed + 1000 * k,
-      num_worlds=num_worlds // num_collectors,
-      num_threads=1,
-      seed=seed + 1000 * k,
-      **env_kwargs,
-    )
-    for k in range(num_collectors)
-  ]
   return MultiSyncCollector(
-    factories,
+    worker_env_factories(env_kwargs, num_worlds, seed, num_collectors),
     actor,
     frames_per_batch=frames_per_batch,
     total_frames=total_frames,
