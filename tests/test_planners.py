@@ -282,3 +282,11 @@ def test_the_leap_after_a_landing_slows_only_when_a_hole_follows(controller, mon
   with pytest.raises(ValueError, match="settle_speed 5.0 m/s is outside the jump"):
     planners.HoleJumpPlanner(controller, runner, footprint=_footprint(), settle_speed=5.0)
   env.close()
+
+
+def test_make_controller_passes_options_and_refuses_a_missing_tensor(tmp_path):
+  reliable = make_controller(("trot", "canter"), route=True, speed_ramp=1.0)
+  assert reliable.route and reliable.speed_ramp == 1.0
+  assert not make_controller(("trot", "canter")).route  # the paper's default
+  with pytest.raises(FileNotFoundError, match="tmt_dmc.tensor.build --vocab=trot,canter"):
+    make_controller(("trot", "canter"), tensor_path=str(tmp_path / "none.npz"))

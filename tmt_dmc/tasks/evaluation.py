@@ -22,7 +22,10 @@ VOCABULARIES = {
 VOCABULARY = VOCABULARIES["hole_jump"]
 
 
-def make_controller(vocabulary=VOCABULARY, tensor_path=None):
+def make_controller(vocabulary=VOCABULARY, tensor_path=None, **options):
+  """A `UnifiedController` over the shipped templates of `vocabulary` and their tensor
+  (`tensor_path`, or the shipped one), checked against the templates' hashes; `options`
+  go to `UnifiedController` (e.g. `route=True, speed_ramp=1.0`)."""
   loaded = {name: templates.load(name) for name in vocabulary}
   path = tensor_path or storage.default_path(vocabulary)
   if not os.path.exists(path):
@@ -31,7 +34,7 @@ def make_controller(vocabulary=VOCABULARY, tensor_path=None):
       f"--vocab={','.join(vocabulary)}"
     )
   tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
-  return UnifiedController(loaded, tensor)
+  return UnifiedController(loaded, tensor, **options)
 
 
 def make_planner(task, controller, runner):
