@@ -83,8 +83,7 @@ def main(argv):
   except ValueError as error:
     raise app.UsageError(str(error)) from error
   loaded = {name: templates.load(name) for name in vocabulary}
-  path = FLAGS.tensor or storage.default_path(vocabulary)
-  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  tensor = storage.load_for(loaded, FLAGS.tensor)
   steady = tensor.metadata["steady_state"]
   tables = quality(tensor)
   P, Q = tensor.source_cells, tensor.destination_cells

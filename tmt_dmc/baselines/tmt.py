@@ -54,11 +54,7 @@ def controller(templates, vocabulary, tensor_path=None, seed=0):
   vocabulary = common.check_vocabulary(vocabulary)
   chosen = {m: templates[m] for m in vocabulary}
   path = tensor_path or storage.default_path(vocabulary)
-  if not os.path.exists(path):
-    raise FileNotFoundError(
-      f"no transition tensor at {path}; build it with {storage.rebuild_command(vocabulary)}"
-    )
-  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in chosen.items()})
+  tensor = storage.load_for(chosen, path)
   unified = UnifiedController(chosen, tensor, seed=seed)
   cost = common.templates_cost(templates, vocabulary)
   hours, source = population_hours(tensor, path)

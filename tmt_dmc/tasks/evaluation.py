@@ -6,7 +6,6 @@ rate of episodes one seed each.
 """
 
 import dataclasses
-import os
 
 import numpy as np
 from tqdm import tqdm
@@ -27,14 +26,7 @@ def make_controller(vocabulary=VOCABULARY, tensor_path=None, **options):
   (`tensor_path`, or the shipped one), checked against the templates' hashes; `options`
   go to `UnifiedController` (e.g. `route=True, speed_ramp=1.0`)."""
   loaded = {name: templates.load(name) for name in vocabulary}
-  path = tensor_path or storage.default_path(vocabulary)
-  if not os.path.exists(path):
-    raise FileNotFoundError(
-      f"no transition tensor at {path}; build it with python -m tmt_dmc.tensor.build "
-      f"--vocab={','.join(vocabulary)}"
-    )
-  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
-  return UnifiedController(loaded, tensor, **options)
+  return UnifiedController(loaded, storage.load_for(loaded, tensor_path), **options)
 
 
 def make_planner(task, controller, runner):

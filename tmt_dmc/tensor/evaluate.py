@@ -107,12 +107,10 @@ def main(argv):
   tensor = None
   if FLAGS.selection not in ("random", "value"):
     path = FLAGS.tensor or storage.default_path(vocabulary)
-    if not os.path.exists(path):
-      raise app.UsageError(
-        f"no tensor at {path}; build it with python -m tmt_dmc.tensor.build "
-        f"--vocab={','.join(vocabulary)}"
-      )
-    tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+    try:
+      tensor = storage.load_for(loaded, path)
+    except FileNotFoundError as error:
+      raise app.UsageError(str(error)) from error
   reliability = None
   if FLAGS.route_reliability:
     try:
@@ -129,9 +127,7 @@ def main(argv):
         f"no verification at {fresh_path}; make it with python -m tmt_dmc.tensor.verify "
         f"--vocab={','.join(vocabulary)}" + (f" --tensor={path}" if FLAGS.tensor else "")
       )
-    fresh = storage.load(
-      fresh_path, expected_templates={n: t.content_hash for n, t in loaded.items()}
-    )
+    fresh = storage.load(fresh_path, expected_templates=storage.template_hashes(loaded))
   try:
     preferences = evaluation.parse_preferences(FLAGS.preferences)
   except ValueError as error:

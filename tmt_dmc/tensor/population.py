@@ -24,10 +24,6 @@ from tmt_dmc.tensor import storage, transitions
 from tmt_dmc.tensor.outcomes import TransitionTensor
 
 
-def template_hashes(templates, vocabulary):
-  return {name: templates[name].content_hash for name in vocabulary}
-
-
 def sample_chunks(tensor, num_worlds, seed):
   """The off-diagonal samples (m, i, n, j, r) in a seeded order, cut into chunks."""
   count = len(tensor.vocabulary)
@@ -77,7 +73,7 @@ def populate(
   missing = [name for name in vocabulary if name not in templates]
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
-  hashes = template_hashes(templates, vocabulary)
+  hashes = storage.template_hashes(templates, vocabulary)
   started = time.time()
   if path and resume and os.path.exists(path):
     tensor = storage.load(path, expected_templates=hashes)

@@ -189,6 +189,30 @@ def load(path, expected_templates=None):
   return tensor
 
 
+def load_for(templates, path=None):
+  """The tensor of `templates`' vocabulary (a dict motion -> loaded template, in vocabulary
+  order), from `path` or the shipped file, checked against the templates' hashes.
+
+  Raises:
+    FileNotFoundError: naming the file and the command that builds it, if it is absent.
+    ValueError: as `load`.
+  """
+  vocabulary = tuple(templates)
+  path = os.fspath(path or default_path(vocabulary))
+  if not os.path.exists(path):
+    raise FileNotFoundError(
+      f"no transition tensor at {path}; build it with {rebuild_command(vocabulary)}"
+    )
+  return load(path, expected_templates=template_hashes(templates))
+
+
+def template_hashes(templates, vocabulary=None):
+  """{motion: content hash} of loaded templates (those of `vocabulary`; default all), for
+  `load(expected_templates=...)` and a tensor's metadata."""
+  names = templates if vocabulary is None else vocabulary
+  return {name: templates[name].content_hash for name in names}
+
+
 def check_templates(tensor, expected_templates, where="tensor"):
   """Raises ValueError naming each vocabulary motion whose recorded template hash differs."""
   if not isinstance(expected_templates, dict):

@@ -150,7 +150,7 @@ def verify(
   missing = [name for name in vocabulary if name not in templates]
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
-  hashes = population.template_hashes(templates, vocabulary)
+  hashes = storage.template_hashes(templates, vocabulary)
   storage.check_templates(tensor, hashes)
   if not tensor.filled.any():
     raise ValueError("the tensor is empty: build it first")

@@ -98,12 +98,11 @@ def main(argv):
     raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
   vocabulary = tuple(FLAGS.vocab)
   path = FLAGS.tensor or storage.default_path(vocabulary)
-  if not os.path.exists(path):
-    raise app.UsageError(
-      f"no tensor at {path}; build it with {storage.rebuild_command(vocabulary)}"
-    )
   loaded = {name: templates.load(name) for name in vocabulary}
-  tensor = storage.load(path, expected_templates={n: t.content_hash for n, t in loaded.items()})
+  try:
+    tensor = storage.load_for(loaded, path)
+  except FileNotFoundError as error:
+    raise app.UsageError(str(error)) from error
   if tensor.vocabulary != vocabulary:
     raise app.UsageError(f"{path} holds {list(tensor.vocabulary)}, not --vocab={list(vocabulary)}")
   out = FLAGS.out or verification.path_for(path)
