@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tmt_dmc import motions
-from tmt_dmc.sim import dynamics
+from tmt_dmc.motions import dynamics
 
 
 @pytest.fixture(scope="module")

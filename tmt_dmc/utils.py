@@ -1,4 +1,4 @@
-"""Small shared helpers: atomic file writes, JSON output, the code version, bins."""
+"""Small shared helpers: atomic file writes, safe .npz reads, JSON output, the code version, bins."""
 
 import contextlib
 import datetime
@@ -7,6 +7,10 @@ import os
 import platform
 import subprocess
 import tempfile
+import zipfile
+import zlib
+
+import numpy as np
 
 
 @contextlib.contextmanager
@@ -113,3 +117,23 @@ def bins_of(values, edges):
   for k in range(last + 1):
     upper = values <= edges[k + 1] if k == last else values < edges[k + 1]
     yield (round(float(edges[k]), 3), round(float(edges[k + 1]), 3)), (values >= edges[k]) & upper
+
+
+def read_npz(path, expected):
+  """Every array of the `.npz` archive at `path`, read now; ValueError naming `expected`.
+
+  A truncated or corrupt member fails only when read, so all are read here, and any
+  unreadable file (not a zip, a lone `.npy`, a broken member) is the same clear error.
+  """
+  unreadable = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, KeyError)
+  try:
+    archive = np.load(path, allow_pickle=False)
+  except unreadable as error:
+    raise ValueError(f"{path}: not readable as {expected} ({error})") from error
+  if not isinstance(archive, np.lib.npyio.NpzFile):
+    raise ValueError(f"{path}: a single .npy array, not {expected}")
+  try:
+    with archive:
+      return {key: archive[key] for key in archive.files}
+  except unreadable as error:
+    raise ValueError(f"{path}: not readable as {expected}; truncated or corrupt? ({error})") from error

@@ -1,11 +1,13 @@
-"""The motion vocabulary: procedurally generated gait cycles of the quadruped.
+"""Motions: the built-in gait cycles of the quadruped, and users' own, in one registry.
 
-`get(name)` returns a `Motion` of `MOTIONS` (trot, canter, jump, pace, stand, sit): one
-cycle indexed by phase in [0, 1), answering joint angles and velocities, the root's
-height, orientation, velocities and travel, foot positions and foot contacts at any
-phases, vectorized.
+`get(name_or_clip_path)` returns a `Motion`: one cycle indexed by phase in [0, 1),
+answering joint angles and velocities, the root's height, orientation, velocities and
+travel, foot positions and foot contacts at any phases, vectorized. The built-ins
+(`MOTIONS`: trot, canter, jump, pace, stand, sit) register themselves; `register(...)`
+adds a user's (a `.npz` clip or a generator), `names()` lists what is registered.
 
-- `kinematics`: analytic leg forward and inverse kinematics.
+- `registry`: `register`, `get`, `names`, `resolve` (names or clip paths).
+- `kinematics`: leg forward and inverse kinematics of a character.
 - `gait`: the generator (`GaitParameters` -> `Gait` -> `Motion`).
 - `library`: the vocabulary's parameters.
 - `clip`: the `.npz` clip format (`save_clip`, `load_clip`), for bringing your own cycles.
@@ -15,7 +17,7 @@ phases, vectorized.
 import dataclasses
 import functools
 
-from tmt_dmc.motions import kinematics
+from tmt_dmc.motions import kinematics, registry
 from tmt_dmc.motions.clip import FORMAT_VERSION, clip_path, load_clip, save_clip
 from tmt_dmc.motions.gait import Gait, GaitParameters, ballistic_knots
 from tmt_dmc.motions.library import (
@@ -26,18 +28,26 @@ from tmt_dmc.motions.library import (
   stride_speeds,
 )
 from tmt_dmc.motions.motion import Motion, StrideScaledMotion, check_phase
+from tmt_dmc.motions.registry import (
+  check_names,
+  get,
+  is_clip_path,
+  names,
+  names_from_flag,
+  register,
+  resolve,
+)
 
 
-@functools.cache
-def get(name):
-  """The named motion of `MOTIONS`, from the generator (cached: a `Motion` is read-only).
+def builtin(name):
+  """The named built-in motion of `MOTIONS`, from the generator.
 
   A motion of `STRIDE_SPEED_FACTORS` is a `StrideScaledMotion`, its strides tabulated
   across its directive range. The shipped `clips/<name>.npz` hold the nominal cycle's
   samples (a test keeps them in step).
 
   Raises:
-    ValueError: for a name not in `MOTIONS`, listing the valid names.
+    ValueError: for a name not in `MOTIONS`, listing the built-ins.
   """
   params = parameters(name)
   speeds = stride_speeds(name)
@@ -49,6 +59,10 @@ def get(name):
   return StrideScaledMotion(cycles, params.speed)
 
 
+for _name in MOTIONS:
+  register(_name, functools.partial(builtin, _name))
+
+
 __all__ = [
   "FORMAT_VERSION",
   "MOTIONS",
@@ -58,13 +72,21 @@ __all__ = [
   "STRIDE_SPEED_FACTORS",
   "StrideScaledMotion",
   "ballistic_knots",
+  "builtin",
+  "check_names",
   "check_phase",
   "clip_path",
   "get",
+  "is_clip_path",
   "kinematics",
   "load_clip",
+  "names",
+  "names_from_flag",
   "num_samples",
   "parameters",
+  "register",
+  "registry",
+  "resolve",
   "save_clip",
   "stride_speeds",
 ]

@@ -8,21 +8,24 @@ Arrays (K samples; float64 unless noted; lengths in metres, angles in radians):
 
   phase                  (K,)      strictly increasing, phase[0] == 0, phase[-1] < 1; the
                                    cycle closes from the last sample back to the first.
-  joint_angles           (K, 12)   in `tmt_dmc.walkers.quadruped.JOINT_NAMES` order.
-  joint_velocities       (K, 12)   rad/s, same order.
+  joint_angles           (K, J)    in the character's `joint_names` order (J = 12 for the
+                                   quadruped, `tmt_dmc.characters.get("quadruped")`).
+  joint_velocities       (K, J)    rad/s, same order.
   root_height            (K,)      torso origin above the ground.
   root_orientation       (K, 4)    unit wxyz quaternion of the torso in the heading frame.
   root_velocity          (K, 3)    m/s, in the heading frame (x forward, z up).
   root_angular_velocity  (K, 3)    rad/s, in the heading frame.
-  foot_positions         (K, 4, 3) foot-sphere centres in the heading frame, legs in
-                                   `LEGS` order; z is the height above the ground.
-  foot_contacts          (K, 4)    bool (or 0/1): the foot is in stance.
+  foot_positions         (K, F, 3) foot-sphere centres in the heading frame, feet in the
+                                   character's `feet` order; z is the height above the ground.
+  foot_contacts          (K, F)    bool (or 0/1): the foot is in stance.
 
 Scalars (0-d arrays):
 
   name            str     the motion's name.
   period          float   seconds per cycle, positive.
-  format_version  int     `FORMAT_VERSION` (1).
+  format_version  int     `FORMAT_VERSION` (2; version 1 files, which have no
+                          character, load as the quadruped's).
+  character       str     the registered character's name (`tmt_dmc.characters`).
 
 The heading frame is the world translated with the root's ground point and turned with
 its yaw. Every array must be finite. Other keys are ignored. The root's travel is not
@@ -33,15 +36,14 @@ renames it over the target, so a failed save leaves no half-written clip behind.
 """
 
 import os
-import zipfile
-import zlib
 
 import numpy as np
 
-from tmt_dmc import utils
+from tmt_dmc import characters, utils
 from tmt_dmc.motions.motion import FIELDS, Motion
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 CLIPS_DIR = os.path.join(os.path.dirname(__file__), "clips")
 ARRAY_KEYS = ("phase",) + tuple(FIELDS)
 SCALAR_KEYS = ("name", "period", "format_version")
@@ -66,6 +68,7 @@ def save_clip(motion, path):
   arrays["name"] = np.array(motion.name)
   arrays["period"] = np.array(motion.period, dtype=np.float64)
   arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+  arrays["character"] = np.array(motion.character)
   with utils.atomic_write(path) as file:
     np.savez_compressed(file, **arrays)
 
@@ -89,19 +92,7 @@ def load_clip(path):
   path = os.fspath(path)
   if not os.path.exists(path):
     raise FileNotFoundError(f"no clip at {path}")
-  unreadable = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, KeyError)
-  try:
-    archive = np.load(path, allow_pickle=False)
-  except unreadable as error:
-    raise ValueError(f"{path}: not a readable .npz clip archive ({error})") from error
-  if not isinstance(archive, np.lib.npyio.NpzFile):
-    raise ValueError(f"{path}: a single .npy array, not an .npz clip archive")
-  try:
-    with archive:
-      # Read every member now: a truncated or corrupt member only fails when read.
-      arrays = {key: archive[key] for key in archive.files}
-  except unreadable as error:
-    raise ValueError(f"{path}: not a readable .npz clip archive ({error})") from error
+  arrays = utils.read_npz(path, "an .npz clip archive")
   missing = [key for key in ARRAY_KEYS + SCALAR_KEYS if key not in arrays]
   if missing:
     raise ValueError(
@@ -109,8 +100,20 @@ def load_clip(path):
       f"{list(SCALAR_KEYS)} (see tmt_dmc.motions.clip)"
     )
   version = _scalar(arrays, "format_version", path)
-  if not np.issubdtype(np.asarray(version).dtype, np.integer) or int(version) != FORMAT_VERSION:
-    raise ValueError(f"{path}: format_version must be {FORMAT_VERSION}; got {version!r}")
+  if not np.issubdtype(np.asarray(version).dtype, np.integer) or (
+    int(version) not in READABLE_VERSIONS
+  ):
+    raise ValueError(f"{path}: format_version must be one of {READABLE_VERSIONS}; got {version!r}")
+  character = characters.DEFAULT
+  if int(version) >= 2:
+    if "character" not in arrays:
+      raise ValueError(f"{path}: a version-2 clip needs the scalar 'character'")
+    character = _scalar(arrays, "character", path)
+    if not isinstance(character, str) or character not in characters.names():
+      raise ValueError(
+        f"{path}: 'character' must name a registered character "
+        f"({', '.join(characters.names())}); got {character!r}"
+      )
   name = _scalar(arrays, "name", path)
   if not isinstance(name, str) or not name:
     raise ValueError(f"{path}: 'name' must be a non-empty string; got {name!r}")
@@ -119,4 +122,5 @@ def load_clip(path):
     np.asarray(period).dtype, np.integer
   ):
     raise ValueError(f"{path}: 'period' must be a number of seconds; got {period!r}")
-  return Motion(name, float(period), {key: arrays[key] for key in ARRAY_KEYS}, where=path)
+  samples = {key: arrays[key] for key in ARRAY_KEYS}
+  return Motion(name, float(period), samples, where=path, character=character)

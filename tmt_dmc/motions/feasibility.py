@@ -1,4 +1,4 @@
-"""Command line: what each motion's reference asks of the walker (`tmt_dmc.sim.dynamics`).
+"""Command line: what each motion's reference asks of the walker (`tmt_dmc.motions.dynamics`).
 
     python -m tmt_dmc.motions.feasibility --motions=trot,jump --json_out=out/dynamics.json \\
         --plot_out=out/dynamics
@@ -15,13 +15,15 @@ import matplotlib
 import numpy as np
 from absl import app, flags
 
-from tmt_dmc import motions
+from tmt_dmc import characters, motions
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 FLAGS = flags.FLAGS
-flags.DEFINE_list("motions", list(motions.MOTIONS), "Motions to analyse.")
+flags.DEFINE_list(
+  "motions", list(motions.MOTIONS), "Motions to analyse: registered names or .npz clip paths."
+)
 flags.DEFINE_integer("samples", 200, "Phases per cycle.")
 flags.DEFINE_string("json_out", None, "Where to write the figures.")
 flags.DEFINE_string("plot_out", None, "Folder for one <motion>_dynamics.png per motion.")
@@ -29,24 +31,28 @@ flags.DEFINE_string("plot_out", None, "Folder for one <motion>_dynamics.png per 
 
 def plot(result, path):
   """A motion's `ReferenceDynamics` against its phase: stance, residuals, torque ratios."""
-  from tmt_dmc.sim import dynamics
-  from tmt_dmc.walkers import quadruped
+  from tmt_dmc.motions import dynamics
 
+  feet = characters.get(motions.get(result.motion).character).feet
   phase = result.phase
   figure, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-  for leg in range(len(quadruped.LEGS)):
+  for leg in range(len(feet)):
     down = result.stance[:, leg]
     axes[0].fill_between(phase, leg, leg + 0.8 * down, step="post", color="tab:brown")
-  axes[0].set_yticks(np.arange(4) + 0.4, quadruped.LEGS)
+  axes[0].set_yticks(np.arange(len(feet)) + 0.4, feet)
   axes[0].set_title(f"{result.motion}: the reference's feet on the ground")
   axes[1].plot(phase, result.residual_force / result.weight, color="tab:red")
   axes[1].set_ylabel("residual force / weight")
   axes[2].plot(phase, result.residual_moment, color="tab:purple")
   axes[2].set_ylabel("residual moment, N m")
-  ratio = result.torque_ratio.reshape(len(phase), 4, 3)
-  for pair, legs, style in (("front", [0, 1], "-"), ("hind", [2, 3], "--")):
+  ratio = result.torque_ratio.reshape(len(phase), len(feet), -1)
+  # Legs grouped by the first word of their names (front/hind; left/right).
+  groups = {}
+  for leg, name in enumerate(feet):
+    groups.setdefault(name.split("_")[0], []).append(leg)
+  for (pair, legs), style in zip(groups.items(), ("-", "--", ":", "-."), strict=False):
     for index, (joint, color) in enumerate(
-      zip(dynamics.JOINT_GROUPS, ("tab:gray", "tab:blue", "tab:green"), strict=True)
+      zip(dynamics.JOINT_GROUPS, ("tab:gray", "tab:blue", "tab:green"), strict=False)
     ):
       axes[3].plot(
         phase, ratio[:, legs, index].max(axis=1), style, color=color, label=f"{pair} {joint}"
@@ -64,11 +70,9 @@ def plot(result, path):
 
 def main(argv):
   del argv
-  from tmt_dmc.sim import dynamics
+  from tmt_dmc.motions import dynamics
 
-  unknown = [m for m in FLAGS.motions if m not in motions.MOTIONS]
-  if unknown:
-    raise app.UsageError(f"unknown motions {unknown}; expected some of {list(motions.MOTIONS)}")
+  FLAGS.motions = motions.names_from_flag(FLAGS.motions, "--motions")
   rows = []
   if FLAGS.plot_out:
     os.makedirs(FLAGS.plot_out, exist_ok=True)

@@ -9,7 +9,7 @@ inverse kinematics:
   by periodic cubic Hermite knots (phase, value, rate). A cubic Hermite segment between
   knots whose values and rates lie on one parabola reproduces that parabola exactly,
   which is how ballistic flight phases are written (`ballistic_knots`);
-- a foot in stance stays exactly where it touched down, at height `FOOT_RADIUS`: its
+- a foot in stance stays exactly where it touched down, at height `foot_radius`: its
   foothold is below its hip midway through the stance (plus a per-leg offset), so it
   moves backwards in the torso frame at exactly the body's speed and never slides,
   whatever the body's height and pitch do;
@@ -27,9 +27,8 @@ import dataclasses
 
 import numpy as np
 
-from tmt_dmc.motions import kinematics
+from tmt_dmc import characters
 from tmt_dmc.motions.motion import Motion
-from tmt_dmc.walkers.quadruped import ABDUCTION_OFFSET, FOOT_RADIUS, HIP_OFFSETS, LEGS
 
 GRAVITY = 9.81
 DEFAULT_SAMPLES = 240
@@ -38,21 +37,21 @@ DEFAULT_SAMPLES = 240
 _DERIVATIVE_STEP = 1e-6
 
 
-def _per_leg(value, what, convert=float):
-  """A tuple in `LEGS` order from a scalar, a sequence of four or a dict keyed by leg."""
+def _per_leg(value, what, legs, convert=float):
+  """A tuple in `legs` order from a scalar, a sequence of one per leg or a dict keyed by leg."""
   if isinstance(value, dict):
-    missing = set(LEGS) - set(value)
-    unknown = set(value) - set(LEGS)
+    missing = set(legs) - set(value)
+    unknown = set(value) - set(legs)
     if missing or unknown:
       raise ValueError(
-        f"{what}: expected keys {LEGS}; missing {missing or '{}'}, unknown {unknown or '{}'}"
+        f"{what}: expected keys {legs}; missing {missing or '{}'}, unknown {unknown or '{}'}"
       )
-    return tuple(convert(value[leg]) for leg in LEGS)
+    return tuple(convert(value[leg]) for leg in legs)
   if np.ndim(value) == 0 and convert is float:
-    return (float(value),) * len(LEGS)
+    return (float(value),) * len(legs)
   values = tuple(value)
-  if len(values) != len(LEGS):
-    raise ValueError(f"{what}: expected one value per leg {LEGS}; got {len(values)}")
+  if len(values) != len(legs):
+    raise ValueError(f"{what}: expected one value per leg {legs}; got {len(values)}")
   return tuple(convert(v) for v in values)
 
 
@@ -81,8 +80,8 @@ def _check_knots(knots, width, what):
 class GaitParameters:
   """Everything that defines one gait cycle. Lengths in metres, angles in radians.
 
-  Per-leg fields take a scalar (all legs), four values in `LEGS` order, or a dict keyed
-  by leg name.
+  Per-leg fields take a scalar (all legs), one value per foot in the character's `feet`
+  order, or a dict keyed by foot name.
 
   Attributes:
     name: the motion's name.
@@ -108,13 +107,15 @@ class GaitParameters:
     speed_knots: optional ((phase, relative speed), ...), a periodic piecewise-linear
       forward-speed profile, scaled so that its mean is `speed`.
     foot_offsets: per leg, (dx, dy) of the stance foothold from the point below the hip
-      at mid-stance (dy from the leg's plane, `ABDUCTION_OFFSET` outboard of the hip).
+      at mid-stance (dy from the leg's plane, the limbs' `abduction_offset` outboard of
+      the hip); None puts every foothold at (0, 0).
+    character: the registered `Character` whose legs walk the gait (three-joint legs).
   """
 
   name: str
   period: float
   speed: float = 0.0
-  touchdown_phases: object = (0.0, 0.0, 0.0, 0.0)
+  touchdown_phases: object = 0.0
   duty: object = 1.0
   swing_height: object = 0.08
   swing_follow: float = 0.0
@@ -128,21 +129,23 @@ class GaitParameters:
   height_knots: object = None
   pitch_knots: object = None
   speed_knots: object = None
-  foot_offsets: object = ((0.0, 0.0),) * 4
+  foot_offsets: object = None
+  character: str = characters.DEFAULT
 
   def __post_init__(self):
     # Frozen: normalise the flexible inputs in place, once.
     def put(field, value):
       object.__setattr__(self, field, value)
 
-    put("touchdown_phases", _per_leg(self.touchdown_phases, "touchdown_phases"))
-    put("duty", _per_leg(self.duty, "duty"))
-    put("swing_height", _per_leg(self.swing_height, "swing_height"))
-    offsets = self.foot_offsets
+    legs = characters.get(self.character).feet
+    put("touchdown_phases", _per_leg(self.touchdown_phases, "touchdown_phases", legs))
+    put("duty", _per_leg(self.duty, "duty", legs))
+    put("swing_height", _per_leg(self.swing_height, "swing_height", legs))
+    offsets = ((0.0, 0.0),) * len(legs) if self.foot_offsets is None else self.foot_offsets
     if isinstance(offsets, dict) or np.ndim(offsets) == 2:
-      put("foot_offsets", _per_leg(offsets, "foot_offsets", convert=_pair))
+      put("foot_offsets", _per_leg(offsets, "foot_offsets", legs, convert=_pair))
     else:
-      raise ValueError(f"foot_offsets: expected four (dx, dy) pairs; got {offsets!r}")
+      raise ValueError(f"foot_offsets: expected one (dx, dy) pair per foot; got {offsets!r}")
     put("height_knots", _check_knots(self.height_knots, 3, "height_knots"))
     put("pitch_knots", _check_knots(self.pitch_knots, 3, "pitch_knots"))
     put("speed_knots", _check_knots(self.speed_knots, 2, "speed_knots"))
@@ -150,7 +153,7 @@ class GaitParameters:
       raise ValueError(f"{self.name}: period must be positive; got {self.period}")
     if not np.isfinite(self.speed):
       raise ValueError(f"{self.name}: speed must be finite; got {self.speed}")
-    for leg, duty in zip(LEGS, self.duty, strict=True):
+    for leg, duty in zip(legs, self.duty, strict=True):
       if not 0.0 < duty <= 1.0:
         raise ValueError(f"{self.name}: {leg} duty must be in (0, 1]; got {duty}")
       if duty == 1.0 and self.speed != 0.0:
@@ -294,10 +297,12 @@ class Gait:
       self._pitch = PeriodicHermite(params.pitch_knots, params.period)
     else:
       self._pitch = self._pitch_oscillation
-    self._hips = np.array([HIP_OFFSETS[leg] for leg in LEGS])
-    sides = np.array([1.0 if leg.endswith("left") else -1.0 for leg in LEGS])
+    self.character = characters.get(params.character)
+    limbs = self.character.limbs
+    self._hips = np.array(limbs.hip_offsets, dtype=np.float64)
+    sides = np.array([1.0 if leg.endswith("left") else -1.0 for leg in limbs.names])
     offsets = np.array(params.foot_offsets)
-    self._foothold_y = self._hips[:, 1] + sides * ABDUCTION_OFFSET + offsets[:, 1]
+    self._foothold_y = self._hips[:, 1] + sides * limbs.abduction_offset + offsets[:, 1]
     self._foothold_dx = offsets[:, 0]
 
   # ---- root ------------------------------------------------------------------------
@@ -352,13 +357,13 @@ class Gait:
     return 0.5 * (touchdown + liftoff) + self._foothold_dx[leg_index]
 
   def foot_positions_world(self, phase):
-    """(..., 4, 3) foot-centre positions in the world."""
+    """(..., F, 3) foot-centre positions in the world."""
     phase = np.asarray(phase, dtype=np.float64)
     params = self.params
     stride = params.stride_length
     hips = self.hip_positions(phase)
     feet = []
-    for i in range(len(LEGS)):
+    for i in range(len(params.duty)):
       duty = params.duty[i]
       local = np.mod(phase - params.touchdown_phases[i], 1.0)
       start = phase - local
@@ -366,7 +371,7 @@ class Gait:
         [
           self._foothold_x(i, start),
           np.full_like(phase, self._foothold_y[i]),
-          np.full_like(phase, FOOT_RADIUS),
+          np.full_like(phase, self.character.foot_radius),
         ],
         -1,
       )
@@ -392,14 +397,14 @@ class Gait:
     return np.stack(feet, axis=-2)
 
   def foot_positions(self, phase):
-    """(..., 4, 3) foot centres in the heading frame: the world, less the root's x and y."""
+    """(..., F, 3) foot centres in the heading frame: the world, less the root's x and y."""
     feet = self.foot_positions_world(phase)
     root = self.root_position(phase)
     root[..., 2] = 0.0
     return feet - root[..., None, :]
 
   def foot_positions_in_torso(self, phase):
-    """(..., 4, 3) foot centres in the torso frame, the IK's targets."""
+    """(..., F, 3) foot centres in the torso frame, the IK's targets."""
     relative = self.foot_positions_world(phase) - self.root_position(phase)[..., None, :]
     pitch = self.root_pitch(phase)[..., None]
     cos, sin = np.cos(pitch), np.sin(pitch)
@@ -408,9 +413,9 @@ class Gait:
     return np.stack([x * cos - z * sin, y, x * sin + z * cos], -1)
 
   def joint_angles(self, phase):
-    """(..., 12) joint angles in `JOINT_NAMES` order."""
+    """(..., J) joint angles in the character's joint order."""
     try:
-      return kinematics.inverse_kinematics(self.foot_positions_in_torso(phase))
+      return self.character.limbs.inverse_kinematics(self.foot_positions_in_torso(phase))
     except ValueError as error:
       raise ValueError(f"motion {self.name!r}: {error}") from error
 
@@ -453,4 +458,6 @@ class Gait:
 
   def motion(self, num_samples=DEFAULT_SAMPLES):
     """The cycle tabulated at `num_samples` phases, as a `Motion`."""
-    return Motion(self.name, self.period, self.samples(num_samples))
+    return Motion(
+      self.name, self.period, self.samples(num_samples), character=self.character.name
+    )

@@ -8,17 +8,20 @@ that a reference state at phase 0 is a sensible episode start.
 
 import numpy as np
 
-from tmt_dmc.motions import kinematics
+from tmt_dmc import characters
 from tmt_dmc.motions.gait import (
   DEFAULT_SAMPLES,
   GRAVITY,
   GaitParameters,
   ballistic_knots,
 )
-from tmt_dmc.walkers.quadruped import FOOT_RADIUS, STAND_JOINTS
 
+CHARACTER = characters.get("quadruped")
 # Root height at which the home pose (0, 0.9, -1.8) puts the feet exactly on the ground.
-STAND_BODY_HEIGHT = float(FOOT_RADIUS - kinematics.leg_fk("front_left", STAND_JOINTS)[2])
+STAND_BODY_HEIGHT = float(
+  CHARACTER.foot_radius
+  - CHARACTER.limbs.leg_fk("front_left", CHARACTER.nominal_pose()[:3])[2]
+)
 
 
 def _trot():
@@ -213,7 +216,7 @@ def num_samples(name):
 
 
 def parameters(name):
-  """The `GaitParameters` of the named motion of `MOTIONS`."""
+  """The `GaitParameters` of the named built-in motion of `MOTIONS`."""
   if name not in _BUILDERS:
-    raise ValueError(f"unknown motion {name!r}; valid motions are {', '.join(MOTIONS)}")
+    raise ValueError(f"unknown built-in motion {name!r}; the built-ins are {', '.join(MOTIONS)}")
   return _BUILDERS[name]()

@@ -13,19 +13,27 @@ the torso relative to the heading frame.
 
 import numpy as np
 
-from tmt_dmc.walkers.quadruped import JOINT_NAMES, LEGS
+from tmt_dmc import characters
 
-# Per-sample trailing shapes of the tabulated arrays; K samples lead each.
-FIELDS = {
-  "joint_angles": (len(JOINT_NAMES),),
-  "joint_velocities": (len(JOINT_NAMES),),
-  "root_height": (),
-  "root_orientation": (4,),
-  "root_velocity": (3,),
-  "root_angular_velocity": (3,),
-  "foot_positions": (len(LEGS), 3),
-  "foot_contacts": (len(LEGS),),
-}
+
+def field_shapes(character=characters.DEFAULT):
+  """Per-sample trailing shapes of the tabulated arrays of `character`'s motions."""
+  character = characters.get(character)
+  joints, feet = character.num_joints, character.num_feet
+  return {
+    "joint_angles": (joints,),
+    "joint_velocities": (joints,),
+    "root_height": (),
+    "root_orientation": (4,),
+    "root_velocity": (3,),
+    "root_angular_velocity": (3,),
+    "foot_positions": (feet, 3),
+    "foot_contacts": (feet,),
+  }
+
+
+# The tabulated arrays' names, K samples leading each (the quadruped's shapes, for reference).
+FIELDS = field_shapes()
 
 
 def check_phase(phase):
@@ -45,12 +53,13 @@ def check_phase(phase):
   return values
 
 
-def validate_samples(samples, where):
+def validate_samples(samples, where, character=characters.DEFAULT):
   """Checks a dict of tabulated arrays; returns clean read-only float64/bool copies.
 
   Args:
     samples: a mapping with "phase" and every key of `FIELDS`.
     where: what the samples came from (a file name), for the error messages.
+    character: the character whose joints and feet the arrays must have.
 
   Raises:
     ValueError: naming `where` and what was expected.
@@ -75,11 +84,14 @@ def validate_samples(samples, where):
     )
   count = len(phase)
   clean["phase"] = phase
-  for key, trailing in FIELDS.items():
+  for key, trailing in field_shapes(character).items():
     shape = (count,) + trailing
     raw = np.asarray(samples[key])
     if raw.shape != shape:
-      raise ValueError(f"{where}: {key!r} must have shape {shape} (K={count}); got {raw.shape}")
+      raise ValueError(
+        f"{where}: {key!r} must have shape {shape} (K={count}, character {character!r}); "
+        f"got {raw.shape}"
+      )
     if key == "foot_contacts":
       if raw.dtype != np.bool_ and not np.all((raw == 0) | (raw == 1)):
         raise ValueError(f"{where}: 'foot_contacts' must be booleans (or 0/1)")
@@ -112,9 +124,10 @@ class Motion:
     period: duration of one cycle, seconds.
     speed: mean forward speed, m/s (the root's x advances `speed * period` per cycle).
     samples: the read-only tabulated arrays (the clip format's), keyed by field name.
+    character: the name of the registered `Character` the motion is for.
   """
 
-  def __init__(self, name, period, samples, where=None):
+  def __init__(self, name, period, samples, where=None, character=characters.DEFAULT):
     """A motion from tabulated samples (see `tmt_dmc.motions.clip` for the layout).
 
     Args:
@@ -122,6 +135,7 @@ class Motion:
       period: seconds per cycle, positive.
       samples: a mapping with "phase" (K,) and every array of `FIELDS`.
       where: where the samples came from, for error messages (default: the name).
+      character: the name of the registered `Character` the motion is for.
     """
     where = where or f"motion {name!r}"
     period = float(period)
@@ -129,7 +143,8 @@ class Motion:
       raise ValueError(f"{where}: period must be a positive number of seconds; got {period}")
     self.name = str(name)
     self.period = period
-    self.samples = validate_samples(samples, where)
+    self.character = characters.get(character).name
+    self.samples = validate_samples(samples, where, self.character)
     phase = self.samples["phase"]
     # Extended by one wrapped sample, so that the last interval closes the cycle.
     self._knots = np.append(phase, 1.0)
@@ -180,11 +195,11 @@ class Motion:
     return (1.0 - weight) * table[index] + weight * table[index + 1]
 
   def joint_angles(self, phase, speed=None):
-    """(..., 12) joint angles, radians, in `JOINT_NAMES` order."""
+    """(..., J) joint angles, radians, in the character's joint order."""
     return self._interpolate("joint_angles", phase, speed)
 
   def joint_velocities(self, phase, speed=None):
-    """(..., 12) joint velocities, rad/s, in `JOINT_NAMES` order."""
+    """(..., J) joint velocities, rad/s, in the character's joint order."""
     return self._interpolate("joint_velocities", phase, speed)
 
   def root_height(self, phase, speed=None):
@@ -209,7 +224,7 @@ class Motion:
     return self._interpolate("foot_positions", phase, speed)
 
   def foot_contacts(self, phase, speed=None):
-    """(..., 4) booleans in `LEGS` order: the nearest sample's contact flags."""
+    """(..., F) booleans in the character's feet order: the nearest sample's contact flags."""
     index, fraction = self._locate(phase)
     nearest = np.where(fraction < 0.5, index, index + 1)
     return self._tables["foot_contacts"][nearest]
@@ -269,6 +284,8 @@ class StrideScaledMotion(Motion):
     if np.any(np.diff(speeds) <= 0.0):
       raise ValueError(f"{where}: cycle speeds must differ; got {speeds}")
     for cycle in cycles:
+      if cycle.character != base.character:
+        raise ValueError(f"{where}: every cycle needs the character {base.character!r}")
       if cycle.name != base.name or abs(cycle.period - base.period) > 1e-12:
         raise ValueError(f"{where}: every cycle needs its name and period {base.period} s")
       same_phases = np.array_equal(cycle.samples["phase"], base.samples["phase"])
@@ -276,7 +293,7 @@ class StrideScaledMotion(Motion):
         cycle.samples["foot_contacts"], base.samples["foot_contacts"]
       ):
         raise ValueError(f"{where}: every cycle needs the same phases and footfalls")
-    super().__init__(base.name, base.period, base.samples, where)
+    super().__init__(base.name, base.period, base.samples, where, character=base.character)
     self.cycles = tuple(cycles)
     self.speeds = speeds
     self.speeds.setflags(write=False)

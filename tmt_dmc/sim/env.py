@@ -14,14 +14,15 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from tmt_dmc import motions
+from tmt_dmc import characters, motions
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
 
 PHYSICS_TIMESTEP = 0.005
 CONTROL_TIMESTEP = 0.025
-# The torso below this height counts as a fall even without a touching body part.
-MIN_TORSO_HEIGHT = 0.12
+# The torso below the character's `min_torso_height` counts as a fall even without a
+# touching body part (the quadruped's, kept here for code that reads it).
+MIN_TORSO_HEIGHT = characters.get(characters.DEFAULT).min_torso_height
 
 
 def directive_range(motion):
@@ -34,7 +35,7 @@ def directive_range(motion):
 class BatchedQuadrupedEnv(EnvBase):
   """N worlds of the quadruped imitating `motion`, as one batched TorchRL env.
 
-  Actions are in [-1, 1]^12: residual joint targets over the motion's reference
+  Actions are in [-1, 1]^J (J joints of the motion's character): residual joint targets over the motion's reference
   angles at the current phase, `action_scale` radians at full scale (DeepMimic-style PD
   targets), clipped to the actuators' ranges.
   """
@@ -66,6 +67,8 @@ class BatchedQuadrupedEnv(EnvBase):
       raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
     super().__init__(device=device, batch_size=torch.Size([num_worlds]))
     self.motion = motions.get(motion) if isinstance(motion, str) else motion
+    self.character = characters.get(self.motion.character)
+    num_joints = self.character.num_joints
     self.num_worlds = num_worlds
     self.max_episode_steps = int(max_episode_steps)
     self.action_scale = float(action_scale)
@@ -98,7 +101,9 @@ class BatchedQuadrupedEnv(EnvBase):
     if cycle_speed_grace < 0.0:
       raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {cycle_speed_grace}")
     self._cycle_speed_grace_steps = round(float(cycle_speed_grace) * self._cycle_steps)
-    self._other_motions = [motions.get(n) for n in motions.MOTIONS if n != self.motion.name]
+    self._other_motions = [
+      motions.get(n) for n in motions.names(self.character) if n != self.motion.name
+    ]
     if not 0.0 <= init_from_states <= 1.0:
       raise ValueError(f"init_from_states is a fraction in [0, 1], got {init_from_states}")
     if init_from_states > 0.0 and init_states is None:
@@ -123,10 +128,10 @@ class BatchedQuadrupedEnv(EnvBase):
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.control_timestep = CONTROL_TIMESTEP
 
-    self._mjcf_physics, self._walker, self._arena = build_model()
+    self._mjcf_physics, self._walker, self._arena = build_model(character=self.character)
     self._mjcf_physics.model.opt.timestep = PHYSICS_TIMESTEP
     self.model = self._mjcf_physics.model.ptr
-    self.index = ModelIndex.from_physics(self._mjcf_physics, self._walker)
+    self.index = ModelIndex.from_physics(self._mjcf_physics, self._walker, self.character)
     self.total_mass = float(self.model.body_subtreemass[self.index.torso_body])
     if self._init_states is not None:
       width = self.model.nq + self.model.nv
@@ -145,22 +150,26 @@ class BatchedQuadrupedEnv(EnvBase):
 
     self.phase = np.zeros(num_worlds)
     self.directive = np.zeros((num_worlds, 2))
-    self.previous_action = np.zeros((num_worlds, 12))
+    self.previous_action = np.zeros((num_worlds, num_joints))
     self.episode_steps = np.zeros(num_worlds, dtype=np.int64)
     self._push_force = np.zeros((num_worlds, 3))
     self._push_steps_left = np.zeros(num_worlds, dtype=np.int64)
     self._xfrc = np.zeros((num_worlds, self.model.nbody, 6))
     self.divergence_count = 0
     self.fall_count = 0
-    # FALL_TOUCH_SENSORS order (torso, head, then thigh and calf per leg).
+    # The character's fall_touch_sensors order (the dog's: torso, head, thigh, calf per leg).
     self.fall_touches = np.zeros((num_worlds, len(self.index.fall_touch)), dtype=bool)
 
     self.observation_spec = Composite(
-      observation=Unbounded(shape=(num_worlds, observations.SIZE), dtype=torch.float32),
+      observation=Unbounded(
+        shape=(num_worlds, observations.layout(self.character).size), dtype=torch.float32
+      ),
       phase=Unbounded(shape=(num_worlds, 1), dtype=torch.float32),
       shape=(num_worlds,),
     )
-    self.action_spec = Bounded(low=-1.0, high=1.0, shape=(num_worlds, 12), dtype=torch.float32)
+    self.action_spec = Bounded(
+      low=-1.0, high=1.0, shape=(num_worlds, num_joints), dtype=torch.float32
+    )
     self.reward_spec = Unbounded(shape=(num_worlds, 1), dtype=torch.float32)
     flag = Categorical(2, shape=(num_worlds, 1), dtype=torch.bool)
     self.done_spec = Composite(
@@ -199,8 +208,9 @@ class BatchedQuadrupedEnv(EnvBase):
     )
     if self.init_noise > 0.0:
       count = len(qpos)
-      qpos[:, self.index.joint_qpos] += self._rng.normal(0.0, self.init_noise, (count, 12))
-      qvel[:, self.index.joint_qvel] += self._rng.normal(0.0, 10 * self.init_noise, (count, 12))
+      joints = (count, self.character.num_joints)
+      qpos[:, self.index.joint_qpos] += self._rng.normal(0.0, self.init_noise, joints)
+      qvel[:, self.index.joint_qvel] += self._rng.normal(0.0, 10 * self.init_noise, joints)
       qvel[:, self.index.root_qvel] += self._rng.normal(0.0, 2 * self.init_noise, (count, 6))
     return self.physics.states_from(qpos, qvel)
 
@@ -326,7 +336,8 @@ class BatchedQuadrupedEnv(EnvBase):
     # Per world, which non-foot bodies touched during the step: what a fall was.
     self.fall_touches = np.any(sensors[:, :, self.index.fall_touch] > 0.0, axis=1)
     fell = self.fall_touches.any(axis=1)
-    fell |= self.physics.qpos[:, self.index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
+    torso_height = self.physics.qpos[:, self.index.root_qpos.start + 2]
+    fell |= torso_height < self.character.min_torso_height
     fell &= ~diverged
     reward = rewards.imitation_reward(self)
     if self.contact_weight > 0.0:

@@ -4,27 +4,60 @@ Shared by the batched environment and the Composer imitation task, so both runne
 feed a policy the same numbers for the same physics state.
 """
 
+import dataclasses
+import functools
+
 import numpy as np
 
-# (name, size) in the order they are concatenated.
-LAYOUT = (
-  ("joint_angles", 12),
-  ("joint_velocities", 12),
-  ("torso_height", 1),
-  ("gravity", 3),  # the world's -z axis seen in the torso frame
-  ("torso_velocity", 3),  # linear, torso frame
-  ("torso_angular_velocity", 3),  # torso frame
-  ("foot_contacts", 4),
-  ("previous_action", 12),
-  ("phase", 2),  # sin and cos of 2*pi*phase
-  ("directive", 2),  # target forward speed (m/s) and turning rate (rad/s)
-)
-SIZE = sum(size for _, size in LAYOUT)
-SLICES = {}
-_start = 0
-for _name, _size in LAYOUT:
-  SLICES[_name] = slice(_start, _start + _size)
-  _start += _size
+from tmt_dmc import characters
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+  """Where each piece sits in a character's observation vector.
+
+  Attributes:
+    pieces: (name, size) in the order they are concatenated.
+    size: the vector's length.
+    slices: name -> slice.
+  """
+
+  pieces: tuple
+  size: int
+  slices: dict
+
+
+@functools.cache
+def _layout(num_joints, num_feet):
+  pieces = (
+    ("joint_angles", num_joints),
+    ("joint_velocities", num_joints),
+    ("torso_height", 1),
+    ("gravity", 3),  # the world's -z axis seen in the torso frame
+    ("torso_velocity", 3),  # linear, torso frame
+    ("torso_angular_velocity", 3),  # torso frame
+    ("foot_contacts", num_feet),
+    ("previous_action", num_joints),
+    ("phase", 2),  # sin and cos of 2*pi*phase
+    ("directive", 2),  # target forward speed (m/s) and turning rate (rad/s)
+  )
+  slices, start = {}, 0
+  for name, size in pieces:
+    slices[name] = slice(start, start + size)
+    start += size
+  return Layout(pieces, start, slices)
+
+
+def layout(character=characters.DEFAULT):
+  """The observation `Layout` of `character` (a name or a `Character`)."""
+  character = characters.get(character)
+  return _layout(character.num_joints, character.num_feet)
+
+
+# The default character's (the quadruped's) layout, for code that runs only the dog.
+LAYOUT = layout().pieces
+SIZE = layout().size
+SLICES = layout().slices
 
 
 def _rotate(w, x, y, z, vec):
@@ -68,21 +101,25 @@ def forward_speed(quat, root_qvel):
 def observe(
   root_qpos, root_qvel, joint_qpos, joint_qvel, foot_touch, previous_action, phase, directive
 ):
-  """The observation vector, shape (num_worlds, SIZE), float32.
+  """The observation vector, shape (num_worlds, layout size), float32.
+
+  The layout follows the joint and foot counts of the arrays given (`layout`).
 
   Args:
     root_qpos: (N, 7) free-joint position and quaternion.
     root_qvel: (N, 6) free-joint velocity: linear in the world frame, angular in the
       body frame (MuJoCo's convention for free joints).
-    joint_qpos, joint_qvel: (N, 12).
-    foot_touch: (N, 4) touch sensor readings.
-    previous_action: (N, 12).
+    joint_qpos, joint_qvel: (N, J).
+    foot_touch: (N, F) touch sensor readings.
+    previous_action: (N, J).
     phase: (N,) in [0, 1).
     directive: (N, 2).
   """
   quat = root_qpos[:, 3:7]
   num_worlds = root_qpos.shape[0]
-  out = np.empty((num_worlds, SIZE), dtype=np.float32)
+  pieces = _layout(joint_qpos.shape[-1], foot_touch.shape[-1])
+  SLICES = pieces.slices  # noqa: N806 - the module's name for the same thing
+  out = np.empty((num_worlds, pieces.size), dtype=np.float32)
   down = np.broadcast_to(np.array([0.0, 0.0, -1.0]), (num_worlds, 3))
   out[:, SLICES["joint_angles"]] = joint_qpos
   out[:, SLICES["joint_velocities"]] = joint_qvel

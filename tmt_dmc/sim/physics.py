@@ -15,7 +15,7 @@ import numpy as np
 from dm_control import mjcf
 from dm_control.locomotion.arenas import floors
 
-from tmt_dmc.walkers import quadruped
+from tmt_dmc import characters
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 _CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
@@ -23,14 +23,15 @@ _CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value | mujoco.mjtState.mjSTATE_XFR
 MAX_ABS_QVEL = 1e3
 
 
-def build_model(arena=None, walker=None):
-  """Compiles `walker` (a new Quadruped by default) on `arena` (a Floor by default).
+def build_model(arena=None, walker=None, character=characters.DEFAULT):
+  """Compiles `walker` (a new walker of `character` by default) on `arena` (a Floor by
+  default).
 
   Returns (mjcf.Physics, walker, arena). The physics' raw `MjModel` is
   `physics.model.ptr`.
   """
   arena = arena if arena is not None else floors.Floor()
-  walker = walker if walker is not None else quadruped.Quadruped()
+  walker = walker if walker is not None else characters.get(character).walker()
   arena.add_free_entity(walker)
   physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
   return physics, walker, arena
@@ -42,23 +43,24 @@ class ModelIndex:
 
   root_qpos: slice  # free joint: position (3) and quaternion (4)
   root_qvel: slice  # free joint: linear velocity (world frame, 3), angular (body frame, 3)
-  joint_qpos: np.ndarray  # 12 hinge joints, in quadruped.JOINT_NAMES order
+  joint_qpos: np.ndarray  # the actuated hinge joints, in the character's joint order
   joint_qvel: np.ndarray
-  actuators: np.ndarray  # actuator ids in JOINT_NAMES order
+  actuators: np.ndarray  # actuator ids in joint order
   torso_body: int
   foot_touch: np.ndarray  # sensordata indices, one per foot
   fall_touch: np.ndarray  # sensordata indices of the non-foot touch sensors
-  actuator_force: np.ndarray  # sensordata indices of the 12 actuator torques
+  actuator_force: np.ndarray  # sensordata indices of the actuator torques, joint order
   ctrl_low: np.ndarray
   ctrl_high: np.ndarray
 
   @classmethod
-  def from_physics(cls, physics, walker):
+  def from_physics(cls, physics, walker, character=characters.DEFAULT):
     joints = physics.bind(walker.observable_joints)
     root_joint = physics.bind(mjcf.get_frame_freejoint(walker.mjcf_model))
     qpos0, qvel0 = int(root_joint.qposadr), int(root_joint.dofadr)
     actuators = physics.bind(walker.actuators)
-    expected = [f"{walker.mjcf_model.model}/{n}" for n in quadruped.JOINT_NAMES]
+    joint_names = characters.get(character).joint_names
+    expected = [f"{walker.mjcf_model.model}/{n}" for n in joint_names]
     names = [physics.model.id2name(int(i), "joint") for i in joints.element_id]
     if names != expected:
       raise ValueError(f"walker joints are {names}, expected {expected}")

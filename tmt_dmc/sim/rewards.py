@@ -8,9 +8,8 @@ state the world is in.
 
 import numpy as np
 
-from tmt_dmc.motions import kinematics
+from tmt_dmc import characters
 from tmt_dmc.sim import observations
-from tmt_dmc.walkers import quadruped
 
 WEIGHTS = {"pose": 0.45, "velocity": 0.05, "end_effector": 0.15, "root": 0.15, "directive": 0.2}
 SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "directive": 2.0}
@@ -22,15 +21,12 @@ SCALES["cycle_speed"] = 25.0
 VERTICAL_VELOCITY_WEIGHT = 0.05
 
 
-def foot_positions_in_heading_frame(root_qpos, joint_qpos):
-  """Foot centres (N, 4, 3) relative to the root's ground point, in its heading frame."""
+def foot_positions_in_heading_frame(root_qpos, joint_qpos, character=characters.DEFAULT):
+  """Foot centres (N, F, 3) relative to the root's ground point, in its heading frame."""
   quat = root_qpos[:, 3:7]
   yaw = observations.yaw_of(quat)
-  feet = []
-  for leg_index, leg in enumerate(quadruped.LEGS):
-    local = kinematics.leg_fk(leg, joint_qpos[:, 3 * leg_index : 3 * leg_index + 3])
-    feet.append(observations.quat_rotate(quat, local))
-  feet = np.stack(feet, axis=1)  # (N, 4, 3): world-aligned, relative to the torso origin
+  local = characters.get(character).limbs.forward_kinematics(joint_qpos)  # (N, F, 3)
+  feet = observations.quat_rotate(quat[:, None, :], local)  # world-aligned, from the torso
   cos, sin = np.cos(-yaw)[:, None], np.sin(-yaw)[:, None]
   x, y = feet[..., 0], feet[..., 1]
   out = np.stack([cos * x - sin * y, sin * x + cos * y, feet[..., 2] + root_qpos[:, 2:3]], -1)
@@ -85,7 +81,7 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
   reference = motion.state(phase, speed)
   pose_error = np.sum((joint_qpos - reference["joint_angles"]) ** 2, axis=-1)
   velocity_error = np.sum((joint_qvel - reference["joint_velocities"]) ** 2, axis=-1)
-  feet = foot_positions_in_heading_frame(root_qpos, joint_qpos)
+  feet = foot_positions_in_heading_frame(root_qpos, joint_qpos, motion.character)
   feet_error = np.sum((feet - reference["foot_positions"]) ** 2, axis=(-1, -2))
   # Root: height, vertical velocity and the torso's tilt (gravity seen in the torso
   # frame) against the reference's. The vertical velocity pays for the push itself: a
@@ -113,7 +109,7 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
 
 
 def contact_match(motion, phase, feet_down):
-  """(N,) fraction of the four feet whose ground contact agrees with the reference's."""
+  """(N,) fraction of the feet whose ground contact agrees with the reference's."""
   return np.mean(np.asarray(feet_down, dtype=bool) == motion.foot_contacts(phase), axis=-1)
 
 

@@ -10,11 +10,11 @@ environment's (`BatchedQuadrupedEnv`), so a template acts here exactly as it lea
 
 import numpy as np
 
+from tmt_dmc import characters
 from tmt_dmc import motions as motion_library
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.env import (
   CONTROL_TIMESTEP,
-  MIN_TORSO_HEIGHT,
   PHYSICS_TIMESTEP,
   directive_range,
   reference_qpos_qvel,
@@ -32,22 +32,26 @@ class SwitchingWorlds:
     self.names = tuple(m.name for m in self.motions)
     if len(set(self.names)) != len(self.names):
       raise ValueError(f"the vocabulary repeats a motion: {self.names}")
+    found = sorted({m.character for m in self.motions})
+    if len(found) != 1:
+      raise ValueError(f"a vocabulary's motions need one character; {self.names} have {found}")
+    self.character = characters.get(found[0])
     self.num_worlds = int(num_worlds)
     self.action_scale = float(action_scale)
     self.control_timestep = CONTROL_TIMESTEP
     self.physics_timestep = PHYSICS_TIMESTEP
-    mjcf_physics, walker, _ = build_model()
+    mjcf_physics, walker, _ = build_model(character=self.character)
     mjcf_physics.model.opt.timestep = PHYSICS_TIMESTEP
     self._mjcf_physics = mjcf_physics
     self.model = mjcf_physics.model.ptr
-    self.index = ModelIndex.from_physics(mjcf_physics, walker)
+    self.index = ModelIndex.from_physics(mjcf_physics, walker, self.character)
     substeps = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.physics = BatchedPhysics(self.model, self.num_worlds, substeps, num_threads=num_threads)
     self.periods = np.array([m.period for m in self.motions])
     self.active = np.zeros(self.num_worlds, dtype=np.int64)
     self.phase = np.zeros(self.num_worlds)
     self.directive = np.zeros((self.num_worlds, 2))
-    self.previous_action = np.zeros((self.num_worlds, 12))
+    self.previous_action = np.zeros((self.num_worlds, self.character.num_joints))
     self.rng = np.random.default_rng(seed)
 
   def motion_id(self, name):
@@ -71,7 +75,7 @@ class SwitchingWorlds:
 
   def reference_joint_angles(self, phase=None):
     phase = self.phase if phase is None else phase
-    out = np.empty((self.num_worlds, 12))
+    out = np.empty((self.num_worlds, self.character.num_joints))
     for _, motion, worlds in self.groups():
       out[worlds] = motion.joint_angles(phase[worlds], self.directive[worlds, 0])
     return out
@@ -111,8 +115,9 @@ class SwitchingWorlds:
         directive[chosen, 0],
       )
       if noise > 0.0:
-        qpos[:, self.index.joint_qpos] += self.rng.normal(0.0, noise, (len(chosen), 12))
-        qvel[:, self.index.joint_qvel] += self.rng.normal(0.0, 10 * noise, (len(chosen), 12))
+        joints = (len(chosen), self.character.num_joints)
+        qpos[:, self.index.joint_qpos] += self.rng.normal(0.0, noise, joints)
+        qvel[:, self.index.joint_qvel] += self.rng.normal(0.0, 10 * noise, joints)
       states[chosen] = self.physics.states_from(qpos, qvel)
     self.physics.set_state(states, worlds)
     self.active[worlds] = motion_ids
@@ -137,10 +142,10 @@ class SwitchingWorlds:
     )
 
   def step(self, action, xfrc_applied=None, measure="reward"):
-    """One control period for every world under residual `action` (N, 12).
+    """One control period for every world under residual `action` (N, J).
 
     Returns a dict of (N,) arrays: `fell`, `diverged`, `effort` (sum over substeps and
-    joints of |torque| dt, N m s), `contacts` (N, 4), and what `measure` asks for.
+    joints of |torque| dt, N m s), `contacts` (N, F), and what `measure` asks for.
     "reward": `reward` (the imitation reward), `control_reward` (its directive term, in
     [0, 1]) and `pose_error` (RMS joint error to the reference, rad); "transition":
     `control_reward` and `pose_error` (what a transition's outcome needs); "none":
@@ -160,7 +165,7 @@ class SwitchingWorlds:
     self.phase = (self.phase + self.control_timestep / self.periods[self.active]) % 1.0
     index = self.index
     fell = np.any(sensors[:, :, index.fall_touch] > 0.0, axis=(1, 2))
-    fell |= self.physics.qpos[:, index.root_qpos.start + 2] < MIN_TORSO_HEIGHT
+    fell |= self.physics.qpos[:, index.root_qpos.start + 2] < self.character.min_torso_height
     fell &= ~diverged
     effort = np.abs(sensors[:, :, index.actuator_force]).sum(axis=(1, 2))
     effort *= self.physics_timestep

@@ -20,10 +20,10 @@ import mujoco
 import numpy as np
 from scipy import optimize
 
-from tmt_dmc.motions import Motion
+from tmt_dmc import characters
+from tmt_dmc.motions.motion import Motion
 from tmt_dmc.sim.env import reference_qpos_qvel
 from tmt_dmc.sim.physics import ModelIndex, build_model
-from tmt_dmc.walkers import quadruped
 
 GRAVITY = 9.81
 # Torso moments are fitted in N m / LEVER_M, so that a moment counts like the force that
@@ -42,7 +42,7 @@ class ReferenceDynamics:
   Attributes:
     motion: the motion's name.
     phase: (K,) phases.
-    stance: (K, 4) the reference's feet on the ground, `quadruped.LEGS` order.
+    stance: (K, F) the reference's feet on the ground, in the character's feet order.
     ground_force: (K, 4, 3) the fitted ground forces on the feet (world frame, N).
     residual_force: (K,) |force on the torso that no stance foot can supply|, N.
     residual_moment: (K,) |moment on the torso that no stance foot can supply|, N m.
@@ -150,13 +150,14 @@ def reference_dynamics(motion, samples=200):
   samples = int(samples)
   if samples < 4:
     raise ValueError(f"samples must be at least 4, got {samples}")
-  mjcf_physics, walker, _ = build_model()
+  character = characters.get(motion.character)
+  mjcf_physics, walker, _ = build_model(character=character)
   model = mjcf_physics.model.ptr
   model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
   data = mujoco.MjData(model)
-  index = ModelIndex.from_physics(mjcf_physics, walker)
+  index = ModelIndex.from_physics(mjcf_physics, walker, character)
   prefix = walker.mjcf_model.model
-  feet = [model.geom(f"{prefix}/{leg}_foot").id for leg in quadruped.LEGS]
+  feet = [model.geom(f"{prefix}/{geom}").id for geom in character.foot_geoms]
   foot_bodies = [int(model.geom_bodyid[g]) for g in feet]
   planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
   # MuJoCo takes the larger of the two geoms' sliding frictions for a contact.
