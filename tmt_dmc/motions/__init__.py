@@ -36,6 +36,7 @@ from tmt_dmc.motions.registry import (
   names_from_flag,
   register,
   resolve,
+  unregister,
 )
 
 
@@ -89,4 +90,5 @@ __all__ = [
   "resolve",
   "save_clip",
   "stride_speeds",
+  "unregister",
 ]
