@@ -34,9 +34,8 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.modules import MLP
 
-from tmt_dmc import utils
+from tmt_dmc import characters, utils
 from tmt_dmc.sim.composer_wrapper import ComposerEnvWrapper
-from tmt_dmc.walkers import quadruped
 
 flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
 flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
@@ -59,7 +58,8 @@ PHYSICS_STEPS_PER_FRAME = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
 HIDDEN_SIZES = (256, 256)
 # Transition samples simulated together: `tmt_dmc.tensor.build`'s default.
 POPULATION_WORLDS = 256
-STAND_ACTION = np.tile(quadruped.STAND_JOINTS, len(quadruped.LEGS))
+CHARACTER = characters.get("quadruped")
+STAND_ACTION = CHARACTER.nominal_pose()
 # Simulated seconds before timing: lets the suite quadruped land after its reset drop,
 # so both models are timed in steady contact with the ground.
 SETTLE_SECONDS = 1.0
@@ -111,11 +111,11 @@ def _settle(model, data, seconds=SETTLE_SECONDS):
 def walker_model():
   """Our walker standing on a Floor: (MjModel, settled MjData) with ctrl = standing pose."""
   arena = floors.Floor()
-  walker = quadruped.Quadruped()
+  walker = CHARACTER.walker()
   frame = arena.add_free_entity(walker)
   physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
   physics.model.opt.timestep = PHYSICS_TIMESTEP  # the control stack's timestep
-  physics.bind(frame.freejoint).qpos = (0, 0, quadruped.STAND_HEIGHT, 1, 0, 0, 0)
+  physics.bind(frame.freejoint).qpos = (0, 0, CHARACTER.standing_height, 1, 0, 0, 0)
   physics.bind(walker.observable_joints).qpos = STAND_ACTION
   physics.bind(walker.actuators).ctrl = STAND_ACTION
   model = physics.model.ptr
@@ -253,7 +253,7 @@ def measure_collector(env, policy, frames_per_batch, seconds):
 
 def make_naive_env(seed=0):
   """The naive path's env: our walker on a Floor with GoToTarget, one Composer world."""
-  walker = quadruped.Quadruped()
+  walker = CHARACTER.walker()
   task = go_to_target.GoToTarget(
     walker=walker,
     arena=floors.Floor(),

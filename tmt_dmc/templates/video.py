@@ -11,10 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tmt_dmc import render  # noqa: E402
+from tmt_dmc import characters, render  # noqa: E402
 from tmt_dmc.sim import observations  # noqa: E402
 from tmt_dmc.tasks import imitation  # noqa: E402
-from tmt_dmc.walkers import quadruped  # noqa: E402
 
 
 def run_episode(
@@ -82,16 +81,17 @@ def footfall_diagram(path, episode, motion, cycles=4):
   start = len(episode["contacts"]) - count
   time = np.arange(count) * dt
   reference = motion.foot_contacts(episode["phases"][start:])
+  feet = characters.get(motion.character).feet
   figure, axes = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True)
   for ax, data, title in (
     (axes[0], episode["contacts"][start:], "simulated"),
     (axes[1], reference, "reference"),
   ):
-    for leg in range(4):
+    for leg in range(len(feet)):
       down = np.asarray(data[:, leg], dtype=bool)
       ax.fill_between(time, leg - 0.4, leg + 0.4, where=down, step="mid", color="#7a4a1e")
-    ax.set_yticks(range(4), [leg.replace("_", " ") for leg in quadruped.LEGS])
-    ax.set_ylim(-0.6, 3.6)
+    ax.set_yticks(range(len(feet)), [leg.replace("_", " ") for leg in feet])
+    ax.set_ylim(-0.6, len(feet) - 0.4)
     ax.set_title(f"{motion.name}: {title} foot contacts", fontsize=9)
   axes[1].set_xlabel("time (s)")
   figure.tight_layout()
@@ -107,7 +107,8 @@ def contacts_by_phase_plot(path, by_phase, motion):
   bins = len(template)
   figure, ax = plt.subplots(figsize=(8, 2.8))
   edges = np.arange(bins + 1) / bins
-  for leg in range(4):
+  count = template.shape[1]
+  for leg in range(count):
     ax.bar(
       edges[:-1],
       0.8 * template[:, leg],
@@ -124,9 +125,9 @@ def contacts_by_phase_plot(path, by_phase, motion):
       color="#1f77b4",
       label="reference" if leg == 0 else None,
     )
-  ax.set_yticks(range(4), [name.replace("_", " ") for name in by_phase["feet"]])
+  ax.set_yticks(range(count), [name.replace("_", " ") for name in by_phase["feet"]])
   ax.set_xlim(0, 1)
-  ax.set_ylim(-0.6, 4.2)
+  ax.set_ylim(-0.6, count + 0.2)
   ax.set_xlabel("phase")
   ax.legend(loc="upper right", ncol=2, fontsize=8, frameon=False)
   ax.set_title(f"{motion.name}: foot contacts by phase, all evaluated episodes", fontsize=9)
