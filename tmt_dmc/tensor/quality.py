@@ -335,6 +335,54 @@ def speed_weights(tensor, bins, outside=0.0, reach=0):
   return np.where(speed_bin_masks(tensor, bins, reach=reach), 1.0, float(outside))
 
 
+def _sample_weights(tensor, weights):
+  """(weight, valid): each sample's weight (0 where invalid) and where it counts."""
+  valid = tensor.valid
+  if weights is None:
+    return valid.astype(np.float64), valid
+  weight = np.asarray(weights, dtype=np.float64)
+  if weight.shape != tensor.shape or not np.all(np.isfinite(weight) & (weight >= 0.0)):
+    raise ValueError(
+      f"weights must be finite, >= 0 and of the tensor's shape {tensor.shape}; got "
+      f"shape {weight.shape}"
+    )
+  weight = np.where(valid, weight, 0.0)
+  return weight, weight > 0.0
+
+
+def _cell_sums(tensor, gamma, weight, valid):
+  """Per-cell weighted sums of Γ (shifted by each pair's mean), alive counts and means."""
+  stable = valid & tensor.alive & np.isfinite(tensor.duration)
+  # Shift Γ by each pair's mean before squaring: E[x²] − E[x]² then loses little precision.
+  with np.errstate(invalid="ignore"):
+    counts = valid.sum(axis=(1, 3, 4))
+    shift = _ratio(np.where(valid, gamma, 0.0).sum(axis=(1, 3, 4)), counts, 0.0)
+    shift = shift[:, None, :, None, None]
+  centred = np.where(valid, gamma - shift, 0.0)
+  samples = weight.sum(axis=-1)
+  alive = np.where(valid & tensor.alive, weight, 0.0).sum(axis=-1)
+  stable_weight = np.where(stable, weight, 0.0)
+  stable_count = stable_weight.sum(axis=-1)
+  means = {
+    name: _ratio(
+      (stable_weight * np.where(stable, getattr(tensor, name), 0.0)).sum(axis=-1),
+      stable_count,
+      np.nan,
+    )
+    for name in ("duration", "effort", "accuracy")
+  }
+  return {
+    "shift": shift,
+    "samples": samples,
+    "alive": alive,
+    "total": (weight * centred).sum(axis=-1),
+    "squares": (weight * centred**2).sum(axis=-1),
+    "consolidated": _ratio((weight * np.where(valid, gamma, 0.0)).sum(axis=-1), samples, 0.0),
+    "cell_alive_fraction": _ratio(alive, samples, 0.0),
+    "means": means,
+  }
+
+
 def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, weights=None):
   """Every quality table of `tensor`, vectorized (see the module docstring).
 
@@ -359,52 +407,20 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     neighbourhood_radius(delta, tensor.destination_cells),
   )
   gamma = consolidated_samples(tensor, preferences)
-  valid = tensor.valid
-  if weights is None:
-    weight = valid.astype(np.float64)
-  else:
-    weight = np.asarray(weights, dtype=np.float64)
-    if weight.shape != tensor.shape or not np.all(np.isfinite(weight) & (weight >= 0.0)):
-      raise ValueError(
-        f"weights must be finite, >= 0 and of the tensor's shape {tensor.shape}; got "
-        f"shape {weight.shape}"
-      )
-    weight = np.where(valid, weight, 0.0)
-    valid = weight > 0.0
-  stable = valid & tensor.alive & np.isfinite(tensor.duration)
-  # Shift Γ by each pair's mean before squaring: E[x²] − E[x]² then loses little precision.
-  with np.errstate(invalid="ignore"):
-    counts = valid.sum(axis=(1, 3, 4))
-    shift = _ratio(np.where(valid, gamma, 0.0).sum(axis=(1, 3, 4)), counts, 0.0)
-    shift = shift[:, None, :, None, None]
-  centred = np.where(valid, gamma - shift, 0.0)
-
-  samples = weight.sum(axis=-1)
-  alive = np.where(valid & tensor.alive, weight, 0.0).sum(axis=-1)
-  total = (weight * centred).sum(axis=-1)
-  squares = (weight * centred**2).sum(axis=-1)
-  consolidated = _ratio((weight * np.where(valid, gamma, 0.0)).sum(axis=-1), samples, 0.0)
-  cell_alive_fraction = _ratio(alive, samples, 0.0)
-  stable_weight = np.where(stable, weight, 0.0)
-  stable_count = stable_weight.sum(axis=-1)
-  means = {
-    name: _ratio(
-      (stable_weight * np.where(stable, getattr(tensor, name), 0.0)).sum(axis=-1),
-      stable_count,
-      np.nan,
-    )
-    for name in ("duration", "effort", "accuracy")
-  }
+  weight, valid = _sample_weights(tensor, weights)
+  cells = _cell_sums(tensor, gamma, weight, valid)
 
   def window(values):
     return _cyclic_window_sum(_cyclic_window_sum(values, 1, radius[0]), 3, radius[1])
 
+  samples, shift, consolidated = cells["samples"], cells["shift"], cells["consolidated"]
   near_samples = window(samples)
-  near_mean = _ratio(window(total), near_samples, 0.0)
-  variance = np.maximum(_ratio(window(squares), near_samples, 0.0) - near_mean**2, 0.0)
-  alive_fraction = _ratio(window(alive), near_samples, 0.0)
+  near_mean = _ratio(window(cells["total"]), near_samples, 0.0)
+  variance = np.maximum(_ratio(window(cells["squares"]), near_samples, 0.0) - near_mean**2, 0.0)
+  alive_fraction = _ratio(window(cells["alive"]), near_samples, 0.0)
   stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
   near_consolidated = np.where(near_samples > 0, near_mean + shift[..., 0], 0.0)
+  means = cells["means"]
   verified = {}
   if verification is not None:
     verified = dict(
@@ -423,7 +439,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     radius=radius,
     samples=valid.sum(axis=-1).astype(np.int64),
     consolidated=consolidated,
-    cell_alive_fraction=cell_alive_fraction,
+    cell_alive_fraction=cells["cell_alive_fraction"],
     duration=means["duration"],
     effort=means["effort"],
     accuracy=means["accuracy"],
@@ -445,24 +461,12 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
   """
   preferences = _preferences(preferences)
   beta = _beta(beta)
-  count, sources, _, destinations, repetitions = tensor.shape
-  k_source = neighbourhood_radius(delta, sources)
-  k_destination = neighbourhood_radius(delta, destinations)
-  valid = tensor.valid.tolist()
-  alive = tensor.alive.tolist()
-  duration = tensor.duration.tolist()
-  effort = tensor.effort.tolist()
-  accuracy = tensor.accuracy.tolist()
-
-  def outcome(m, i, n, j, r):
-    if not (alive[m][i][n][j][r] and math.isfinite(duration[m][i][n][j][r])):
-      return 0.0
-    return (
-      math.pow(accuracy[m][i][n][j][r], preferences.accuracy)
-      / math.pow(effort[m][i][n][j][r], preferences.effort)
-      * math.exp(-preferences.duration * duration[m][i][n][j][r])
-    )
-
+  count, sources, _, destinations, _ = tensor.shape
+  radius = (neighbourhood_radius(delta, sources), neighbourhood_radius(delta, destinations))
+  lists = {
+    name: getattr(tensor, name).tolist()
+    for name in ("valid", "alive", "duration", "effort", "accuracy")
+  }
   shape = (count, sources, count, destinations)
   tables = {
     name: np.zeros(shape)
@@ -480,84 +484,106 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
   for name in ("duration", "effort", "accuracy"):
     tables[name] = np.full(shape, np.nan)
   samples = np.zeros(shape, dtype=np.int64)
-  for m in range(count):
-    for n in range(count):
-      if m == n:
-        continue
-      for i in range(sources):
-        for j in range(destinations):
-          cell = [r for r in range(repetitions) if valid[m][i][n][j][r]]
-          samples[m, i, n, j] = len(cell)
-          if cell:
-            gammas = [outcome(m, i, n, j, r) for r in cell]
-            tables["consolidated"][m, i, n, j] = sum(gammas) / len(cell)
-            alive_count = sum(alive[m][i][n][j][r] for r in cell)
-            tables["cell_alive_fraction"][m, i, n, j] = alive_count / len(cell)
-          stable = [
-            r for r in cell if alive[m][i][n][j][r] and math.isfinite(duration[m][i][n][j][r])
-          ]
-          for name, values in (("duration", duration), ("effort", effort), ("accuracy", accuracy)):
-            if stable:
-              tables[name][m, i, n, j] = sum(values[m][i][n][j][r] for r in stable) / len(stable)
-          neighbours = {
-            ((i + di) % sources, (j + dj) % destinations)
-            for di in range(-k_source, k_source + 1)
-            for dj in range(-k_destination, k_destination + 1)
-          }
-          near_gammas, near_alive = [], []
-          for ii, jj in sorted(neighbours):
-            for r in range(repetitions):
-              if valid[m][ii][n][jj][r]:
-                near_gammas.append(outcome(m, ii, n, jj, r))
-                near_alive.append(alive[m][ii][n][jj][r])
-          if not near_gammas:
-            continue
-          mean = sum(near_gammas) / len(near_gammas)
-          variance = sum((x - mean) ** 2 for x in near_gammas) / len(near_gammas)
-          alive_fraction = sum(near_alive) / len(near_alive)
-          # An empty cell still has a neighbourhood, but no outcome to vouch for.
-          stability = alive_fraction * math.exp(-beta * variance) if cell else 0.0
-          tables["alive_fraction"][m, i, n, j] = alive_fraction
-          tables["variance"][m, i, n, j] = variance
-          tables["stability"][m, i, n, j] = stability
-          tables["quality"][m, i, n, j] = stability * tables["consolidated"][m, i, n, j]
-          tables["neighbourhood_consolidated"][m, i, n, j] = mean
-          tables["cautious_quality"][m, i, n, j] = stability * min(
-            tables["consolidated"][m, i, n, j], mean
-          )
+  for m, i, n, j in np.ndindex(shape):
+    if m != n:
+      samples[m, i, n, j] = _reference_cell(
+        lists, tensor.shape, (m, i, n, j), radius, preferences, beta, tables
+      )
   if verification is not None:
-    check_verification(tensor, verification)
-    fresh = {
-      field: getattr(verification, field).tolist()
-      for field in ("valid", "alive", "duration", "effort", "accuracy", "filled")
-    }
-    verified = np.zeros(shape, dtype=bool)
-    tables["verified_consolidated"] = np.full(shape, np.nan)
-    tables["verified_quality"] = tables["quality"].copy()
-    for m, i, n, j in np.ndindex(shape):
-      if m == n or not all(fresh["filled"][m][i][n][j]):
-        continue
-      gammas = [
-        0.0
-        if not (fresh["alive"][m][i][n][j][r] and math.isfinite(fresh["duration"][m][i][n][j][r]))
-        else math.pow(fresh["accuracy"][m][i][n][j][r], preferences.accuracy)
-        / math.pow(fresh["effort"][m][i][n][j][r], preferences.effort)
-        * math.exp(-preferences.duration * fresh["duration"][m][i][n][j][r])
-        for r in range(verification.repetitions)
-        if fresh["valid"][m][i][n][j][r]
-      ]
-      mean = sum(gammas) / len(gammas) if gammas else 0.0
-      verified[m, i, n, j] = True
-      tables["verified_consolidated"][m, i, n, j] = mean
-      tables["verified_quality"][m, i, n, j] = tables["stability"][m, i, n, j] * mean
-    tables["verified"] = verified
+    tables.update(
+      _reference_verified(
+        tensor, verification, preferences, tables["stability"], tables["quality"]
+      )
+    )
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=sources,
     destination_cells=destinations,
     preferences=preferences,
     beta=beta,
-    radius=(k_source, k_destination),
+    radius=radius,
     samples=samples,
     **tables,
   )
+
+
+def _reference_outcome(lists, preferences, index):
+  """Γ of one sample by the paper's formula, 0 for a fall or no settling."""
+  m, i, n, j, r = index
+  if not (lists["alive"][m][i][n][j][r] and math.isfinite(lists["duration"][m][i][n][j][r])):
+    return 0.0
+  return (
+    math.pow(lists["accuracy"][m][i][n][j][r], preferences.accuracy)
+    / math.pow(lists["effort"][m][i][n][j][r], preferences.effort)
+    * math.exp(-preferences.duration * lists["duration"][m][i][n][j][r])
+  )
+
+
+def _reference_cell(lists, shape, cell_index, radius, preferences, beta, tables):
+  """Fills one cell of `tables` by loops; returns its valid-sample count."""
+  _, sources, _, destinations, repetitions = shape
+  m, i, n, j = cell_index
+  valid, alive, duration = lists["valid"], lists["alive"], lists["duration"]
+  cell = [r for r in range(repetitions) if valid[m][i][n][j][r]]
+  if cell:
+    gammas = [_reference_outcome(lists, preferences, (m, i, n, j, r)) for r in cell]
+    tables["consolidated"][m, i, n, j] = sum(gammas) / len(cell)
+    tables["cell_alive_fraction"][m, i, n, j] = sum(alive[m][i][n][j][r] for r in cell) / len(cell)
+  stable = [r for r in cell if alive[m][i][n][j][r] and math.isfinite(duration[m][i][n][j][r])]
+  for name in ("duration", "effort", "accuracy"):
+    if stable:
+      values = lists[name]
+      tables[name][m, i, n, j] = sum(values[m][i][n][j][r] for r in stable) / len(stable)
+  neighbours = {
+    ((i + di) % sources, (j + dj) % destinations)
+    for di in range(-radius[0], radius[0] + 1)
+    for dj in range(-radius[1], radius[1] + 1)
+  }
+  near_gammas, near_alive = [], []
+  for ii, jj in sorted(neighbours):
+    for r in range(repetitions):
+      if valid[m][ii][n][jj][r]:
+        near_gammas.append(_reference_outcome(lists, preferences, (m, ii, n, jj, r)))
+        near_alive.append(alive[m][ii][n][jj][r])
+  if not near_gammas:
+    return len(cell)
+  mean = sum(near_gammas) / len(near_gammas)
+  variance = sum((x - mean) ** 2 for x in near_gammas) / len(near_gammas)
+  alive_fraction = sum(near_alive) / len(near_alive)
+  # An empty cell still has a neighbourhood, but no outcome to vouch for.
+  stability = alive_fraction * math.exp(-beta * variance) if cell else 0.0
+  tables["alive_fraction"][m, i, n, j] = alive_fraction
+  tables["variance"][m, i, n, j] = variance
+  tables["stability"][m, i, n, j] = stability
+  tables["quality"][m, i, n, j] = stability * tables["consolidated"][m, i, n, j]
+  tables["neighbourhood_consolidated"][m, i, n, j] = mean
+  tables["cautious_quality"][m, i, n, j] = stability * min(tables["consolidated"][m, i, n, j], mean)
+  return len(cell)
+
+
+def _reference_verified(tensor, verification, preferences, stability, quality_table):
+  """The verified tables of `quality_reference`, by loops over the fresh samples."""
+  check_verification(tensor, verification)
+  fresh = {
+    field: getattr(verification, field).tolist()
+    for field in ("valid", "alive", "duration", "effort", "accuracy", "filled")
+  }
+  shape = stability.shape
+  tables = {
+    "verified": np.zeros(shape, dtype=bool),
+    "verified_consolidated": np.full(shape, np.nan),
+    "verified_quality": quality_table.copy(),
+  }
+  for m, i, n, j in np.ndindex(shape):
+    if m == n or not all(fresh["filled"][m][i][n][j]):
+      continue
+    gammas = [
+      _reference_outcome(fresh, preferences, (m, i, n, j, r))
+      for r in range(verification.repetitions)
+      if fresh["valid"][m][i][n][j][r]
+    ]
+    mean = sum(gammas) / len(gammas) if gammas else 0.0
+    tables["verified"][m, i, n, j] = True
+    tables["verified_consolidated"][m, i, n, j] = mean
+    tables["verified_quality"][m, i, n, j] = stability[m, i, n, j] * mean
+  return tables
