@@ -143,6 +143,42 @@ def _friction_pyramid(mu):
   return (edges / np.linalg.norm(edges, axis=1, keepdims=True)).T
 
 
+def _supported_by_stance(model, data, stance, contact, root, joints):
+  """At one reference state (in `data`): the stance feet's ground forces (F, 3), the torso
+  force and moment they leave unsupplied (6,), and the joint torques (J,)."""
+  feet, foot_bodies, pyramid, weight = contact
+  mujoco.mj_inverse(model, data)
+  needed = data.qfrc_inverse.copy()
+  down = np.flatnonzero(stance)
+  jacp = np.zeros((3, model.nv))
+  jacobians = []
+  for leg in down:
+    radius = float(model.geom_size[feet[leg], 0])
+    point = data.geom_xpos[feet[leg]] - np.array([0.0, 0.0, radius])
+    mujoco.mj_jac(model, data, jacp, None, point, foot_bodies[leg])
+    jacobians.append(jacp.copy())
+  scale = np.concatenate([np.ones(3), np.full(3, 1.0 / LEVER_M)])
+  target = scale * needed[root]
+  if down.size:
+    columns = np.concatenate([(scale[:, None] * jac[:, root].T) @ pyramid for jac in jacobians], 1)
+    regular = np.sqrt(REGULARIZATION) * np.eye(columns.shape[1])
+    # In units of the weight, so that the regularization is scale-free.
+    weights, _ = optimize.nnls(
+      np.vstack([columns, regular]),
+      np.concatenate([target / weight, np.zeros(columns.shape[1])]),
+    )
+    forces = (pyramid @ weights.reshape(len(down), 4).T).T * weight
+    supplied = columns @ weights * weight
+  else:
+    forces, supplied = np.zeros((0, 3)), np.zeros(6)
+  ground = np.zeros((len(feet), 3))
+  joint = needed[joints].copy()
+  for leg, jac, force in zip(down, jacobians, forces, strict=True):
+    ground[leg] = force
+    joint -= jac[:, joints].T @ force
+  return ground, (target - supplied) / scale, joint
+
+
 def reference_dynamics(motion, samples=200):
   """The `ReferenceDynamics` of `motion` (a `Motion`) at `samples` phases of its cycle."""
   if not isinstance(motion, Motion):
@@ -179,46 +215,16 @@ def reference_dynamics(motion, samples=200):
   qacc = (ahead - behind) / (2.0 * dt)
   stance = motion.foot_contacts(phase)
 
-  ground = np.zeros((samples, 4, 3))
+  ground = np.zeros((samples, len(feet), 3))
   residual_force = np.zeros(samples)
   residual_moment = np.zeros(samples)
-  torque = np.zeros((samples, 12))
-  jacp = np.zeros((3, model.nv))
-  scale = np.concatenate([np.ones(3), np.full(3, 1.0 / LEVER_M)])
+  torque = np.zeros((samples, len(joints)))
+  contact = (feet, foot_bodies, pyramid, weight)
   for k in range(samples):
     data.qpos[:], data.qvel[:], data.qacc[:] = qpos[k], qvel[k], qacc[k]
-    mujoco.mj_inverse(model, data)
-    needed = data.qfrc_inverse.copy()
-    down = np.flatnonzero(stance[k])
-    jacobians = []
-    for leg in down:
-      radius = float(model.geom_size[feet[leg], 0])
-      point = data.geom_xpos[feet[leg]] - np.array([0.0, 0.0, radius])
-      mujoco.mj_jac(model, data, jacp, None, point, foot_bodies[leg])
-      jacobians.append(jacp.copy())
-    target = scale * needed[root]
-    if down.size:
-      columns = np.concatenate(
-        [(scale[:, None] * jac[:, root].T) @ pyramid for jac in jacobians], 1
-      )
-      regular = np.sqrt(REGULARIZATION) * np.eye(columns.shape[1])
-      # In units of the weight, so that the regularization is scale-free.
-      weights, _ = optimize.nnls(
-        np.vstack([columns, regular]),
-        np.concatenate([target / weight, np.zeros(columns.shape[1])]),
-      )
-      forces = (pyramid @ weights.reshape(len(down), 4).T).T * weight
-      supplied = columns @ weights * weight
-    else:
-      forces, supplied = np.zeros((0, 3)), np.zeros(6)
-    miss = (target - supplied) / scale
+    ground[k], miss, torque[k] = _supported_by_stance(model, data, stance[k], contact, root, joints)
     residual_force[k] = np.linalg.norm(miss[:3])
     residual_moment[k] = np.linalg.norm(miss[3:])
-    joint = needed[joints].copy()
-    for leg, jac, force in zip(down, jacobians, forces, strict=True):
-      ground[k, leg] = force
-      joint -= jac[:, joints].T @ force
-    torque[k] = joint
   limit = np.abs(model.actuator_forcerange[index.actuators, 1])
   return ReferenceDynamics(
     motion=motion.name,

@@ -491,9 +491,7 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
       )
   if verification is not None:
     tables.update(
-      _reference_verified(
-        tensor, verification, preferences, tables["stability"], tables["quality"]
-      )
+      _reference_verified(tensor, verification, preferences, tables["stability"], tables["quality"])
     )
   return QualityTables(
     vocabulary=tensor.vocabulary,

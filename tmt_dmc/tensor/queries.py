@@ -390,6 +390,18 @@ def plan_route(
   }
   if max_seconds is not None:
     return _timed_route(tables, edges, costs, start, goal, periods, float(max_seconds))
+  route = _shortest_path(costs, count, start, goal)
+  if route is None:
+    limit = "" if min_quality is None else f" with quality >= {min_quality}"
+    raise ValueError(
+      f"no route from {tables.vocabulary[start]!r} to {tables.vocabulary[goal]!r} whose every "
+      f"transition{limit} has survivors"
+    )
+  return [edges[(a, b)] for a, b in zip(route[:-1], route[1:], strict=True)]
+
+
+def _shortest_path(costs, count, start, goal):
+  """Dijkstra over `costs` {(a, b): cost}: the node list from start to goal, or None."""
   distance = {start: 0.0}
   previous = {}
   frontier = [(0.0, start)]
@@ -410,16 +422,11 @@ def plan_route(
         previous[after] = node
         heapq.heappush(frontier, (cost + step, after))
   if goal not in done:
-    limit = "" if min_quality is None else f" with quality >= {min_quality}"
-    raise ValueError(
-      f"no route from {tables.vocabulary[start]!r} to {tables.vocabulary[goal]!r} whose every "
-      f"transition{limit} has survivors"
-    )
+    return None
   route = [goal]
   while route[-1] != start:
     route.append(previous[route[-1]])
-  route.reverse()
-  return [edges[(a, b)] for a, b in zip(route[:-1], route[1:], strict=True)]
+  return route[::-1]
 
 
 def _reliability_by_index(vocabulary, reliability):
