@@ -455,7 +455,7 @@ def test_training_from_entry_states_records_the_templates_used(tmp_path):
 
 
 def test_steady_by_speed_reports_the_stable_test_per_speed():
-  from benchmarks.steady_by_speed import steady_by_speed
+  from experiments.steady_by_speed import steady_by_speed
   from tmt_dmc import templates
   from tmt_dmc.sim.env import directive_range
 

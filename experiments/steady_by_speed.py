@@ -1,8 +1,8 @@
 """How a template holds its own cycle across its speed range, by the tensor's stable test.
 
-    python -m benchmarks.steady_by_speed --motion=jump \
+    python -m experiments.steady_by_speed --motion=jump \
         --json_out=benchmarks/results/templates/jump_steady_by_speed.json
-    python -m benchmarks.steady_by_speed --motion=jump --checkpoint=runs/jump/checkpoint.pt
+    python -m experiments.steady_by_speed --motion=jump --checkpoint=runs/jump/checkpoint.pt
 
 Per speed directive (evenly over the motion's range): worlds start in the template's own
 reference at a random phase (joint noise 0.02 rad) and run unpushed, unswitched. It

@@ -7,7 +7,7 @@ agree, and prints both times and the speed-up. The issue's bar: the vectorized t
 a whole tensor at the default grid (3 motions, 24 x 24 cells, 4 repetitions) in under a
 second.
 
-    python -m benchmarks.tensor_quality --vocab_size=3 --cells=24 --repetitions=4 \
+    python -m experiments.tensor_quality --vocab_size=3 --cells=24 --repetitions=4 \
         --json_out=out/tensor_quality.json
 """
 

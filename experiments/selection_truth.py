@@ -1,6 +1,6 @@
 r"""How reliable is the cell each selection picks? Scored on a held-out tensor.
 
-    python -m benchmarks.selection_truth --vocab=sit,trot,jump \
+    python -m experiments.selection_truth --vocab=sit,trot,jump \
       --tensor=out/sit_trot_jump_24x4.npz --truth=out/sit_trot_jump_24x12_seed1.npz \
       --json_out=benchmarks/results/tensor_selection/truth.json --plot=PATH.png
 

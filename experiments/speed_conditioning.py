@@ -1,6 +1,6 @@
 r"""Would a tensor conditioned on the destination's speed pick better cells? A measurement.
 
-    python -m benchmarks.speed_conditioning --pairs=sit:jump,pace:jump,stand:canter \
+    python -m experiments.speed_conditioning --pairs=sit:jump,pace:jump,stand:canter \
       --json_out=benchmarks/results/tensor_verification/speed_conditioning.json
 
 The shipped tensor's samples draw the destination's speed directive at random over its
