@@ -5,7 +5,7 @@ and, with `--evaluate`, runs `tmt_dmc.templates.evaluate`'s push protocol on it,
 writes one table (Markdown and JSON) with the issue's bars beside the figures.
 
     python -m benchmarks.templates --evaluate --episodes=100 \
-        --json_out=benchmarks/results/templates.json
+        --json_out=benchmarks/results/templates/summary.json
 """
 
 import json
