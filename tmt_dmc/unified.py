@@ -81,7 +81,7 @@ class UnifiedController:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
     # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
     # speed range, from the samples whose destination speed lay in it; a request is
-    # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`);
+    # planned on the tables of the speed it asks (`experiments.speed_conditioning`);
     # speed_reach=k also counts the samples of the k bins either side, and speed_outside=w
     # the samples of the other bins at weight w (`speed_weights`: 0 leaves them out).
     self.speed_tables = None

@@ -10,8 +10,8 @@ momentum; on the ground, a push that passes the wrong side of the centre of mass
 joints' share is the torque they need, against their actuators' limits.
 
 A template can only imitate what the physics allows; where a reference asks for more, a
-template learns something else (the jump's templates, a bound; `benchmarks/results/
-templates/jump_dynamics/`). This measures the gap before any training.
+template learns something else (the early jump templates learned a bound; see
+`docs/history.md`). This measures the gap before any training.
 """
 
 import dataclasses

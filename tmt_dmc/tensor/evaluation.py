@@ -253,7 +253,7 @@ def held_out_alive(truth):
 
 def compare_selections(tensor, truth, selections, delta=None, verification=None):
   """Each selection's argmax cell per pair in `tensor`, scored by its alive fraction in
-  `truth` (a tensor of the same grid, another seed: `benchmarks.selection_truth`).
+  `truth` (a tensor of the same grid, another seed: `experiments.selection_truth`).
   `verification` (fresh samples of `tensor`'s best cells, with a seed other than the
   truth's) is for the "verified" selection.
 

@@ -21,7 +21,7 @@ Beyond the paper, the cautious quality Q̃_w = ψ_w(δ) · min(Γ_w, Γ̄_w(δ))
 further than the mean Γ̄_w(δ) of its neighbourhood. A cell's Γ is a mean of a few
 repetitions, so the argmax of Q over many fine cells picks the luckiest of them: with
 24×24 cells of 4 repetitions, cells whose four samples all survived and stabilized at
-once where twelve more samples say 0.67-0.83 (`benchmarks.selection_truth`). The minimum
+once where twelve more samples say 0.67-0.83 (`experiments.selection_truth`). The minimum
 keeps the cell's own evidence too: at 12×12 cells, where neighbours differ for real,
 the neighbourhood's mean alone picked cells whose own samples fell. It is no general cure:
 on all six motions it ties Q at 24×24 (27 of 30 pairs >= 0.95; the pairs out of sit mended,

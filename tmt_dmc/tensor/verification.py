@@ -3,7 +3,7 @@
 Beyond the paper. A cell's Γ is the mean of its few repetitions, so the argmax of Q over
 many cells lands on a lucky cell more often than on a good one: on 24×24 cells of 4
 repetitions, the paper's picks for sit→trot and sit→jump survived 0.83 and 0.67 on twelve
-held-out samples, against the 1.00 of their own four (`benchmarks.selection_truth`).
+held-out samples, against the 1.00 of their own four (`experiments.selection_truth`).
 The samples that chose a cell cannot also vouch for it.
 
 `verify` simulates each pair's best cells again, `repetitions` times each, with a seed of
