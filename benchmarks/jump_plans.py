@@ -18,9 +18,10 @@ import numpy as np
 import torch
 from absl import app, flags
 
-from tmt_dmc import planners, utils
-from tmt_dmc.tasks import evaluation
+from tmt_dmc import utils
+from tmt_dmc.tasks import planners
 from tmt_dmc.tasks.hole_jump import MAX_HOLE_WIDTH
+from tmt_dmc.unified import make_controller
 from tmt_dmc.walkers import quadruped
 
 FLAGS = flags.FLAGS
@@ -38,7 +39,7 @@ class _NoRunner:
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  controller = evaluation.make_controller()
+  controller = make_controller()
   planner = planners.HoleJumpPlanner(controller, _NoRunner())
   rows = []
   for plan in planner.plans:
@@ -47,7 +48,7 @@ def main(argv):
       {
         **dataclasses.asdict(plan),
         "widest_clearable_hole_m": round(planner.widest_hole(plan), 3),
-        "footprints": [evaluation.footprint_summary(f, planner.min_alive) for f in footprints],
+        "footprints": [planners.footprint_summary(f, planner.min_alive) for f in footprints],
       }
     )
   allowance = planner.takeoff_clearance_m + planner.landing_clearance_m + 2 * planner.min_room_m

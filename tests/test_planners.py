@@ -5,9 +5,10 @@ import types
 import numpy as np
 import pytest
 
-from tmt_dmc import planners, tasks
-from tmt_dmc.tasks.evaluation import make_controller
-from tmt_dmc.unified import ComposerRunner
+from tmt_dmc import motions, tasks
+from tmt_dmc.tasks import planners
+from tmt_dmc.tasks.planners import hole_jump as hole_jump_planner
+from tmt_dmc.unified import ComposerRunner, make_controller
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +71,7 @@ def test_room_predicts_with_the_mean_speed_whatever_the_swing_of_the_moment(
   env.reset()
   runner = ComposerRunner(env)
   swing = 0.1 * np.sin(2 * np.pi * np.arange(24) / 24)
-  monkeypatch.setattr(planners, "speed_profile_of", lambda *args, **kwargs: swing)
+  monkeypatch.setattr(hole_jump_planner, "speed_profile_of", lambda *args, **kwargs: swing)
   planner = planners.HoleJumpPlanner(controller, runner, footprint=_footprint())
   physics, task = env.physics, env.task
   hole = task.arena.holes[0]
@@ -98,7 +99,7 @@ def test_footprints_are_interpolated_by_the_speed_at_the_switch():
   fast.alive[3] = np.nan  # never measured: as unsafe as a fall
   cell = np.array([0, 0, 0, 0, 3])
   speed = np.array([1.0, 1.5, 1.75, 2.5, 1.75])
-  takeoff, landing, alive = planners._interpolate_by_speed([slow, fast], cell, speed)
+  takeoff, landing, alive = hole_jump_planner._interpolate_by_speed([slow, fast], cell, speed)
   np.testing.assert_allclose(takeoff, [0.3, 0.3, 0.4, 0.5, 0.4])  # held at either end
   np.testing.assert_allclose(landing, [1.0, 1.0, 1.2, 1.4, 1.2])
   np.testing.assert_allclose(alive, [0.8, 0.8, 0.8, 0.8, 0.0])  # the lower of the two
@@ -144,7 +145,7 @@ def test_bad_plans_are_clear_errors(controller):
 
 def test_footprint_is_measured_in_simulation(controller):
   window = planners.HoleJumpPlanner.jump_window.fget(
-    types.SimpleNamespace(lift_phase=planners.flight_of(planners.motions.get("jump"))[0])
+    types.SimpleNamespace(lift_phase=planners.flight_of(motions.get("jump"))[0])
   )
   footprint = planners.measure_jump_footprint(controller, omega_range=window, cells=4, worlds=16)
   assert footprint.trials.sum() == 16 and footprint.cells == 4
@@ -275,7 +276,7 @@ def test_the_leap_after_a_landing_slows_only_when_a_hole_follows(controller, mon
   planner.state = "jump"
   controller.pending.clear()
   monkeypatch.setattr(
-    planners, "_feet", lambda task, physics: (np.full(4, end + 0.5), np.ones(4, bool))
+    hole_jump_planner, "_feet", lambda task, physics: (np.full(4, end + 0.5), np.ones(4, bool))
   )
   planner.step(physics)  # landed beyond the hole
   assert runner.directive[0, 0] == (1.8 if holes == 2 else 3.0)

@@ -8,13 +8,14 @@
 row a motion, one column a phase), and `motions.mp4`, two cycles of each motion played on
 the walker with its reference root motion.
 
-`--task=hole_jump` (or `goal_reach`) runs the unified controller (shipped templates and
-tensor) with the task's planner, prints the outcome (success, time, transitions), and
-writes `<task>.mp4`, `<task>_timeline.png` (the active motion, its phase and the switch
-points) and the outcome as JSON (`--json_out`).
+`--task=hole_jump` (or `goal_reach`, or any registered task with a planner) runs the
+unified controller (shipped templates and tensor of the task's vocabulary) with the task's
+planner, prints the outcome (success, time, transitions), and writes `<task>.mp4`,
+`<task>_timeline.png` (the active motion, its phase and the switch points) and the outcome
+as JSON (`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults
+the task's own.
 """
 
-import dataclasses
 import json
 import os
 
@@ -22,21 +23,20 @@ import numpy as np
 from absl import app, flags
 from tqdm import tqdm
 
-from tmt_dmc import motions, render, utils
+from tmt_dmc import motions, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach", "motions"], "What to show.")
-flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
-# The default: a hole one body length wide, which the shipped controller clears in 91 of
-# 100 seeds (the README's table; seed 0 is one of the successes).
-flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
-flags.DEFINE_float(
-  "hole_width",
-  0.645,
-  "hole_jump: hole width, m (the shipped jump's plans clear up to about 0.65 m).",
+flags.DEFINE_string(
+  "task",
+  "hole_jump",
+  "What to show: motions (the motion gallery), or a task with a planner "
+  f"({', '.join(tasks.names(with_planner=True))}).",
 )
+flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
+# Seed 0 of the default hole (one body length) is one of the shipped controller's successes.
+flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
@@ -45,6 +45,7 @@ flags.DEFINE_integer("width", 320, "Frame width.")
 flags.DEFINE_integer("height", 240, "Frame height.")
 flags.DEFINE_integer("fps", 30, "Video frames per second.")
 flags.DEFINE_string("camera", "walker/side", "Camera to render from.")
+tasks.define_flags()
 
 
 class MotionPlayer:
@@ -104,22 +105,21 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
 
 
 def run_task(task):
-  # Task modules load lazily: the motion gallery needs no templates or tensor.
-  from tmt_dmc import planners, tasks
-  from tmt_dmc.tasks import evaluation as task_evaluate
-  from tmt_dmc.unified import ComposerRunner
+  # Loaded here: the motion gallery needs no templates or tensor.
+  from tmt_dmc.tasks import evaluation, planners
+  from tmt_dmc.unified import ComposerRunner, make_controller
 
   render.check_gl()
-  vocabulary = task_evaluate.VOCABULARIES[task]
-  controller = task_evaluate.make_controller(vocabulary)
-  kwargs = {"hole_width": FLAGS.hole_width} if task == "hole_jump" else {"vocabulary": vocabulary}
-  env = tasks.load(task, random_state=FLAGS.seed, **kwargs)
+  entry = evaluation.planned_task(task)
+  controller = make_controller(entry.vocabulary)
+  options = tasks.options_from_flags(entry)
+  env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)
   runner = ComposerRunner(env)
-  planner = task_evaluate.make_planner(task, controller, runner)
+  planner = entry.planner(controller, runner)
   result = planners.run_episode(
     env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
   )
-  holes = list(env.task.arena.holes) if task == "hole_jump" else []
+  landmarks, detail = env.task.landmarks(), env.task.describe()
   env.close()
   metrics = result["metrics"]
   os.makedirs(FLAGS.out, exist_ok=True)
@@ -127,14 +127,13 @@ def run_task(task):
   render.save_video(video, result["frames"], fps=40)
   plot = os.path.join(FLAGS.out, f"{task}_timeline.png")
   outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
-  detail = f"hole {FLAGS.hole_width:.2f} m" if task == "hole_jump" else "target"
-  # When the torso was above each hole: the crossing, against the switches.
+  # When the torso was above each landmark (each hole): the crossing, against the switches.
   spans = []
   times, x = np.array(result["timeline"]["time"]), np.array(result["timeline"]["x"])
-  for k, (start, end) in enumerate(holes):
+  for start, end, label in landmarks:
     over = times[(x >= start) & (x <= end)]
     if len(over):
-      spans.append((float(over[0]), float(over[-1]), f"over hole {k + 1}"))
+      spans.append((float(over[0]), float(over[-1]), f"over {label}"))
   timeline_plot(
     plot,
     result["timeline"],
@@ -147,11 +146,7 @@ def run_task(task):
     "success": metrics["success"],
     "time_s": metrics["time_s"],
     "transitions": metrics["transitions"],
-    **(
-      {"plans": [dataclasses.asdict(p) for p in planner.chosen_plans]}
-      if task == "hole_jump"
-      else {}
-    ),
+    **planner.episode_summary(),
     "video": video,
     "timeline": plot,
   }

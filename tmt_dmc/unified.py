@@ -17,7 +17,8 @@ the threshold is None), or when `max_wait_s` has passed.
 
 It drives any runner with the `SwitchingWorlds` interface (`active`, `phase`, `names`,
 `periods`, `control_timestep`, `observe`, `switch`, `groups`), batched or one Composer
-world.
+world (`ComposerRunner`). `make_controller(vocabulary)` builds one over the shipped
+templates of a vocabulary and their tensor.
 """
 
 import dataclasses
@@ -25,9 +26,10 @@ import dataclasses
 import numpy as np
 
 from tmt_dmc import motions as motion_library
+from tmt_dmc import templates as template_library
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
-from tmt_dmc.tensor import queries
+from tmt_dmc.tensor import queries, storage
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.tensor.quality import speed_bin, speed_weights
@@ -36,6 +38,8 @@ from tmt_dmc.tensor.quality import speed_bin, speed_weights
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
 # Destination phases the value-function strategy compares at each step.
 VALUE_PHASES = 24
+# `make_controller`'s vocabulary unless told: the hole jump's.
+DEFAULT_VOCABULARY = ("trot", "canter", "jump")
 
 
 @dataclasses.dataclass
@@ -359,6 +363,14 @@ class UnifiedController:
         "destination_phase": pending.destination_phase,
       },
     }
+
+
+def make_controller(vocabulary=DEFAULT_VOCABULARY, tensor_path=None, **options):
+  """A `UnifiedController` over the shipped templates of `vocabulary` and their tensor
+  (`tensor_path`, or the shipped one), checked against the templates' hashes; `options`
+  go to `UnifiedController` (e.g. `route=True, speed_ramp=1.0`)."""
+  loaded = {name: template_library.load(name) for name in vocabulary}
+  return UnifiedController(loaded, storage.load_for(loaded, tensor_path), **options)
 
 
 class ComposerRunner:

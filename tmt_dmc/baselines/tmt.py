@@ -2,7 +2,7 @@
 
 The tensor of a vocabulary is `storage.default_path(vocabulary)` (T+C: trot_canter.npz,
 T+C+J: trot_canter_jump.npz), loaded with the templates' hash check as
-`tmt_dmc.tasks.evaluation.make_controller` does, and driven with the quality selection.
+`tmt_dmc.unified.make_controller` does, and driven with the quality selection.
 Cost: the templates' training plus the tensor's population. The population's wall-clock
 time is read from the tensor's metadata when it records it, else from the build log the
 project keeps with its results (`benchmarks/results/*/build.txt`, the JSON summary

@@ -1,28 +1,41 @@
 """Composer tasks, loaded by name like `dm_control.suite` tasks.
 
-env = tmt_dmc.tasks.load("hole_jump", random_state=0, hole_width=0.6)
+env = tmt_dmc.tasks.load("hole_jump", random_state=0, hole_width=0.645)
 env = tmt_dmc.tasks.load("imitation_trot", random_state=0)
+
+Each task is one entry of the registry (`tmt_dmc.tasks.registry`): its factory, default
+vocabulary, planner and command-line options. A new task registers itself with
+`tmt_dmc.tasks.register(...)` (docs/tasks.md); `names()` (and `ALL_TASKS`) lists them.
 """
 
-import functools
+# The built-in tasks register themselves when their modules are imported.
+from tmt_dmc.tasks import goal_reach, hole_jump, imitation  # noqa: F401
+from tmt_dmc.tasks.registry import (
+  Option,
+  TaskEntry,
+  define_flags,
+  get,
+  load,
+  names,
+  options_from_flags,
+  register,
+)
 
-from tmt_dmc import motions
-from tmt_dmc.tasks import goal_reach as _goal_reach
-from tmt_dmc.tasks import hole_jump as _hole_jump
-from tmt_dmc.tasks import imitation as _imitation
+__all__ = [
+  "ALL_TASKS",
+  "Option",
+  "TaskEntry",
+  "define_flags",
+  "get",
+  "load",
+  "names",
+  "options_from_flags",
+  "register",
+]
 
-_TASKS = {
-  f"imitation_{name}": functools.partial(_imitation.imitation, name) for name in motions.MOTIONS
-}
-_TASKS["hole_jump"] = _hole_jump.hole_jump
-_TASKS["goal_reach"] = _goal_reach.goal_reach
-ALL_TASKS = tuple(sorted(_TASKS))
 
-
-def load(name, random_state=None, environment_kwargs=None, **task_kwargs):
-  """Builds the `composer.Environment` of task `name` (one of `ALL_TASKS`)."""
-  if name not in _TASKS:
-    raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(ALL_TASKS)}")
-  return _TASKS[name](
-    random_state=random_state, environment_kwargs=environment_kwargs, **task_kwargs
-  )
+def __getattr__(name):
+  # `ALL_TASKS` follows the registry, so that it lists tasks registered after import too.
+  if name == "ALL_TASKS":
+    return names()
+  raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

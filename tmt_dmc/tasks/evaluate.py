@@ -1,10 +1,13 @@
 """Success rate of the unified controller on a Composer task, over many seeds.
 
     python -m tmt_dmc.tasks.evaluate --task=hole_jump --episodes=100 --seed=0 \
-        --hole_width=0.6 --json_out=out/hole_jump.json
+        --hole_width=0.645 --json_out=out/hole_jump.json
     python -m tmt_dmc.tasks.evaluate --task=hole_jump --holes=2 --platform_length=6 ...
     python -m tmt_dmc.tasks.evaluate --task=goal_reach --episodes=100 --seed=0 \
         --distance_min=3 --distance_max=10 --json_out=out/goal_reach.json
+
+Any registered task with a planner can be evaluated; its options (`--hole_width`, ...)
+are flags, their defaults the task's own (`tmt_dmc.tasks.registry`).
 """
 
 import json
@@ -12,36 +15,35 @@ import json
 import torch
 from absl import app, flags
 
-from tmt_dmc import utils
-from tmt_dmc.tasks.evaluation import VOCABULARIES, evaluate_task, make_controller
+from tmt_dmc import tasks, utils
+from tmt_dmc.tasks.evaluation import evaluate_task, planned_task
+from tmt_dmc.unified import make_controller
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach"], "Task to evaluate.")
+flags.DEFINE_string(
+  "task",
+  "hole_jump",
+  "Task to evaluate: a registered task with a planner "
+  f"({', '.join(tasks.names(with_planner=True))}).",
+)
 flags.DEFINE_integer("episodes", 100, "Episodes (one seed each).")
 flags.DEFINE_integer("seed", 0, "First seed.")
-flags.DEFINE_float("hole_width", 0.6, "hole_jump: hole width, m.")
-flags.DEFINE_integer("holes", 1, "hole_jump: number of holes.")
-flags.DEFINE_float("platform_length", 4.0, "hole_jump: platform length after each hole, m.")
-flags.DEFINE_float("distance_min", 3.0, "goal_reach: nearest target, m.")
-flags.DEFINE_float("distance_max", 10.0, "goal_reach: farthest target, m.")
-flags.DEFINE_list("vocab", None, "Motions (default: trot,canter,jump or trot,canter,stand,sit).")
+flags.DEFINE_list("vocab", None, "Motions (default: the task's, e.g. trot,canter,jump).")
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for the vocabulary).")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
+tasks.define_flags()
 
 
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  vocabulary = tuple(FLAGS.vocab or VOCABULARIES[FLAGS.task])
+  entry = planned_task(FLAGS.task)
+  vocabulary = tuple(FLAGS.vocab or entry.vocabulary)
   controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
-  if FLAGS.task == "hole_jump":
-    task_kwargs = {"hole_width": FLAGS.hole_width}
-    if FLAGS.holes != 1 or FLAGS.platform_length != 4.0:
-      task_kwargs.update(holes=FLAGS.holes, platform_length=FLAGS.platform_length)
-  else:
-    task_kwargs = {"distance_min": FLAGS.distance_min, "distance_max": FLAGS.distance_max}
-  result = evaluate_task(controller, FLAGS.task, FLAGS.episodes, FLAGS.seed, **task_kwargs)
-  summary = {k: v for k, v in result.items() if k not in ("episodes_detail", "jump_plans")}
+  options = tasks.options_from_flags(entry)
+  result = evaluate_task(controller, entry.name, FLAGS.episodes, FLAGS.seed, **options)
+  # The per-episode and per-plan lists go to --json_out only.
+  summary = {k: v for k, v in result.items() if not isinstance(v, list)}
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)

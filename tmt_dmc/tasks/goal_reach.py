@@ -10,10 +10,14 @@ import numpy as np
 from dm_control import composer
 from dm_control.locomotion.arenas import floors
 
+from tmt_dmc.tasks import planners
 from tmt_dmc.tasks.imitation import Imitation
+from tmt_dmc.tasks.registry import register
 from tmt_dmc.walkers import quadruped
 
 RESTING = ("stand", "sit")
+# The motions the planner drives: canter when far, trot when near, then stand (or sit).
+VOCABULARY = ("trot", "canter", "stand", "sit")
 
 
 class GoalReach(Imitation):
@@ -22,7 +26,7 @@ class GoalReach(Imitation):
   def __init__(
     self,
     walker,
-    vocabulary=("trot", "canter", "stand", "sit"),
+    vocabulary=VOCABULARY,
     distance_min=3.0,
     distance_max=10.0,
     radius=0.5,
@@ -107,10 +111,57 @@ class GoalReach(Imitation):
       "target": self.target.tolist(),
     }
 
+  def describe(self):
+    return "target"
 
-def goal_reach(random_state=None, environment_kwargs=None, **task_kwargs):
-  """A `composer.Environment` of the goal-reach task."""
-  task = GoalReach(quadruped.Quadruped(), **task_kwargs)
+
+def goal_reach_planner(controller, runner):
+  """The task's planner; it canters when far if the controller has a canter, else trots."""
+  far = "canter" if "canter" in controller.templates else "trot"
+  return planners.GoalReachPlanner(controller, runner, far_motion=far)
+
+
+@register(
+  "goal_reach",
+  vocabulary=VOCABULARY,
+  planner=goal_reach_planner,
+  options=("distance_min", "distance_max"),
+)
+def goal_reach(
+  random_state=None,
+  environment_kwargs=None,
+  *,
+  distance_min=3.0,
+  distance_max=10.0,
+  radius=0.5,
+  rest_s=1.0,
+  obstacles=(),
+  vocabulary=VOCABULARY,
+  **imitation_kwargs,
+):
+  """A `composer.Environment` of the goal-reach task.
+
+  Args:
+    random_state: seed or `np.random.RandomState` of the episodes (the target's place).
+    environment_kwargs: `composer.Environment` settings (default: a 40 s time limit).
+    distance_min: nearest target from the start, m.
+    distance_max: farthest target from the start, m.
+    radius: how near the target the torso must come to rest, m.
+    rest_s: how long it must rest there, slower than 0.2 m/s, s.
+    obstacles: (x, y, half size) boxes on the floor, m; targets are placed outside them.
+    vocabulary: the motions the walker can be switched between (the controller's).
+    **imitation_kwargs: further `Imitation` settings (`action_scale`, `push_dv`, ...).
+  """
+  task = GoalReach(
+    quadruped.Quadruped(),
+    vocabulary=vocabulary,
+    distance_min=distance_min,
+    distance_max=distance_max,
+    radius=radius,
+    rest_s=rest_s,
+    obstacles=obstacles,
+    **imitation_kwargs,
+  )
   kwargs = {"time_limit": 40.0, "strip_singleton_obs_buffer_dim": True}
   kwargs.update(environment_kwargs or {})
   return composer.Environment(task, random_state=random_state, **kwargs)

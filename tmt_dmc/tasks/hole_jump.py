@@ -9,11 +9,18 @@ into a hole is real. The walker starts trotting at the start of the run-up, faci
 
 from dm_control import composer
 
+from tmt_dmc.tasks import planners
 from tmt_dmc.tasks.imitation import Imitation
+from tmt_dmc.tasks.registry import register
 from tmt_dmc.walkers import quadruped
 
+# The default hole, m, wherever a hole width is asked for: one body length of the
+# Go1-sized walker (`quadruped.BODY_LENGTH`), the README's headline width.
+HOLE_WIDTH = 0.645
 # Holes up to two body lengths: the issue asks for at least 1.5.
 MAX_HOLE_WIDTH = 2.0 * quadruped.BODY_LENGTH
+# The motions the planner drives: the run-up, the jump, the run-out.
+VOCABULARY = ("trot", "canter", "jump")
 _THICKNESS = 0.1
 
 
@@ -21,7 +28,13 @@ class HoleCorridor(composer.Arena):
   """Platforms along +x separated by holes of `hole_width`."""
 
   def _build(
-    self, hole_width=0.5, holes=1, run_up=6.0, platform_length=4.0, width=2.0, name="hole_corridor"
+    self,
+    hole_width=HOLE_WIDTH,
+    holes=1,
+    run_up=6.0,
+    platform_length=4.0,
+    width=2.0,
+    name="hole_corridor",
   ):
     super()._build(name=name)
     hole_width = float(hole_width)
@@ -95,8 +108,8 @@ class HoleJump(Imitation):
   def __init__(
     self,
     walker,
-    vocabulary=("trot", "canter", "jump"),
-    hole_width=0.5,
+    vocabulary=VOCABULARY,
+    hole_width=HOLE_WIDTH,
     holes=1,
     run_up=6.0,
     platform_length=4.0,
@@ -135,10 +148,52 @@ class HoleJump(Imitation):
       "x": self.torso_x(physics),
     }
 
+  def describe(self):
+    return f"hole {self._arena.hole_width:.2f} m"
 
-def hole_jump(random_state=None, environment_kwargs=None, **task_kwargs):
-  """A `composer.Environment` of the hole-jump task."""
-  task = HoleJump(quadruped.Quadruped(), **task_kwargs)
+  def landmarks(self):
+    return [(start, end, f"hole {k + 1}") for k, (start, end) in enumerate(self._arena.holes)]
+
+
+@register(
+  "hole_jump",
+  vocabulary=VOCABULARY,
+  planner=planners.HoleJumpPlanner,
+  options=("hole_width", "holes", "run_up", "platform_length"),
+)
+def hole_jump(
+  random_state=None,
+  environment_kwargs=None,
+  *,
+  hole_width=HOLE_WIDTH,
+  holes=1,
+  run_up=6.0,
+  platform_length=4.0,
+  vocabulary=VOCABULARY,
+  **imitation_kwargs,
+):
+  """A `composer.Environment` of the hole-jump task.
+
+  Args:
+    random_state: seed or `np.random.RandomState` of the episodes (the trot's start phase).
+    environment_kwargs: `composer.Environment` settings (default: a 30 s time limit).
+    hole_width: width of each hole, m (up to two body lengths, `MAX_HOLE_WIDTH`).
+    holes: number of holes.
+    run_up: length of the first platform, before the first hole, m.
+    platform_length: length of each platform after a hole (the run-up to the next hole,
+      and the run-out after the last), m.
+    vocabulary: the motions the walker can be switched between (the controller's).
+    **imitation_kwargs: further `Imitation` settings (`action_scale`, `push_dv`, ...).
+  """
+  task = HoleJump(
+    quadruped.Quadruped(),
+    vocabulary=vocabulary,
+    hole_width=hole_width,
+    holes=holes,
+    run_up=run_up,
+    platform_length=platform_length,
+    **imitation_kwargs,
+  )
   kwargs = {"time_limit": 30.0, "strip_singleton_obs_buffer_dim": True}
   kwargs.update(environment_kwargs or {})
   return composer.Environment(task, random_state=random_state, **kwargs)

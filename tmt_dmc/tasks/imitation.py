@@ -5,6 +5,8 @@ the same reference state initialization, residual action mapping, observation ve
 reward and fall test, so a template can be watched and evaluated in Composer.
 """
 
+import functools
+
 import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
@@ -15,6 +17,7 @@ from tmt_dmc import motions
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.physics import ModelIndex
+from tmt_dmc.tasks.registry import register
 from tmt_dmc.walkers import quadruped
 
 
@@ -264,6 +267,14 @@ class Imitation(composer.Task):
       "transitions": list(self.transitions),
     }
 
+  def describe(self):
+    """A few words on the task's setting, for a figure's title."""
+    return "/".join(m.name for m in self.motions)
+
+  def landmarks(self):
+    """(x start, x end, label) stretches of the arena a timeline marks (the holes)."""
+    return []
+
   def get_discount(self, physics):
     return 0.0 if self.fallen else 1.0
 
@@ -296,3 +307,8 @@ def _as_motions(motion):
   if isinstance(motion, str) or not isinstance(motion, (list, tuple)):
     motion = (motion,)
   return tuple(motions.get(m) if isinstance(m, str) else m for m in motion)
+
+
+# One imitation task per built-in motion: `tasks.load("imitation_trot")`.
+for _name in motions.MOTIONS:
+  register(f"imitation_{_name}", functools.partial(imitation, _name), vocabulary=(_name,))
