@@ -23,9 +23,10 @@ import numpy as np
 from absl import app, flags
 from tqdm import tqdm
 
-from tmt_dmc import motions, render, tasks, utils
+from tmt_dmc import characters, motions, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
+from tmt_dmc.tasks import imitation
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string(
@@ -38,7 +39,9 @@ flags.DEFINE_string("out", "out/demo", "Folder for the picture and the video.")
 # Seed 0 of the default hole (one body length) is one of the shipped controller's successes.
 flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
-flags.DEFINE_list("play", list(motions.MOTIONS), "Motions to play.")
+flags.DEFINE_list(
+  "play", list(motions.MOTIONS), "--task=motions: motions to play (names or .npz clip paths)."
+)
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
 flags.DEFINE_integer("width", 320, "Frame width.")
@@ -51,10 +54,10 @@ tasks.define_flags()
 class MotionPlayer:
   """Poses the walker kinematically along a motion's reference and renders it."""
 
-  def __init__(self, width, height, camera):
+  def __init__(self, width, height, camera, character=characters.DEFAULT):
     render.check_gl()
-    self.physics, self.walker, _ = build_model()
-    self.index = ModelIndex.from_physics(self.physics, self.walker)
+    self.physics, self.walker, _ = build_model(character=character)
+    self.index = ModelIndex.from_physics(self.physics, self.walker, character)
     self.width, self.height, self.camera = width, height, camera
 
   def frame(self, motion, time_s):
@@ -160,9 +163,10 @@ def main(argv):
   if FLAGS.task != "motions":
     run_task(FLAGS.task)
     return
-  chosen = [motions.get(name) for name in FLAGS.play]
+  chosen = [motions.get(name) for name in motions.names_from_flag(FLAGS.play, "--play")]
+  character = imitation.character_of(chosen)
   os.makedirs(FLAGS.out, exist_ok=True)
-  player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
+  player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera, character)
   try:
     rows, labels = [], []
     for motion in tqdm(chosen, desc="key poses"):

@@ -25,6 +25,7 @@ import dataclasses
 
 import numpy as np
 
+from tmt_dmc import characters
 from tmt_dmc import motions as motion_library
 from tmt_dmc import templates as template_library
 from tmt_dmc.sim import observations
@@ -335,6 +336,15 @@ class UnifiedController:
           self.routes.pop(world)
         self.request(runner, [world], next_motion, directive, _hop=True)
 
+  @property
+  def character(self):
+    """The `Character` of the templates' motions (one for all, checked on loading)."""
+    return characters.get(next(iter(self.templates.values())).motion.character)
+
+  @property
+  def num_joints(self):
+    return self.character.num_joints
+
   def act(self, runner):
     """Fires due switches, then each world's action from its active template."""
     if self.routes:
@@ -343,7 +353,7 @@ class UnifiedController:
       self._raise_speeds(runner)
     self._fire(runner)
     observation = runner.observe()
-    actions = np.zeros((runner.num_worlds, 12))
+    actions = np.zeros((runner.num_worlds, self.num_joints))
     for k, _motion, chosen in runner.groups():
       actions[chosen] = self.templates[runner.names[k]].act(observation[chosen])
     self.steps += 1

@@ -10,10 +10,9 @@ import numpy as np
 from dm_control import composer
 from dm_control.locomotion.arenas import floors
 
-from tmt_dmc.tasks import planners
+from tmt_dmc.tasks import imitation, planners
 from tmt_dmc.tasks.imitation import Imitation
 from tmt_dmc.tasks.registry import register
-from tmt_dmc.walkers import quadruped
 
 RESTING = ("stand", "sit")
 # The motions the planner drives: canter when far, trot when near, then stand (or sit).
@@ -153,7 +152,7 @@ def goal_reach(
     **imitation_kwargs: further `Imitation` settings (`action_scale`, `push_dv`, ...).
   """
   task = GoalReach(
-    quadruped.Quadruped(),
+    imitation.walker_for(vocabulary),
     vocabulary=vocabulary,
     distance_min=distance_min,
     distance_max=distance_max,

@@ -9,16 +9,17 @@ into a hole is real. The walker starts trotting at the start of the run-up, faci
 
 from dm_control import composer
 
-from tmt_dmc.tasks import planners
+from tmt_dmc import characters
+from tmt_dmc.tasks import imitation, planners
 from tmt_dmc.tasks.imitation import Imitation
 from tmt_dmc.tasks.registry import register
-from tmt_dmc.walkers import quadruped
 
 # The default hole, m, wherever a hole width is asked for: one body length of the
-# Go1-sized walker (`quadruped.BODY_LENGTH`), the README's headline width.
+# Go1-sized walker (the quadruped character's `body_length`), the README's headline width.
+BODY_LENGTH = characters.get("quadruped").body_length
 HOLE_WIDTH = 0.645
 # Holes up to two body lengths: the issue asks for at least 1.5.
-MAX_HOLE_WIDTH = 2.0 * quadruped.BODY_LENGTH
+MAX_HOLE_WIDTH = 2.0 * BODY_LENGTH
 # The motions the planner drives: the run-up, the jump, the run-out.
 VOCABULARY = ("trot", "canter", "jump")
 _THICKNESS = 0.1
@@ -41,7 +42,7 @@ class HoleCorridor(composer.Arena):
     if not 0.0 < hole_width <= MAX_HOLE_WIDTH:
       raise ValueError(
         f"hole_width must be in (0, {MAX_HOLE_WIDTH:.3f}] m (two body lengths of "
-        f"{quadruped.BODY_LENGTH} m); got {hole_width}"
+        f"{BODY_LENGTH} m); got {hole_width}"
       )
     if int(holes) < 1:
       raise ValueError(f"holes must be at least 1, got {holes}")
@@ -186,7 +187,7 @@ def hole_jump(
     **imitation_kwargs: further `Imitation` settings (`action_scale`, `push_dv`, ...).
   """
   task = HoleJump(
-    quadruped.Quadruped(),
+    imitation.walker_for(vocabulary),
     vocabulary=vocabulary,
     hole_width=hole_width,
     holes=holes,

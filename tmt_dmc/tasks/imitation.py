@@ -13,12 +13,11 @@ from dm_control.composer.observation import observable
 from dm_control.locomotion.arenas import floors
 from dm_env import specs
 
-from tmt_dmc import motions
+from tmt_dmc import characters, motions
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.physics import ModelIndex
 from tmt_dmc.tasks.registry import register
-from tmt_dmc.walkers import quadruped
 
 
 class Imitation(composer.Task):
@@ -43,9 +42,10 @@ class Imitation(composer.Task):
     """Builds the task.
 
     Args:
-      walker: a `Quadruped`.
+      walker: a walker of the motions' character (`walker_for(motion)` builds one).
       arena: the arena to walk on (a `floors.Floor` in `imitation(...)`).
-      motion: a motion name of `tmt_dmc.motions.MOTIONS`, or a `Motion`.
+      motion: a registered motion name, a clip path or a `Motion`, or a sequence of them
+        (a vocabulary, all of one character).
       action_scale: radians of residual joint target at full action.
       physics_timestep, control_timestep: seconds.
       start_phase: the phase to start at (random by default).
@@ -62,6 +62,7 @@ class Imitation(composer.Task):
     # `motion` may be one motion or a vocabulary (a sequence): the task then tracks the
     # active one, and `switch` hands the walker to another mid-motion (TMT's switch).
     self.motions = _as_motions(motion)
+    self.character = character_of(self.motions)
     self.active = 0
     self._action_scale = float(action_scale)
     self._start_phase = start_phase
@@ -128,10 +129,13 @@ class Imitation(composer.Task):
     return self._task_observables
 
   def action_spec(self, physics):
-    return specs.BoundedArray((12,), np.float64, -np.ones(12), np.ones(12), name="residual")
+    joints = self.character.num_joints
+    return specs.BoundedArray(
+      (joints,), np.float64, -np.ones(joints), np.ones(joints), name="residual"
+    )
 
   def after_compile(self, physics, random_state):
-    self._index = ModelIndex.from_physics(physics, self._walker)
+    self._index = ModelIndex.from_physics(physics, self._walker, self.character)
 
   def _split_state(self, physics):
     index, qpos, qvel = self._index, physics.data.qpos, physics.data.qvel
@@ -244,7 +248,7 @@ class Imitation(composer.Task):
     control_period = self.control_timestep / self.motion.period
     self.phase = (self.phase + control_period) % 1.0
     torso_height = physics.data.qpos[self._index.root_qpos][2]
-    if torso_height < batched_env.MIN_TORSO_HEIGHT:
+    if torso_height < self.character.min_torso_height:
       self.fallen = True
 
   def get_reward(self, physics):
@@ -299,7 +303,7 @@ def imitation(
   if floor_half_size <= 0.0:
     raise ValueError(f"floor_half_size is a positive distance in metres, got {floor_half_size}")
   arena = floors.Floor(size=(floor_half_size, floor_half_size))
-  task = Imitation(walker=quadruped.Quadruped(), arena=arena, motion=motion, **task_kwargs)
+  task = Imitation(walker=walker_for(motion), arena=arena, motion=motion, **task_kwargs)
   return composer.Environment(task, random_state=random_state, **kwargs)
 
 
@@ -309,6 +313,28 @@ def _as_motions(motion):
   return tuple(motions.get(m) if isinstance(m, str) else m for m in motion)
 
 
-# One imitation task per built-in motion: `tasks.load("imitation_trot")`.
+def character_of(vocabulary):
+  """The one `Character` of a vocabulary's motions (names, clip paths or `Motion`s)."""
+  found = sorted({m.character for m in _as_motions(vocabulary)})
+  if len(found) != 1:
+    raise ValueError(f"a task's motions need one character; these have {found}")
+  return characters.get(found[0])
+
+
+def walker_for(vocabulary):
+  """A new walker of the character of `vocabulary` (a motion or a sequence of them)."""
+  return character_of(vocabulary).walker()
+
+
+# One imitation task per built-in motion: `tasks.load("imitation_trot")`; motions
+# registered later get theirs from `imitation_task_for`.
 for _name in motions.MOTIONS:
   register(f"imitation_{_name}", functools.partial(imitation, _name), vocabulary=(_name,))
+
+
+def imitation_task_for(name):
+  """Registers `imitation_<name>` for a registered motion (or clip path); returns the name."""
+  motion = motions.resolve(name)
+  task = f"imitation_{motion}"
+  register(task, functools.partial(imitation, motion), vocabulary=(motion,))
+  return task

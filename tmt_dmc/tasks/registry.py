@@ -103,7 +103,14 @@ def register(name, factory=None, *, vocabulary=(), planner=None, options=()):
 
 
 def get(name):
-  """The `TaskEntry` of task `name`."""
+  """The `TaskEntry` of task `name` (`imitation_<motion>` for any registered motion)."""
+  if name not in _TASKS and isinstance(name, str) and name.startswith("imitation_"):
+    from tmt_dmc.tasks import imitation  # noqa: PLC0415 - imitation imports this module
+
+    try:
+      imitation.imitation_task_for(name.removeprefix("imitation_"))
+    except ValueError:
+      pass  # not a registered motion either: the error below lists the tasks
   if name not in _TASKS:
     raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(names())}")
   return _TASKS[name]

@@ -20,7 +20,6 @@ from tmt_dmc.tasks.planners.jump_footprint import (
   footprint_summary,
 )
 from tmt_dmc.tasks.planners.measurements import speed_profile_of
-from tmt_dmc.walkers.quadruped import LEGS as _LEGS
 
 # The run template's speed follows a new directive with about this time constant.
 SPEED_LAG_S = 0.5
@@ -441,9 +440,10 @@ class HoleJumpPlanner(Planner):
 
 
 def _feet(task, physics):
-  """(x of the four feet's centres, their ground contact flags) of a Composer task."""
+  """(x of the feet's centres, their ground contact flags) of a Composer task."""
   model = physics.model
-  ids = [model.name2id(f"walker/{leg}_foot", "geom") for leg in _LEGS]
+  prefix = task.walker.mjcf_model.model
+  ids = [model.name2id(f"{prefix}/{geom}", "geom") for geom in task.character.foot_geoms]
   contacts = np.zeros(len(ids), dtype=bool)
   for contact in physics.data.contact[: physics.data.ncon]:
     for k, geom in enumerate(ids):

@@ -164,13 +164,16 @@ def _switch_and_follow(controller, sim, run_id, jump_motion, speeds, omega_range
     sim, every, jump_motion, directive=(jump_speed, 0.0), omega_range=omega_range, waits=[0]
   )
   steps = round(follow_s / dt)
-  contacts = np.zeros((steps, worlds, 4), dtype=bool)
-  feet_x = np.zeros((steps, worlds, 4))
+  index, feet_count = sim.index, sim.character.num_feet
+  contacts = np.zeros((steps, worlds, feet_count), dtype=bool)
+  feet_x = np.zeros((steps, worlds, feet_count))
   for step in range(steps):
     result = sim.step(controller.act(sim))
     ok &= ~(result["fell"] | result["diverged"])
     qpos = sim.physics.qpos
-    feet = rewards.foot_positions_in_heading_frame(qpos[:, :7], qpos[:, 7:19])
+    feet = rewards.foot_positions_in_heading_frame(
+      qpos[:, index.root_qpos], qpos[:, index.joint_qpos], sim.character
+    )
     along = np.sum((qpos[:, :2] - start_xy) * heading, axis=-1)
     contacts[step] = result["contacts"]
     feet_x[step] = along[:, None] + feet[..., 0]
