@@ -20,9 +20,8 @@ from absl import app, flags
 
 from tmt_dmc import utils
 from tmt_dmc.tasks import planners
-from tmt_dmc.tasks.hole_jump import MAX_HOLE_WIDTH
+from tmt_dmc.tasks.hole_jump import BODY_LENGTH, MAX_HOLE_WIDTH
 from tmt_dmc.unified import make_controller
-from tmt_dmc.walkers import quadruped
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("hole_widths", ["0.4", "0.645", "0.9675"], "Widths drawn on the plot, m.")
@@ -54,7 +53,7 @@ def main(argv):
   allowance = planner.takeoff_clearance_m + planner.landing_clearance_m + 2 * planner.min_room_m
   widths = [float(w) for w in FLAGS.hole_widths]
   result = {
-    "body_length_m": quadruped.BODY_LENGTH,
+    "body_length_m": BODY_LENGTH,
     "max_hole_width_m": MAX_HOLE_WIDTH,
     "allowance_m": round(allowance, 3),
     "takeoff_clearance_m": planner.takeoff_clearance_m,

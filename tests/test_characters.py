@@ -130,7 +130,11 @@ def test_three_joint_legs_refuse_a_mismatched_geometry():
 
 
 # Files that belong to the quadruped character and may read its walker module's constants.
-QUADRUPED_FILES = {"tmt_dmc/walkers/quadruped.py", "tmt_dmc/characters/quadruped.py"}
+QUADRUPED_FILES = {
+  "tmt_dmc/walkers/quadruped.py",
+  "tmt_dmc/walkers/__init__.py",
+  "tmt_dmc/characters/quadruped.py",
+}
 CONSTANT_IMPORT = re.compile(
   r"from tmt_dmc\.walkers\.quadruped import|from tmt_dmc\.walkers import quadruped|"
   r"import tmt_dmc\.walkers\.quadruped"
