@@ -353,7 +353,7 @@ def measure_batched(num_worlds, threads, seconds):
   try:
     from tmt_dmc.sim import BatchedQuadrupedEnv
 
-    env = BatchedQuadrupedEnv(num_worlds=num_worlds, motion="trot", num_threads=threads, seed=0)
+    env = BatchedQuadrupedEnv(num_worlds, "trot", num_threads=threads, seed=0)
     policy = make_mlp_policy(env)
     frames_per_s, episodes, frames = measure_collector(
       env, policy, num_worlds * BATCHED_FRAMES_PER_WORLD, seconds

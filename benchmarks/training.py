@@ -29,9 +29,11 @@ import numpy as np
 import torch
 from absl import app, flags
 
+from tmt_dmc import config as settings
 from tmt_dmc import utils
 from tmt_dmc.templates import ppo
-from tmt_dmc.templates import train as train_cli
+from tmt_dmc.templates import train as train_cli  # noqa: F401 - its flags are this program's
+from tmt_dmc.templates.config import PPOConfig, RunConfig
 
 FLAGS = flags.FLAGS
 flags.DEFINE_float("seconds", 120.0, "Wall-clock seconds of training per setting.")
@@ -49,23 +51,23 @@ def _column(run_dir, name, key):
 
 
 def measure(config, seconds, threads, update_threads, mode="sync"):
-  """Trains for `seconds`; returns the figures of that run."""
-  config = dict(config, **({"overlap": True} if mode == "overlap" else {}))
+  """Trains `config` (a `PPOConfig`) for `seconds`; returns the figures of that run."""
+  if mode == "overlap":
+    config = config.replace(overlap=True)
+  run = RunConfig(
+    total_frames=10**12,
+    max_hours=seconds / 3600.0,
+    threads=threads,
+    progress=False,
+    update_threads=update_threads,
+    backend="multiprocess" if mode == "multiprocess" else "local",
+    collectors=FLAGS.collectors,
+  )
   with tempfile.TemporaryDirectory() as run_dir:
-    payload = ppo.train(
-      config,
-      run_dir,
-      total_frames=10**12,
-      max_hours=seconds / 3600.0,
-      threads=threads,
-      progress=False,
-      update_threads=update_threads,
-      backend="multiprocess" if mode == "multiprocess" else "local",
-      collectors=FLAGS.collectors,
-    )
-    collect = _column(run_dir, config["motion"], "time_collect_s")
-    update = _column(run_dir, config["motion"], "time_update_s")
-  frames_per_iteration = config["num_worlds"] * config["steps_per_batch"]
+    payload = ppo.train(config, run_dir, run)
+    collect = _column(run_dir, config.motion, "time_collect_s")
+    update = _column(run_dir, config.motion, "time_update_s")
+  frames_per_iteration = config.num_worlds * config.steps_per_batch
   # The first iteration pays for start-up (model compile, thread pools): left out of the
   # per-iteration figure, kept in the whole-run one.
   steady = slice(1, None) if len(collect) > 1 else slice(None)
@@ -89,7 +91,7 @@ def main(argv):
   if len(argv) > 1:
     raise app.UsageError(f"Unexpected arguments: {argv[1:]}")
   torch.set_num_threads(1)
-  config = train_cli.config_from_flags()
+  config = settings.from_flags(PPOConfig)
   cores = FLAGS.threads or os.cpu_count() or 1
   unknown = sorted(set(FLAGS.modes) - set(MODES))
   if unknown:
@@ -117,8 +119,8 @@ def main(argv):
     if mode != "sync" and "sync" in per_mode
   }
   results = {
-    "motion": config["motion"],
-    "config": config,
+    "motion": config.motion,
+    "config": config.to_dict(),
     "seconds_per_run": FLAGS.seconds,
     "rounds": FLAGS.rounds,
     "runs": runs,

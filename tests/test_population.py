@@ -4,6 +4,7 @@ Tiny untrained templates stand in for trained ones: these tests check the machin
 (determinism, resume, switching at the planned step), not the templates' quality.
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -18,68 +19,39 @@ from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import TemplateController, checkpoint, ppo
 from tmt_dmc.tensor import evaluation, population, storage, transitions
 from tmt_dmc.tensor.quality import quality
-from tmt_dmc.unified import UnifiedController
+from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
 VOCABULARY = ("stand", "sit")
 
 
 @pytest.fixture(scope="module")
-def templates(tmp_path_factory):
+def templates(tmp_path_factory, tiny_template_ppo, tiny_run):
   out = {}
   for name in VOCABULARY:
-    config = {
-      "motion": name,
-      "num_worlds": 8,
-      "steps_per_batch": 8,
-      "epochs": 1,
-      "minibatch": 64,
-      "learning_rate": 3e-4,
-      "gamma": 0.97,
-      "lmbda": 0.95,
-      "clip_epsilon": 0.2,
-      "entropy_coef": 0.0,
-      "push_dv": 0.0,
-      "push_interval": 2.0,
-      "max_episode_steps": 50,
-      "init_other_motions": 0.0,
-      "init_noise": 0.0,
-      "seed": 0,
-      "hidden": [16, 16],
-      "action_scale": 0.4,
-      "observation_size": observations.SIZE,
-    }
-    payload = ppo.train(
-      config, str(tmp_path_factory.mktemp(name)), total_frames=64, max_hours=1, progress=False
-    )
+    config = tiny_template_ppo.replace(motion=name)
+    payload = ppo.train(config, str(tmp_path_factory.mktemp(name)), tiny_run(64))
     out[name] = TemplateController(payload)
   return out
 
 
-def _populate(templates, path=None, max_chunks=None, **kwargs):
-  return population.populate(
-    templates,
-    VOCABULARY,
-    source_cells=2,
-    destination_cells=2,
-    repetitions=2,
-    seed=3,
-    num_worlds=4,
-    path=path,
-    warmup_s=0.25,
-    horizon_s=1.5,
-    progress=False,
-    max_chunks=max_chunks,
-    **kwargs,
-  )
+@pytest.fixture(scope="module")
+def populate(tiny_population):
+  """`population.populate` of VOCABULARY on the tiny grid, with `changes` to its config."""
+
+  def run(templates, path=None, _fail_once=None, **changes):
+    config = dataclasses.replace(tiny_population, **changes)
+    return population.populate(templates, VOCABULARY, config, path=path, _fail_once=_fail_once)
+
+  return run
 
 
-def test_population_is_deterministic_and_resumable(templates, tmp_path):
-  whole = _populate(templates)
+def test_population_is_deterministic_and_resumable(templates, tmp_path, populate):
+  whole = populate(templates)
   assert whole.is_complete()
   path = str(tmp_path / "tensor.npz")
-  partial = _populate(templates, path=path, max_chunks=2)  # "killed" after two of four chunks
+  partial = populate(templates, path=path, max_chunks=2)  # "killed" after two of four chunks
   assert 0.0 < partial.fill_fraction() < 1.0
-  resumed = _populate(templates, path=path)
+  resumed = populate(templates, path=path)
   assert resumed.is_complete()
   for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
     np.testing.assert_array_equal(getattr(resumed, field), getattr(whole, field), err_msg=field)
@@ -90,35 +62,37 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path):
   assert loaded.metadata["population_wall_s"] > partial.metadata["population_wall_s"] > 0.0
 
 
-def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(templates, tmp_path):
+def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(
+  templates, tmp_path, populate
+):
   path = str(tmp_path / "tensor.npz")
-  partial = _populate(templates, path=path, max_chunks=1, source_jitter=True)
+  partial = populate(templates, path=path, max_chunks=1, source_jitter=True)
   assert partial.metadata["source_jitter"] is True
   with pytest.raises(ValueError, match="source jitter True"):
-    _populate(templates, path=path)
-  jittered = _populate(templates, path=path, source_jitter=True)
+    populate(templates, path=path)
+  jittered = populate(templates, path=path, source_jitter=True)
   assert jittered.is_complete()
-  plain = _populate(templates)
+  plain = populate(templates)
   assert plain.metadata["source_jitter"] is False
   assert not np.array_equal(jittered.effort, plain.effort, equal_nan=True)
 
 
-def test_worker_threads_give_the_same_tensor(templates):
+def test_worker_threads_give_the_same_tensor(templates, populate):
   # Chunks run concurrently on two worker threads, finishing in any order: the tensor
   # must be the one a single worker makes.
-  single = _populate(templates, workers=1, num_threads=1)
-  threaded = _populate(templates, workers=2, num_threads=2)
+  single = populate(templates, workers=1, num_threads=1)
+  threaded = populate(templates, workers=2, num_threads=2)
   assert threaded.is_complete()
   for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
     np.testing.assert_array_equal(getattr(threaded, field), getattr(single, field), err_msg=field)
 
 
-def test_resume_refuses_other_templates(templates, tmp_path):
+def test_resume_refuses_other_templates(templates, tmp_path, populate):
   path = str(tmp_path / "tensor.npz")
-  _populate(templates, path=path, max_chunks=1)
+  populate(templates, path=path, max_chunks=1)
   swapped = {"stand": templates["sit"], "sit": templates["stand"]}
   with pytest.raises(ValueError, match="other templates"):
-    _populate(swapped, path=path)
+    populate(swapped, path=path)
 
 
 def test_first_stable_step_finds_the_first_calm_cycle():
@@ -156,13 +130,13 @@ def test_first_stable_step_finds_the_first_calm_cycle():
   np.testing.assert_array_equal(first, [-1, -1])
 
 
-def test_controller_switches_at_the_planned_step(templates):
-  tensor = _populate(templates)
+def test_controller_switches_at_the_planned_step(templates, populate):
+  tensor = populate(templates)
   tables = quality(tensor)
   # Plant a best cell: source phase 0.5 -> destination phase 0.5.
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
-  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  controller = UnifiedController(templates, tables=tables, options=UnifiedOptions(max_wait_s=2.0))
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
   worlds.reset_to_reference([0], 0, 0.0)
   controller.request(worlds, 0, "sit")
@@ -185,13 +159,13 @@ def test_controller_switches_at_the_planned_step(templates):
   worlds.close()
 
 
-def test_waits_restrict_when_the_controller_switches(templates):
-  tensor = _populate(templates)
+def test_waits_restrict_when_the_controller_switches(templates, populate):
+  tensor = populate(templates)
   tables = quality(tensor)
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0  # best at wait 20 (see above), second best elsewhere
   tables.quality[0, 0, 1, 0] = 0.5
-  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  controller = UnifiedController(templates, tables=tables, options=UnifiedOptions(max_wait_s=2.0))
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
   worlds.reset_to_reference([0], 0, 0.0)
   # Only waits 3 and 5 allowed: both in cell 0, the earliest of the best is taken.
@@ -208,19 +182,19 @@ def test_waits_restrict_when_the_controller_switches(templates):
   worlds.close()
 
 
-def test_controller_drives_a_composer_task_the_same_way(templates):
+def test_controller_drives_a_composer_task_the_same_way(templates, populate):
   """One controller, two runners: in Composer it switches at the same step and phase."""
   from tmt_dmc.tasks import imitation
   from tmt_dmc.unified import ComposerRunner
 
-  tensor = _populate(templates)
+  tensor = populate(templates)
   tables = quality(tensor)
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
   env = imitation.imitation(list(VOCABULARY), random_state=0, start_phase=0.0)
   runner = ComposerRunner(env)
   time_step = env.reset()
-  controller = UnifiedController(templates, tables=tables, max_wait_s=2.0)
+  controller = UnifiedController(templates, tables=tables, options=UnifiedOptions(max_wait_s=2.0))
   controller.request(runner, 0, "sit", directive=[0.0, 0.0])
   assert controller.status(runner)["pending"]["in_steps"] == 20
   for _ in range(21):
@@ -233,8 +207,8 @@ def test_controller_drives_a_composer_task_the_same_way(templates):
   env.close()
 
 
-def test_cautious_selection_follows_its_own_table(templates):
-  tables = quality(_populate(templates))
+def test_cautious_selection_follows_its_own_table(templates, populate):
+  tables = quality(populate(templates))
   # Q and Q̃ disagree: Q's best is the cell at wait 20 (above), Q̃'s the one at once.
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
@@ -242,7 +216,9 @@ def test_cautious_selection_follows_its_own_table(templates):
   tables.cautious_quality[0, 0, 1, 0] = 1.0
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
   for selection, steps, omega in (("quality", 20, 0.5), ("cautious", 0, 0.0)):
-    controller = UnifiedController(templates, tables=tables, selection=selection, max_wait_s=2.0)
+    controller = UnifiedController(
+      templates, tables=tables, options=UnifiedOptions(selection=selection, max_wait_s=2.0)
+    )
     worlds.reset_to_reference([0], 0, 0.0)
     controller.request(worlds, 0, "sit")
     pending = controller.status(worlds, 0)["pending"]
@@ -250,7 +226,7 @@ def test_cautious_selection_follows_its_own_table(templates):
 
 
 def test_evaluation_reports_every_pair(templates):
-  controller = UnifiedController(templates, selection="random", seed=0)
+  controller = UnifiedController(templates, options=UnifiedOptions(selection="random", seed=0))
   result = evaluation.evaluate_pairs(
     controller,
     VOCABULARY,
@@ -288,7 +264,7 @@ def test_success_by_speed_splits_trials_over_the_destination_speed_range():
 def test_value_strategy_switches_at_the_best_value(templates):
   from tmt_dmc.unified import VALUE_PHASES
 
-  controller = UnifiedController(templates, selection="value", seed=0)
+  controller = UnifiedController(templates, options=UnifiedOptions(selection="value", seed=0))
   worlds = SwitchingWorlds(VOCABULARY, 2, seed=0)
   worlds.reset_to_reference([0, 1], 0, 0.0)
   controller.request(worlds, [0, 1], "sit", directive=[0.0, 0.0])
@@ -302,7 +278,9 @@ def test_value_strategy_switches_at_the_best_value(templates):
   switch = next(s for s in controller.switches if s[1] == 0)
   assert switch[5] == expected
   # An unreachable threshold waits the whole max_wait_s, then switches anyway.
-  patient = UnifiedController(templates, selection="value", value_threshold=1e9, max_wait_s=0.25)
+  patient = UnifiedController(
+    templates, options=UnifiedOptions(selection="value", value_threshold=1e9, max_wait_s=0.25)
+  )
   worlds.reset_to_reference([0, 1], 0, 0.0)
   patient.request(worlds, [0], "sit")
   for _ in range(10):
@@ -313,14 +291,14 @@ def test_value_strategy_switches_at_the_best_value(templates):
   worlds.close()
 
 
-def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp_path):
+def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp_path, populate):
   """Shards on a local 2-CPU Ray instance; the first worker dies mid-shard and is retried."""
   ray = pytest.importorskip("ray")
-  local = _populate(templates)
+  local = populate(templates)
   ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
   try:
     marker = tmp_path / "worker_died"
-    remote = _populate(templates, backend="ray", _fail_once=str(marker))
+    remote = populate(templates, backend="ray", _fail_once=str(marker))
   finally:
     ray.shutdown()
   assert marker.exists()  # a worker did die
@@ -328,31 +306,19 @@ def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp
     np.testing.assert_array_equal(getattr(remote, field), getattr(local, field), err_msg=field)
 
 
-def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
+def test_route_goes_through_a_reliable_intermediate(templates, tmp_path, tiny_run, tiny_population):
   """stand -> sit directly is unreliable in these planted tables; stand -> trot -> sit is not."""
   vocabulary = ("stand", "sit", "trot")
-  config = dict(templates["stand"].config, motion="trot")
-  trot = TemplateController(
-    ppo.train(config, str(tmp_path), total_frames=64, max_hours=1, progress=False)
-  )
+  config = templates["stand"].config.replace(motion="trot")
+  trot = TemplateController(ppo.train(config, str(tmp_path), tiny_run(64)))
   controllers = dict(templates, trot=trot)
-  tensor = population.populate(
-    controllers,
-    vocabulary,
-    source_cells=2,
-    destination_cells=2,
-    repetitions=1,
-    seed=0,
-    num_worlds=12,
-    warmup_s=0.25,
-    horizon_s=0.5,
-    progress=False,
-  )
+  grid = dataclasses.replace(tiny_population, repetitions=1, seed=0, num_worlds=12, horizon_s=0.5)
+  tensor = population.populate(controllers, vocabulary, grid)
   tables = quality(tensor)
   tables.quality[:] = 0.5
   tables.alive_fraction[:] = 1.0
   tables.alive_fraction[0, :, 1, :] = 0.1  # stand -> sit survives 1 in 10
-  controller = UnifiedController(controllers, tables=tables, route=True)
+  controller = UnifiedController(controllers, tables=tables, options=UnifiedOptions(route=True))
   worlds = SwitchingWorlds(vocabulary, 1, seed=0)
   worlds.reset_to_reference([0], 0, 0.0)
   controller.request(worlds, 0, "sit", directive=[0.0, 0.0])
@@ -374,22 +340,22 @@ def test_route_goes_through_a_reliable_intermediate(templates, tmp_path):
   assert worlds.names[worlds.active[0]] == "trot"
   assert not controller.pending and not controller.routes
   # Without routing, the same request goes straight to sit.
-  direct = UnifiedController(controllers, tables=tables, route=False)
+  direct = UnifiedController(controllers, tables=tables, options=UnifiedOptions(route=False))
   worlds.reset_to_reference([0], 0, 0.0)
   direct.request(worlds, 0, "sit")
   assert direct.pending[0].destination == 1
   worlds.close()
 
 
-def test_speed_ramp_raises_the_directive_from_the_walkers_own_speed(templates, tmp_path):
-  config = dict(templates["stand"].config, motion="trot")
-  trot = TemplateController(
-    ppo.train(config, str(tmp_path), total_frames=64, max_hours=1, progress=False)
-  )
+def test_speed_ramp_raises_the_directive_from_the_walkers_own_speed(templates, tmp_path, tiny_run):
+  config = templates["stand"].config.replace(motion="trot")
+  trot = TemplateController(ppo.train(config, str(tmp_path), tiny_run(64)))
   controllers = dict(templates, trot=trot)
   with pytest.raises(ValueError, match="speed_ramp"):
-    UnifiedController(controllers, selection="random", speed_ramp=0.0)
-  controller = UnifiedController(controllers, selection="random", speed_ramp=1.0)
+    UnifiedController(controllers, options=UnifiedOptions(selection="random", speed_ramp=0.0))
+  controller = UnifiedController(
+    controllers, options=UnifiedOptions(selection="random", speed_ramp=1.0)
+  )
   worlds = SwitchingWorlds(("stand", "trot"), 1, seed=0)
   worlds.reset_to_reference([0], 0, 0.0)  # standing still
   controller.request(worlds, 0, "trot", directive=[1.2, 0.1])
@@ -527,8 +493,10 @@ def _verify(templates, tensor, path=None, **kwargs):
   return verification.verify(templates, tensor, path=path, progress=False, **settings)
 
 
-def test_verification_is_deterministic_resumable_and_verifies_each_argmax(templates, tmp_path):
-  tensor = _populate(templates)
+def test_verification_is_deterministic_resumable_and_verifies_each_argmax(
+  templates, tmp_path, populate
+):
+  tensor = populate(templates)
   whole = _verify(templates, tensor)
   tables = quality(tensor, verification=whole)
   for m, n in ((0, 1), (1, 0)):
@@ -554,21 +522,23 @@ def test_verification_is_deterministic_resumable_and_verifies_each_argmax(templa
     _verify({"stand": templates["sit"], "sit": templates["stand"]}, tensor, path=path)
 
 
-def test_verified_selection_follows_its_own_table(templates):
-  tensor = _populate(templates)
+def test_verified_selection_follows_its_own_table(templates, populate):
+  tensor = populate(templates)
   fresh = _verify(templates, tensor)
   tables = quality(tensor, verification=fresh)
   tables.verified_quality[:] = 0.0
   tables.verified_quality[0, 1, 1, 1] = 1.0
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
-  controller = UnifiedController(templates, tables=tables, selection="verified", max_wait_s=2.0)
+  controller = UnifiedController(
+    templates, tables=tables, options=UnifiedOptions(selection="verified", max_wait_s=2.0)
+  )
   worlds.reset_to_reference([0], 0, 0.0)
   controller.request(worlds, 0, "sit")
   pending = controller.status(worlds, 0)["pending"]
   assert (pending["in_steps"], pending["destination_phase"]) == (20, 0.5)
   worlds.close()
   with pytest.raises(ValueError, match="tmt_dmc.tensor.verify"):
-    UnifiedController(templates, tensor, selection="verified")
+    UnifiedController(templates, tensor, options=UnifiedOptions(selection="verified"))
 
 
 def test_source_jitter_spreads_a_chunks_switches_over_each_source_cell(monkeypatch):
@@ -607,15 +577,17 @@ def test_preferences_flag_is_checked():
     evaluation.parse_preferences(["-1", "0", "0"])
 
 
-def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates):
-  tables = quality(_populate(templates))
+def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates, populate):
+  tables = quality(populate(templates))
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0  # stand at phase 1/2 (cell 1 of 2) -> sit at 1/2
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
   # stand's 2 s cycle at 0.025 s steps: phase 0.0125 a step; from phase 0, cell 1 starts
   # at 0.25 (step 20, the first that rounds to it) and its grid phase is at step 40.
   for nearest, steps in ((False, 20), (True, 40)):
-    controller = UnifiedController(templates, tables=tables, max_wait_s=2.0, nearest_phase=nearest)
+    controller = UnifiedController(
+      templates, tables=tables, options=UnifiedOptions(max_wait_s=2.0, nearest_phase=nearest)
+    )
     worlds.reset_to_reference([0], 0, 0.0)
     controller.request(worlds, 0, "sit")
     assert controller.status(worlds, 0)["pending"]["in_steps"] == steps, nearest
@@ -642,7 +614,7 @@ def test_simulate_takes_the_destination_directive_asked(templates):
   worlds.close()
 
 
-def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates):
+def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates, populate):
   from tmt_dmc import motions
   from tmt_dmc.sim.env import directive_range
   from tmt_dmc.tensor.outcomes import TransitionTensor
@@ -672,14 +644,16 @@ def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates):
   worlds = SwitchingWorlds(("trot", "jump"), 1, seed=0)
   # The other bin's samples at weight 0.25 (speed_outside) still leave each speed its cell.
   for outside in (0.0, 0.25):
-    controller = UnifiedController({}, tensor, speed_bins=2, speed_outside=outside, max_wait_s=2.0)
+    controller = UnifiedController(
+      {}, tensor, options=UnifiedOptions(speed_bins=2, speed_outside=outside, max_wait_s=2.0)
+    )
     for speed, omega in ((slow, 0.25), (fast, 0.75)):
       worlds.reset_to_reference([0], 0, 0.0)
       controller.request(worlds, 0, "jump", directive=[speed, 0.0])
       assert controller.status(worlds, 0)["pending"]["destination_phase"] == omega, speed
   worlds.close()
-  plain = _populate(templates)
+  plain = populate(templates)
   assert plain.speed is not None and np.isfinite(plain.speed[plain.filled]).all()  # recorded
   plain.speed = None  # as in a tensor built before speeds were recorded
   with pytest.raises(ValueError, match="records no destination speeds"):
-    UnifiedController(templates, plain, speed_bins=2)
+    UnifiedController(templates, plain, options=UnifiedOptions(speed_bins=2))

@@ -6,7 +6,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from tmt_dmc import motions, tasks
-from tmt_dmc.sim import BatchedPhysics, BatchedQuadrupedEnv, observations, rewards
+from tmt_dmc.sim import BatchedPhysics, BatchedQuadrupedEnv, EnvConfig, observations, rewards
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS
 
@@ -102,7 +102,10 @@ def test_state_keeps_actuator_activations():
 def test_push_changes_torso_velocity_by_push_dv():
   """In the air (nothing else acting horizontally) a push adds exactly push_dv."""
   environment = BatchedQuadrupedEnv(
-    num_worlds=2, motion="stand", seed=0, push_dv=0.5, push_interval=0.25, push_duration=0.1
+    num_worlds=2,
+    motion="stand",
+    config=EnvConfig(push_dv=0.5, push_interval=0.25, push_duration=0.1),
+    seed=0,
   )
   td = environment.reset()
   state = environment.get_state()
@@ -259,7 +262,7 @@ def test_contact_weight_blends_the_contact_match_into_the_reward():
   rewards_by_weight = {}
   for weight in (0.0, 0.5):
     environment = BatchedQuadrupedEnv(
-      num_worlds=6, motion="jump", num_threads=1, seed=0, contact_weight=weight
+      num_worlds=6, motion="jump", config=EnvConfig(contact_weight=weight), num_threads=1, seed=0
     )
     td = environment.reset()
     seen = []
@@ -276,12 +279,12 @@ def test_contact_weight_blends_the_contact_match_into_the_reward():
   assert match.min() >= 0.0 and match.max() <= 1.0
   assert 0.0 < match.mean() < 1.0
   with pytest.raises(ValueError, match="contact_weight"):
-    BatchedQuadrupedEnv(num_worlds=1, contact_weight=1.5)
+    BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(contact_weight=1.5))
 
 
 def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
   environment = BatchedQuadrupedEnv(
-    num_worlds=4, motion="canter", num_threads=1, seed=0, cycle_speed_weight=0.5
+    num_worlds=4, motion="canter", config=EnvConfig(cycle_speed_weight=0.5), num_threads=1, seed=0
   )
   plain = BatchedQuadrupedEnv(num_worlds=4, motion="canter", num_threads=1, seed=0)
   cycle = environment._cycle_steps
@@ -313,12 +316,14 @@ def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
   environment.close()
   plain.close()
   with pytest.raises(ValueError, match="cycle_speed_weight"):
-    BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=-0.1)
+    BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_speed_weight=-0.1))
 
 
 def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
   def rewards_of(**kwargs):
-    environment = BatchedQuadrupedEnv(num_worlds=3, motion="jump", num_threads=1, seed=0, **kwargs)
+    environment = BatchedQuadrupedEnv(
+      num_worlds=3, motion="jump", config=EnvConfig(**kwargs), num_threads=1, seed=0
+    )
     td, seen = environment.reset(), []
     for _ in range(3 * environment._cycle_steps):
       td["action"] = torch.zeros((3, 12))
@@ -336,7 +341,9 @@ def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
   np.testing.assert_allclose(graced[2 * steps :], scored[2 * steps :], atol=1e-6)
   assert not np.allclose(scored[: 2 * steps], plain[: 2 * steps])
   with pytest.raises(ValueError, match="cycle_speed_grace"):
-    BatchedQuadrupedEnv(num_worlds=1, cycle_speed_weight=0.2, cycle_speed_grace=-1.0)
+    BatchedQuadrupedEnv(
+      num_worlds=1, config=EnvConfig(cycle_speed_weight=0.2, cycle_speed_grace=-1.0)
+    )
 
 
 def test_init_other_speeds_starts_other_motions_at_speeds_across_their_range():
@@ -344,10 +351,9 @@ def test_init_other_speeds_starts_other_motions_at_speeds_across_their_range():
     environment = BatchedQuadrupedEnv(
       num_worlds=64,
       motion="jump",
+      config=EnvConfig(init_other_motions=1.0, init_other_speeds=init_other_speeds),
       num_threads=1,
       seed=3,
-      init_other_motions=1.0,
-      init_other_speeds=init_other_speeds,
     )
     calls, original = [], environment._reference_state
 
@@ -393,10 +399,10 @@ def test_init_from_states_starts_worlds_in_the_given_states_at_the_origin():
   environment = BatchedQuadrupedEnv(
     num_worlds=64,
     motion="trot",
+    config=EnvConfig(init_from_states=0.5),
     num_threads=1,
     seed=1,
     init_states=rows,
-    init_from_states=0.5,
   )
   environment.reset()
   nq = environment.model.nq
@@ -417,15 +423,22 @@ def test_init_from_states_starts_worlds_in_the_given_states_at_the_origin():
 def test_init_from_states_bad_input_is_a_clear_error():
   rows = _reference_rows("stand", 2)
   with pytest.raises(ValueError, match="needs init_states"):
-    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_from_states=0.3)
+    BatchedQuadrupedEnv(num_worlds=2, config=EnvConfig(init_from_states=0.3), num_threads=1)
   with pytest.raises(ValueError, match=r"fraction in \[0, 1\]"):
-    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_states=rows, init_from_states=1.5)
+    BatchedQuadrupedEnv(
+      num_worlds=2, config=EnvConfig(init_from_states=1.5), num_threads=1, init_states=rows
+    )
   with pytest.raises(ValueError, match="at most 1"):
     BatchedQuadrupedEnv(
-      num_worlds=2, num_threads=1, init_states=rows, init_from_states=0.6, init_other_motions=0.6
+      num_worlds=2,
+      config=EnvConfig(init_from_states=0.6, init_other_motions=0.6),
+      num_threads=1,
+      init_states=rows,
     )
   with pytest.raises(ValueError, match=r"\(K, nq \+ nv\)"):
-    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, init_states=rows[:, :-1], init_from_states=0.3)
+    BatchedQuadrupedEnv(
+      num_worlds=2, config=EnvConfig(init_from_states=0.3), num_threads=1, init_states=rows[:, :-1]
+    )
 
 
 def test_directive_edges_draws_speeds_from_the_ends_of_the_range():
@@ -434,7 +447,7 @@ def test_directive_edges_draws_speeds_from_the_ends_of_the_range():
   shares = []
   for edges in (0.0, 0.5):
     environment = BatchedQuadrupedEnv(
-      num_worlds=400, motion="jump", num_threads=1, seed=2, directive_edges=edges
+      num_worlds=400, motion="jump", config=EnvConfig(directive_edges=edges), num_threads=1, seed=2
     )
     environment.reset()
     speed = environment.directive[:, 0].copy()
@@ -445,4 +458,4 @@ def test_directive_edges_draws_speeds_from_the_ends_of_the_range():
   assert abs(shares[0] - 0.2) < 0.06
   assert abs(shares[1] - 0.6) < 0.08
   with pytest.raises(ValueError, match="directive_edges"):
-    BatchedQuadrupedEnv(num_worlds=2, num_threads=1, directive_edges=-0.1)
+    BatchedQuadrupedEnv(num_worlds=2, config=EnvConfig(directive_edges=-0.1), num_threads=1)

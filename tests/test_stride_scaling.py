@@ -7,7 +7,7 @@ import pytest
 
 from tmt_dmc import motions
 from tmt_dmc.motions import gait
-from tmt_dmc.sim import BatchedQuadrupedEnv, rewards
+from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, rewards
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.templates import checkpoint
 
@@ -126,7 +126,9 @@ def test_motion_hash_tells_a_scaled_motion_from_its_nominal_cycle(canter):
 
 
 def test_reward_and_reset_follow_the_directive_stride(canter):
-  env = BatchedQuadrupedEnv(num_worlds=3, motion="canter", num_threads=1, seed=0, init_noise=0.0)
+  env = BatchedQuadrupedEnv(
+    num_worlds=3, motion="canter", config=EnvConfig(init_noise=0.0), num_threads=1, seed=0
+  )
   try:
     env.init_other_motions = 0.0
     env.reset_worlds(np.arange(3), phase=0.3)

@@ -13,36 +13,10 @@ import torch
 from tensordict import TensorDict
 
 from tmt_dmc import motions
-from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 from tmt_dmc.templates import PhaseClock, TemplateController, checkpoint, networks
 from tmt_dmc.templates import evaluation as evaluate
 from tmt_dmc.templates import ppo as train
-
-
-def tiny_config(motion="trot", **overrides):
-  config = {
-    "motion": motion,
-    "num_worlds": 16,
-    "steps_per_batch": 16,
-    "epochs": 2,
-    "minibatch": 128,
-    "learning_rate": 3e-4,
-    "gamma": 0.97,
-    "lmbda": 0.95,
-    "clip_epsilon": 0.2,
-    "entropy_coef": 0.0,
-    "push_dv": 0.0,
-    "push_interval": 2.0,
-    "max_episode_steps": 100,
-    "init_other_motions": 0.2,
-    "init_noise": 0.03,
-    "seed": 0,
-    "hidden": [32, 32],
-    "action_scale": 0.4,
-    "observation_size": observations.SIZE,
-  }
-  config.update(overrides)
-  return config
 
 
 def test_networks_shapes():
@@ -72,34 +46,31 @@ def test_phase_clock():
     clock.start(1.0)
 
 
-def test_training_is_deterministic_under_a_seed(tmp_path):
-  config = tiny_config()
-  first = train.train(config, str(tmp_path / "a"), total_frames=512, max_hours=1, progress=False)
-  second = train.train(config, str(tmp_path / "b"), total_frames=512, max_hours=1, progress=False)
+def test_training_is_deterministic_under_a_seed(tmp_path, tiny_ppo, tiny_run):
+  first = train.train(tiny_ppo, str(tmp_path / "a"), tiny_run(512))
+  second = train.train(tiny_ppo, str(tmp_path / "b"), tiny_run(512))
   for key, value in first["actor"].items():
     torch.testing.assert_close(value, second["actor"][key], rtol=0, atol=0, msg=key)
   assert first["metadata"]["samples"] == 512 == second["metadata"]["samples"]
 
 
 @pytest.mark.parametrize("overlap", [False, True], ids=["sync", "overlapped"])
-def test_training_improves_the_reward(tmp_path, overlap):
+def test_training_improves_the_reward(tmp_path, overlap, tiny_ppo, tiny_run):
   """A small learning smoke test: PPO raises the trot imitation reward within 80k frames.
 
   (40k frames raised it by 0.01-0.02 only, within what another CPU's rounding moves it.)
   Overlapped too: without the decoupled correction for its one-update lag, it gained 0.01."""
-  config = tiny_config(
-    **({"overlap": True} if overlap else {}),
+  config = tiny_ppo.replace(
+    overlap=overlap,
     num_worlds=64,
     steps_per_batch=32,
-    hidden=[64, 64],
+    hidden=(64, 64),
     minibatch=512,
     epochs=4,
     learning_rate=1e-3,
     init_other_motions=0.0,
   )
-  train.train(
-    config, str(tmp_path), total_frames=81920, max_hours=1, progress=False, checkpoint_every=100
-  )
+  train.train(config, str(tmp_path), tiny_run(81920, checkpoint_every=100))
   import csv
   import glob
 
@@ -127,9 +98,8 @@ def test_fast_deterministic_action_is_the_actors_own():
   np.testing.assert_array_equal(fast, expected.numpy())
 
 
-def test_checkpoint_round_trip_and_controller(tmp_path):
-  config = tiny_config()
-  payload = train.train(config, str(tmp_path), total_frames=256, max_hours=1, progress=False)
+def test_checkpoint_round_trip_and_controller(tmp_path, tiny_ppo, tiny_run):
+  payload = train.train(tiny_ppo, str(tmp_path), tiny_run())
   template = TemplateController(payload)
   obs = np.zeros((3, observations.SIZE), dtype=np.float32)
   assert template.act(obs).shape == (3, 12)
@@ -145,7 +115,7 @@ def test_checkpoint_round_trip_and_controller(tmp_path):
   assert loaded["metadata"]["wall_hours"] > 0
 
 
-def test_bad_checkpoints_are_clear_errors(tmp_path):
+def test_bad_checkpoints_are_clear_errors(tmp_path, tiny_ppo, tiny_run):
   bad = tmp_path / "bad.pt"
   bad.write_bytes(b"not a checkpoint")
   with pytest.raises(ValueError, match="not a readable template checkpoint"):
@@ -159,9 +129,7 @@ def test_bad_checkpoints_are_clear_errors(tmp_path):
 
   with pytest.raises(ValueError, match="trot"):
     load("gallop")
-  payload = train.train(
-    tiny_config(), str(tmp_path / "run"), total_frames=256, max_hours=1, progress=False
-  )
+  payload = train.train(tiny_ppo, str(tmp_path / "run"), tiny_run())
   payload["metadata"]["motion_hash"] = "0" * 16
   with pytest.raises(ValueError, match="different 'trot' reference motion"):
     TemplateController(payload)
@@ -247,23 +215,14 @@ def test_resume_after_kill(tmp_path):
   assert final["metadata"]["wall_hours"] >= killed_at["metadata"]["wall_hours"]
 
 
-def test_resume_with_other_settings_is_refused(tmp_path):
-  train.train(tiny_config(), str(tmp_path), total_frames=256, max_hours=1, progress=False)
-  with pytest.raises(ValueError, match="other settings"):
-    train.train(
-      tiny_config(epochs=3),
-      str(tmp_path),
-      total_frames=512,
-      max_hours=1,
-      resume=True,
-      progress=False,
-    )
+def test_resume_with_other_settings_is_refused(tmp_path, tiny_ppo, tiny_run):
+  train.train(tiny_ppo, str(tmp_path), tiny_run())
+  with pytest.raises(ValueError, match=r"other settings: \['epochs'\]"):
+    train.train(tiny_ppo.replace(epochs=3), str(tmp_path), tiny_run(512, resume=True))
 
 
-def test_evaluate_reports_the_figures(tmp_path):
-  payload = train.train(
-    tiny_config(motion="stand"), str(tmp_path), total_frames=256, max_hours=1, progress=False
-  )
+def test_evaluate_reports_the_figures(tmp_path, tiny_ppo, tiny_run):
+  payload = train.train(tiny_ppo.replace(motion="stand"), str(tmp_path), tiny_run())
   result = evaluate.evaluate(
     TemplateController(payload),
     episodes=4,
@@ -348,51 +307,39 @@ def test_footfall_summary_recognizes_gaits():
 
 
 def test_env_starts_some_episodes_in_other_motions():
-  env = BatchedQuadrupedEnv(num_worlds=64, motion="stand", seed=0, init_other_motions=1.0)
+  env = BatchedQuadrupedEnv(64, "stand", EnvConfig(init_other_motions=1.0), seed=0)
   env.reset()
   joints = env.physics.qpos[:, env.index.joint_qpos]
   stand = motions.get("stand").joint_angles(env.phase)
   # Every world starts away from the standing pose (in trot, canter, jump, pace or sit).
   assert np.all(np.abs(joints - stand).max(axis=1) > 0.05)
   with pytest.raises(ValueError, match="fraction"):
-    BatchedQuadrupedEnv(num_worlds=2, motion="stand", init_other_motions=1.5)
+    BatchedQuadrupedEnv(2, "stand", EnvConfig(init_other_motions=1.5))
   env.close()
 
 
-def test_training_on_a_local_ray_cluster(tmp_path):
+def test_training_on_a_local_ray_cluster(tmp_path, tiny_ppo, tiny_run):
   """The same PPO loop with TorchRL's RayCollector on a local Ray instance of 2 CPUs."""
   ray = pytest.importorskip("ray")
   ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
   try:
-    config = tiny_config(num_worlds=16, steps_per_batch=8)
-    payload = train.train(
-      config,
-      str(tmp_path),
-      total_frames=3 * 128,
-      max_hours=1,
-      progress=False,
-      backend="ray",
-      ray_collectors=2,
-    )
+    config = tiny_ppo.replace(num_worlds=16, steps_per_batch=8)
+    payload = train.train(config, str(tmp_path), tiny_run(3 * 128, backend="ray", ray_collectors=2))
     assert payload["metadata"]["samples"] == 3 * 128
     assert payload["iteration"] == 3
   finally:
     ray.shutdown()
 
 
-def test_training_with_worker_processes_replays_under_a_seed(tmp_path):
+def test_training_with_worker_processes_replays_under_a_seed(tmp_path, tiny_ppo, tiny_run):
   """--backend=multiprocess: TorchRL's MultiSyncCollector, two worker processes each with
   half the worlds; the same seed gives the same weights."""
 
   def weights(run_dir, seed):
     payload = train.train(
-      tiny_config(num_worlds=8, steps_per_batch=8, seed=seed),
+      tiny_ppo.replace(num_worlds=8, steps_per_batch=8, seed=seed),
       str(run_dir),
-      total_frames=2 * 64,
-      max_hours=1,
-      progress=False,
-      backend="multiprocess",
-      collectors=2,
+      tiny_run(2 * 64, backend="multiprocess", collectors=2),
     )
     assert payload["metadata"]["samples"] == 2 * 64 and payload["iteration"] == 2
     return payload["actor"]
@@ -401,21 +348,15 @@ def test_training_with_worker_processes_replays_under_a_seed(tmp_path):
   assert all(torch.equal(first[k], again[k]) for k in first)
   with pytest.raises(ValueError, match="divide"):
     train.train(
-      tiny_config(num_worlds=9),
+      tiny_ppo.replace(num_worlds=9),
       str(tmp_path / "d"),
-      total_frames=128,
-      max_hours=1,
-      progress=False,
-      backend="multiprocess",
-      collectors=2,
+      tiny_run(128, backend="multiprocess", collectors=2),
     )
 
 
-def test_unknown_backend_is_refused(tmp_path):
+def test_unknown_backend_is_refused(tmp_path, tiny_ppo, tiny_run):
   with pytest.raises(ValueError, match="backend"):
-    train.train(
-      tiny_config(), str(tmp_path), total_frames=128, max_hours=1, progress=False, backend="spark"
-    )
+    train.train(tiny_ppo, str(tmp_path), tiny_run(128, backend="spark"))
 
 
 def test_entry_states_come_from_the_shipped_templates_rollouts():
@@ -424,7 +365,7 @@ def test_entry_states_come_from_the_shipped_templates_rollouts():
   rows, hashes = entry_states.template_states(
     ["stand", "trot", "trot"], per_motion=12, num_worlds=24, num_threads=1
   )
-  environment = BatchedQuadrupedEnv(num_worlds=1, num_threads=1)
+  environment = BatchedQuadrupedEnv(1, num_threads=1)
   nq, nv = environment.model.nq, environment.model.nv
   environment.close()
   assert rows.shape == (36, nq + nv)  # a repeated motion gets its rows twice over
@@ -444,11 +385,11 @@ def test_entry_states_come_from_the_shipped_templates_rollouts():
     entry_states.template_states(["gallop"], per_motion=1)
 
 
-def test_training_from_entry_states_records_the_templates_used(tmp_path):
-  config = tiny_config(
-    motion="jump", init_from_states=0.5, init_state_sources=["trot", "canter"], init_state_rows=8
+def test_training_from_entry_states_records_the_templates_used(tmp_path, tiny_ppo, tiny_run):
+  config = tiny_ppo.replace(
+    motion="jump", init_from_states=0.5, init_state_sources=("trot", "canter"), init_state_rows=8
   )
-  payload = train.train(config, str(tmp_path), total_frames=256, max_hours=1, progress=False)
+  payload = train.train(config, str(tmp_path), tiny_run())
   used = payload["metadata"]["init_state_templates"]
   assert set(used) == {"trot", "canter"}
   assert payload["config"]["init_from_states"] == 0.5
@@ -472,28 +413,22 @@ def test_steady_by_speed_reports_the_stable_test_per_speed():
     assert 0.0 < row["worst_pose_error_per_cycle"] < result["thresholds"]["pose_error"]
 
 
-def test_training_stops_at_its_time_budget(tmp_path):
+def test_training_stops_at_its_time_budget(tmp_path, tiny_ppo, tiny_run):
   # A budget shorter than one iteration: the run stops after the one it cannot avoid,
   # not when the frames run out.
-  config = tiny_config()
-  payload = train.train(config, str(tmp_path), total_frames=10**7, max_hours=1e-7, progress=False)
-  assert payload["metadata"]["samples"] == config["num_worlds"] * config["steps_per_batch"]
+  payload = train.train(tiny_ppo, str(tmp_path), tiny_run(10**7, max_hours=1e-7))
+  assert payload["metadata"]["samples"] == tiny_ppo.num_worlds * tiny_ppo.steps_per_batch
 
 
-def test_overlapped_training_is_deterministic_and_differs_from_sync(tmp_path):
+def test_overlapped_training_is_deterministic_and_differs_from_sync(tmp_path, tiny_ppo, tiny_run):
   # Four iterations: the third batch is the first one collected with updated weights.
-  config = tiny_config(overlap=True)
-  runs = [
-    train.train(config, str(tmp_path / n), total_frames=1024, max_hours=1, progress=False)
-    for n in ("a", "b")
-  ]
+  config = tiny_ppo.replace(overlap=True)
+  runs = [train.train(config, str(tmp_path / n), tiny_run(1024)) for n in ("a", "b")]
   for key, value in runs[0]["actor"].items():
     torch.testing.assert_close(value, runs[1]["actor"][key], rtol=0, atol=0, msg=key)
   assert runs[0]["metadata"]["samples"] == 1024
   assert runs[0]["config"]["overlap"] is True
-  sync = train.train(
-    tiny_config(), str(tmp_path / "s"), total_frames=1024, max_hours=1, progress=False
-  )
+  sync = train.train(tiny_ppo, str(tmp_path / "s"), tiny_run(1024))
   assert any(not torch.equal(value, sync["actor"][key]) for key, value in runs[0]["actor"].items())
 
 
@@ -537,9 +472,9 @@ def test_overlapped_collection_passes_on_collector_errors():
   overlapped.shutdown()
 
 
-def test_overlapped_training_refuses_an_entropy_bonus(tmp_path):
+def test_overlapped_training_refuses_an_entropy_bonus(tmp_path, tiny_ppo, tiny_run):
   with pytest.raises(ValueError, match="entropy_coef"):
-    train.train(tiny_config(overlap=True, entropy_coef=0.01), str(tmp_path), 256, 1, progress=False)
+    train.train(tiny_ppo.replace(overlap=True, entropy_coef=0.01), str(tmp_path), tiny_run())
 
 
 def test_overlapped_collection_keeps_its_own_exploration_mode():

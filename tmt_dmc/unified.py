@@ -21,6 +21,7 @@ world.
 """
 
 import dataclasses
+import typing
 
 import numpy as np
 
@@ -29,8 +30,8 @@ from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
+from tmt_dmc.tensor.quality import Preferences, speed_bin, speed_weights
 from tmt_dmc.tensor.quality import quality as compute_quality
-from tmt_dmc.tensor.quality import speed_bin, speed_weights
 
 # The quality tables' selections, then the two that need no tensor.
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
@@ -47,80 +48,119 @@ class Pending:
   score: float
 
 
-class UnifiedController:
-  """Switches each world between templates at the timings the tensor recommends."""
+def _speed_tables(tensor, options):
+  """Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
+  speed range, from the samples whose destination speed lay in it; a request is planned
+  on the tables of the speed it asks (`benchmarks.speed_conditioning`); speed_reach=k also
+  counts the samples of the k bins either side, and speed_outside=w the samples of the
+  other bins at weight w (`speed_weights`: 0 leaves them out). None without speed_bins."""
+  speed_bins, selection = options.speed_bins, options.selection
+  if speed_bins is None:
+    return None
+  if tensor is None or selection not in TABLE_SELECTIONS or selection == "verified":
+    raise ValueError(
+      "speed_bins needs the tensor itself (its samples' speeds) and a table selection "
+      f"other than 'verified'; got selection={selection!r}, tensor={type(tensor).__name__}"
+    )
+  if isinstance(speed_bins, bool) or not isinstance(speed_bins, int) or speed_bins < 1:
+    raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
+  return [
+    compute_quality(tensor, options.preferences, weights=weights)
+    for weights in speed_weights(
+      tensor, speed_bins, outside=float(options.speed_outside), reach=int(options.speed_reach)
+    )
+  ]
 
-  def __init__(
-    self,
-    templates,
-    tensor=None,
-    tables=None,
-    selection="quality",
-    preferences=None,
-    max_wait_s=2.0,
-    value_threshold=None,
-    route=False,
-    speed_ramp=None,
-    seed=0,
-    route_max_s=None,
-    route_reliability=None,
-    verification=None,
-    nearest_phase=False,
-    speed_bins=None,
-    speed_reach=0,
-    speed_outside=0.0,
-  ):
+
+@dataclasses.dataclass(frozen=True)
+class UnifiedOptions:
+  """How a `UnifiedController` carries out requests. The defaults are the paper's: argmax Q
+  over the waits within 2 s, straight to the destination, at the requested speed."""
+
+  selection: typing.Literal[SELECTIONS] = "quality"
+  """How the switch timing is chosen: a quality table (`quality`: argmax Q, the paper's;
+  `outcome`: argmax Γ alone; `stability`: argmax ψ alone; beyond the paper `cautious`, and
+  `verified` with fresh samples of the best cells), `random` (switch at once, at a random
+  destination phase) or `value` (the destination template's V(s, omega) decides, no tensor)."""
+  preferences: Preferences | None = dataclasses.field(default=None, metadata={"flag": None})
+  """The consolidated outcome's `tensor.quality.Preferences` (None: 1, 1, 1, the paper's)."""
+  max_wait_s: float = 2.0
+  """Longest wait for the chosen source phase."""
+  value_threshold: float | None = None
+  """--selection=value: switch once V reaches this (None: at the best phase at once)."""
+  route: bool = False
+  """Follow multi-hop routes where they are more reliable."""
+  route_max_s: float | None = None
+  """--route: only routes whose destination is expected to have settled within this many
+  seconds."""
+  route_reliability: dict | None = dataclasses.field(default=None, metadata={"flag": None})
+  """--route: {(source, destination): success rate} to rate routes by (measured on other
+  trials, `tensor.evaluation.load_reliability`) instead of the tensor's alive fractions."""
+  speed_ramp: float | None = None
+  """Beyond the paper: after a switch, raise the speed directive from the walker's own speed
+  at this rate (m/s per s); unset: the requested speed at once, the paper's protocol."""
+  nearest_phase: bool = False
+  """Beyond the paper: switch at the control step nearest the chosen cell's grid phase (within
+  a source cycle), not the first that rounds to it."""
+  speed_bins: int | None = None
+  """Beyond the paper: plan each request on tables of the samples whose destination speed lay
+  in the same B-th of its range as the speed asked (needs a tensor that records speeds)."""
+  speed_reach: int = 0
+  """--speed_bins: also count the samples of this many bins either side."""
+  speed_outside: float = 0.0
+  """--speed_bins: the weight, in [0, 1], of the samples of the other bins (0: left out; 1:
+  every sample alike, as the paper's Q)."""
+  seed: int = 0
+  """Seed of the controller's own draws (the random selection's phases)."""
+
+
+class UnifiedController:
+  """Switches each world between templates at the timings the tensor recommends.
+
+  options: a `UnifiedOptions` (default: the paper's). tables: the tensor's quality tables
+  when computed already (else from `tensor`, with `verification`, the fresh samples of
+  `tensor.verification` that selection="verified" needs).
+  """
+
+  def __init__(self, templates, tensor=None, options=None, *, tables=None, verification=None):
+    options = UnifiedOptions() if options is None else options
+    if not isinstance(options, UnifiedOptions):
+      raise TypeError(f"options must be a UnifiedOptions; got {type(options).__name__}")
+    self.options = options
+    selection, preferences = options.selection, options.preferences
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
-      # verification: fresh samples of the best cells, for selection="verified".
       tables = compute_quality(tensor, preferences, verification=verification)
     if selection in TABLE_SELECTIONS:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
-    # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
-    # speed range, from the samples whose destination speed lay in it; a request is
-    # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`);
-    # speed_reach=k also counts the samples of the k bins either side, and speed_outside=w
-    # the samples of the other bins at weight w (`speed_weights`: 0 leaves them out).
-    self.speed_tables = None
-    if speed_bins is not None:
-      if tensor is None or selection not in TABLE_SELECTIONS or selection == "verified":
-        raise ValueError(
-          "speed_bins needs the tensor itself (its samples' speeds) and a table selection "
-          f"other than 'verified'; got selection={selection!r}, tensor={type(tensor).__name__}"
-        )
-      if isinstance(speed_bins, bool) or not isinstance(speed_bins, int) or speed_bins < 1:
-        raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
-      self.speed_tables = [
-        compute_quality(tensor, preferences, weights=weights)
-        for weights in speed_weights(
-          tensor, speed_bins, outside=float(speed_outside), reach=int(speed_reach)
-        )
-      ]
+    self.speed_tables = _speed_tables(tensor, options)
     self.templates = templates
     self.tables = tables
     self.selection = selection
-    self.max_wait_s = float(max_wait_s)
-    self.value_threshold = value_threshold
+    self.max_wait_s = float(options.max_wait_s)
+    self.value_threshold = options.value_threshold
     # Beyond the paper: with route=True a request whose direct transition is less
     # reliable than a chain through other motions follows that chain (`plan_route`),
     # playing each intermediate motion for a cycle before the next hop.
-    self.route = bool(route) and selection in TABLE_SELECTIONS
+    self.route = bool(options.route) and selection in TABLE_SELECTIONS
     self.routes = {}  # world -> remaining hops (motion names) after the pending one
     # route_max_s: only routes whose destination is expected to have settled within this
     # many seconds (`queries.route_seconds`); None: any.
+    route_max_s = options.route_max_s
     if route_max_s is not None and not route_max_s > 0.0:
       raise ValueError(f"route_max_s is in seconds, > 0 (or None: any); got {route_max_s}")
     self.route_max_s = route_max_s
     # route_reliability: measured success rates per pair to rate routes by (`plan_route`).
-    self.route_reliability = route_reliability
+    self.route_reliability = options.route_reliability
     self._route_of = {}  # (source, destination) -> hops: the tables do not change
     # Beyond the paper: with speed_ramp (m/s per s) a switch into a moving motion starts
     # its speed directive at the walker's own forward speed (within the destination's
     # range) and raises it to the requested one at that rate, instead of asking a
     # template at once for a stride far longer than the state it was handed.
+    speed_ramp = options.speed_ramp
     if speed_ramp is not None and not speed_ramp > 0.0:
       raise ValueError(f"speed_ramp is in m/s per second, > 0 (or None: off); got {speed_ramp}")
     self.speed_ramp = speed_ramp
@@ -129,10 +169,10 @@ class UnifiedController:
     # one nearest the cell's grid phase, where the tensor sampled it; by default the first.
     # A jump's step is 5% of its cycle, and 0.02 of a cycle off the grid phase can cost a
     # tenth of its switches (`tensor.verification`).
-    self.nearest_phase = bool(nearest_phase)
+    self.nearest_phase = bool(options.nearest_phase)
     self.ramps = {}  # world -> the speed directive it is being raised to
     self._arrived = {}  # world -> step of its last switch
-    self.rng = np.random.default_rng(seed)
+    self.rng = np.random.default_rng(options.seed)
     self.pending = {}
     self.steps = 0
     self.switches = []  # (step, world, source, destination, source phase, destination phase)

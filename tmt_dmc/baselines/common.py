@@ -20,24 +20,14 @@ from tmt_dmc import motions
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import checkpoint, ppo
+from tmt_dmc.templates.config import PPO_KEYS, PPOConfig, RunConfig
 
-# PPO settings of the baselines: the templates' (tmt_dmc.templates.train's defaults).
+# PPO settings of the baselines: the templates' (`PPOConfig`'s defaults), with episodes and
+# requests of their own: 10 s episodes, a new random request 1-3 s after the last
+# transition ended, worlds starting in a random motion at a random phase.
+_TEMPLATES = PPOConfig().to_dict()
 PPO_DEFAULTS = {
-  "num_worlds": 256,
-  "steps_per_batch": 32,
-  "epochs": 4,
-  "minibatch": 2048,
-  "learning_rate": 3e-4,
-  "gamma": 0.97,
-  "lmbda": 0.95,
-  "clip_epsilon": 0.2,
-  "entropy_coef": 0.0,
-  "seed": 0,
-  "hidden": [256, 256],
-  "action_scale": 0.4,
-  # Episodes and requests: 10 s episodes, a new random request 1-3 s after the last
-  # transition ended, worlds starting in a random motion at a random phase.
-  "max_episode_steps": 400,
+  **{key: _TEMPLATES[key] for key in (*PPO_KEYS, "hidden", "action_scale", "max_episode_steps")},
   "request_interval_s": [1.0, 3.0],
   "init_noise": 0.02,
 }
@@ -336,6 +326,13 @@ def train_policy(
     )
     return ppo.local_collector(env, actor, frames_per_batch, remaining)
 
+  run = RunConfig(
+    total_frames=total_frames,
+    max_hours=budget_hours,
+    resume=resume,
+    checkpoint_every=checkpoint_every,
+    progress=progress,
+  )
   return ppo.optimize(
     config,
     run_dir,
@@ -343,11 +340,7 @@ def train_policy(
     critic,
     normalizer,
     make_collector,
-    total_frames,
-    budget_hours,
-    resume=resume,
-    checkpoint_every=checkpoint_every,
-    progress=progress,
+    run,
     name=config["strategy"],
     metadata=metadata,
   )

@@ -16,7 +16,7 @@ import re
 
 from tmt_dmc.baselines import common
 from tmt_dmc.tensor import storage
-from tmt_dmc.unified import UnifiedController
+from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
 STRATEGY = "tmt"
 REPOSITORY = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -55,7 +55,7 @@ def controller(templates, vocabulary, tensor_path=None, seed=0):
   chosen = {m: templates[m] for m in vocabulary}
   path = tensor_path or storage.default_path(vocabulary)
   tensor = storage.load_for(chosen, path)
-  unified = UnifiedController(chosen, tensor, seed=seed)
+  unified = UnifiedController(chosen, tensor, UnifiedOptions(seed=seed))
   cost = common.templates_cost(templates, vocabulary)
   hours, source = population_hours(tensor, path)
   breakdown = {

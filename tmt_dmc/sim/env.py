@@ -8,6 +8,8 @@ partial resets (the `_reset` mask), exact state capture and restore (`get_state`
 world whose physics blows up is reset on its own and counted, never crashing a run.
 """
 
+import dataclasses
+
 import numpy as np
 import torch
 from tensordict import TensorDict
@@ -31,54 +33,88 @@ def directive_range(motion):
   return np.array([0.75 * motion.speed, -0.5]), np.array([1.25 * motion.speed, 0.5])
 
 
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+  """The task a `BatchedQuadrupedEnv` sets its worlds: episodes, pushes, starts, reward.
+
+  The defaults are the plain imitation task (no pushes, every episode started on the
+  motion's own reference); `templates.config.PPOConfig` holds the ones templates train with.
+  """
+
+  max_episode_steps: int = 400
+  """Episode length in control steps (400: 10 s)."""
+  action_scale: float = 0.4
+  """Radians of residual joint target at full action (DeepMimic-style PD targets)."""
+  push_dv: float = 0.0
+  """Training pushes: torso speed change in m/s (0: no pushes)."""
+  push_interval: float = 2.0
+  """Seconds between pushes."""
+  push_duration: float = 0.1
+  """Seconds a push lasts."""
+  init_other_motions: float = 0.0
+  """Fraction of episodes started in other motions, in [0, 1]."""
+  init_noise: float = 0.0
+  """Initial joint angle noise (rad); velocities scale with it."""
+  contact_weight: float = 0.0
+  """Share of the reward for feet down when the reference's are, in [0, 1]."""
+  cycle_speed_weight: float = 0.0
+  """Share of the reward for the forward speed averaged over the last cycle, in [0, 1]."""
+  cycle_speed_grace: float = 0.0
+  """Cycles after a reset that the cycle-mean speed term leaves unscored."""
+  init_other_speeds: bool = False
+  """Start other motions' episodes at random speeds of their range."""
+  init_from_states: float = 0.0
+  """Fraction of episodes started from given states, in [0, 1]: the env's `init_states` (in
+  training, the --init_state_sources templates' own rollouts: what a switch hands over)."""
+  directive_edges: float = 0.0
+  """Fraction of episodes whose speed directive is drawn from the outer tenths of the range."""
+
+
 class BatchedQuadrupedEnv(EnvBase):
   """N worlds of the quadruped imitating `motion`, as one batched TorchRL env.
 
   Actions are in [-1, 1]^12: residual joint targets over the motion's reference
   angles at the current phase, `action_scale` radians at full scale (DeepMimic-style PD
-  targets), clipped to the actuators' ranges.
+  targets), clipped to the actuators' ranges. `config` (an `EnvConfig`; default: its
+  defaults) sets the task; `init_states` are the (K, nq + nv) qpos|qvel rows that
+  `config.init_from_states` starts episodes from.
   """
 
   def __init__(
     self,
     num_worlds=64,
     motion="trot",
-    num_threads=None,
+    config=None,
+    *,
     seed=0,
-    max_episode_steps=400,
-    action_scale=0.4,
-    push_dv=0.0,
-    push_interval=2.0,
-    push_duration=0.1,
-    init_other_motions=0.0,
-    init_noise=0.0,
-    contact_weight=0.0,
-    cycle_speed_weight=0.0,
-    cycle_speed_grace=0.0,
-    init_other_speeds=False,
+    num_threads=None,
     init_states=None,
-    init_from_states=0.0,
-    directive_edges=0.0,
     device="cpu",
   ):
+    config = EnvConfig() if config is None else config
+    if not isinstance(config, EnvConfig):
+      raise TypeError(f"config must be an EnvConfig; got {type(config).__name__}")
     num_worlds = int(num_worlds)
     if num_worlds < 1:
       raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
     super().__init__(device=device, batch_size=torch.Size([num_worlds]))
+    self.config = config
     self.motion = motions.get(motion) if isinstance(motion, str) else motion
     self.num_worlds = num_worlds
-    self.max_episode_steps = int(max_episode_steps)
-    self.action_scale = float(action_scale)
+    self.max_episode_steps = int(config.max_episode_steps)
+    self.action_scale = float(config.action_scale)
+    init_other_motions, init_from_states = config.init_other_motions, config.init_from_states
     if not 0.0 <= init_other_motions <= 1.0:
       raise ValueError(f"init_other_motions is a fraction in [0, 1], got {init_other_motions}")
     # Starting some episodes from other motions' cycles teaches the template to pull
     # into its own cycle from states it would meet after a switch.
     self.init_other_motions = float(init_other_motions)
-    self.init_noise = float(init_noise)
+    self.init_noise = float(config.init_noise)
     # Other motions' starts at a random speed of their directive range (their stride-scaled
     # cycles at that speed) rather than at their nominal speed: a switch hands over a
     # canter running anywhere from 1.35 to 2.25 m/s.
-    self.init_other_speeds = bool(init_other_speeds)
+    self.init_other_speeds = bool(config.init_other_speeds)
+    contact_weight, cycle_speed_weight = config.contact_weight, config.cycle_speed_weight
     if not 0.0 <= contact_weight <= 1.0:
       raise ValueError(f"contact_weight is a fraction in [0, 1], got {contact_weight}")
     # A share of the reward for feet down exactly when the reference's are: the imitation
@@ -95,6 +131,7 @@ class BatchedQuadrupedEnv(EnvBase):
     # Cycles after a reset that the term leaves unscored: entering from another motion's
     # state, a template pressed to be at speed at once falls more often than one given a
     # cycle to come up to it.
+    cycle_speed_grace = config.cycle_speed_grace
     if cycle_speed_grace < 0.0:
       raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {cycle_speed_grace}")
     self._cycle_speed_grace_steps = round(float(cycle_speed_grace) * self._cycle_steps)
@@ -113,13 +150,15 @@ class BatchedQuadrupedEnv(EnvBase):
     # Starts from given states (qpos|qvel rows, e.g. `templates.entry_states`, what other
     # templates' own rollouts pass through): the entries a switch will hand this template.
     self.init_from_states = float(init_from_states)
+    directive_edges = config.directive_edges
     if not 0.0 <= directive_edges <= 1.0:
       raise ValueError(f"directive_edges is a fraction in [0, 1], got {directive_edges}")
     # Episodes whose speed is drawn from the outer tenths of the range: a stride-scaled
     # motion's end strides are the hardest to track, and a uniform draw gives them little.
     self.directive_edges = float(directive_edges)
     self._init_states = None if init_states is None else np.asarray(init_states, np.float64)
-    self.push_dv, self.push_interval, self.push_duration = push_dv, push_interval, push_duration
+    self.push_dv, self.push_interval = config.push_dv, config.push_interval
+    self.push_duration = config.push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.control_timestep = CONTROL_TIMESTEP
 

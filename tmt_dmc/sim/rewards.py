@@ -14,7 +14,7 @@ from tmt_dmc.walkers import quadruped
 
 WEIGHTS = {"pose": 0.45, "velocity": 0.05, "end_effector": 0.15, "root": 0.15, "directive": 0.2}
 SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "directive": 2.0}
-# The optional cycle-mean speed term (`BatchedQuadrupedEnv(cycle_speed_weight=...)`): a
+# The optional cycle-mean speed term (`EnvConfig(cycle_speed_weight=...)`): a
 # steady 0.1 m/s off the directive keeps 0.78 of it, against 0.98 of the directive term.
 SCALES["cycle_speed"] = 25.0
 # (m/s)^2 of vertical root velocity error weighs like this many m^2 of height error: a

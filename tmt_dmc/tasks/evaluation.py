@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from tmt_dmc import planners, tasks, templates
 from tmt_dmc.tensor import storage
-from tmt_dmc.unified import ComposerRunner, UnifiedController
+from tmt_dmc.unified import ComposerRunner, UnifiedController, UnifiedOptions
 
 VOCABULARIES = {
   "hole_jump": ("trot", "canter", "jump"),
@@ -24,9 +24,10 @@ VOCABULARY = VOCABULARIES["hole_jump"]
 def make_controller(vocabulary=VOCABULARY, tensor_path=None, **options):
   """A `UnifiedController` over the shipped templates of `vocabulary` and their tensor
   (`tensor_path`, or the shipped one), checked against the templates' hashes; `options`
-  go to `UnifiedController` (e.g. `route=True, speed_ramp=1.0`)."""
+  are `UnifiedOptions` fields (e.g. `route=True, speed_ramp=1.0`)."""
   loaded = {name: templates.load(name) for name in vocabulary}
-  return UnifiedController(loaded, storage.load_for(loaded, tensor_path), **options)
+  tensor = storage.load_for(loaded, tensor_path)
+  return UnifiedController(loaded, tensor, UnifiedOptions(**options))
 
 
 def make_planner(task, controller, runner):

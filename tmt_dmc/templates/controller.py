@@ -15,6 +15,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import checkpoint, networks
+from tmt_dmc.templates.config import PPOConfig
 
 
 class PhaseClock:
@@ -41,8 +42,9 @@ class TemplateController:
   """A trained template: `act` maps observations to residual actions in [-1, 1]^12."""
 
   def __init__(self, payload, where="checkpoint"):
-    config = payload["config"]
-    self.name = config["motion"]
+    # Every template checkpoint, of any version, reads through the one `PPOConfig.from_dict`.
+    config = PPOConfig.from_dict(payload["config"], where=where)
+    self.name = config.motion
     self.motion = motions.get(self.name)
     expected = payload["metadata"]["motion_hash"]
     if checkpoint.motion_hash(self.motion) != expected:
@@ -51,18 +53,18 @@ class TemplateController:
         f"the installed motion hashes to {checkpoint.motion_hash(self.motion)}); retrain with "
         f"python -m tmt_dmc.templates.train --motion={self.name}"
       )
-    if config["observation_size"] != observations.SIZE:
+    if config.observation_size != observations.SIZE:
       raise ValueError(
-        f"{where}: expects observations of size {config['observation_size']}, "
+        f"{where}: expects observations of size {config.observation_size}, "
         f"this version's are {observations.SIZE}"
       )
-    self.config = config
+    self.config = config  # a PPOConfig
     self.metadata = payload["metadata"]
     self.content_hash = checkpoint.content_hash(payload)
     self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
-    self.action_scale = config["action_scale"]
+    self.action_scale = config.env.action_scale
     self.actor, self.critic, self.normalizer = networks.make_networks(
-      config["observation_size"], hidden=config["hidden"]
+      config.observation_size, hidden=config.hidden
     )
     self.actor.load_state_dict(payload["actor"])
     self.critic.load_state_dict(payload["critic"])

@@ -3,8 +3,8 @@
 After a switch, the destination template takes over from whatever state the source
 template left, and that is not the source's reference: a trained canter runs with its own
 pose errors, speeds and timing. Starting a share of training episodes from states like
-these (`BatchedQuadrupedEnv(init_states=..., init_from_states=...)`) trains a template on
-the very entries the transition tensor will ask of it.
+these (`BatchedQuadrupedEnv(..., EnvConfig(init_from_states=...), init_states=...)`)
+trains a template on the very entries the transition tensor will ask of it.
 """
 
 import collections

@@ -40,7 +40,7 @@ import torch
 from tqdm import tqdm
 
 from tmt_dmc import utils
-from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES, LEGS
 
 SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
@@ -137,15 +137,13 @@ def evaluate(
   """Runs the protocol; returns the figures as a dict."""
   motion = template.motion
   steps = round(seconds / 0.025)
-  env = BatchedQuadrupedEnv(
-    num_worlds=episodes,
-    motion=motion,
-    seed=seed,
+  task = EnvConfig(
     max_episode_steps=steps + 1,
     action_scale=template.action_scale,
     push_dv=push_dv,
     push_interval=push_interval,
   )
+  env = BatchedQuadrupedEnv(episodes, motion, task, seed=seed)
   td = env.reset()
   directives = env.directive.copy()  # each episode's, for the whole episode
   alive = np.ones(episodes, dtype=bool)

@@ -9,6 +9,7 @@ command-line front end.
 
 import collections
 import copy
+import dataclasses
 import os
 import queue
 import threading
@@ -28,8 +29,7 @@ from tqdm import tqdm
 from tmt_dmc import motions, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv
 from tmt_dmc.templates import checkpoint, networks
-
-BACKENDS = ("local", "multiprocess", "ray")
+from tmt_dmc.templates.config import BACKENDS, PPO_KEYS, PPOConfig, RunConfig
 
 
 def make_ray_collector(
@@ -59,7 +59,8 @@ def make_ray_collector(
 
 def worker_env_factories(env_kwargs, num_worlds, seed, num_collectors):
   """Per worker process, a picklable factory of its share of the worlds (`seeded_env`,
-  seed + 1000 k): one physics thread each, since the workers are the parallelism."""
+  seed + 1000 k): one physics thread each, since the workers are the parallelism.
+  env_kwargs: `BatchedQuadrupedEnv`'s motion, config and init_states."""
   import functools
 
   if num_collectors < 1:
@@ -119,107 +120,79 @@ def make_multiprocess_collector(
   )
 
 
-def train(
-  config,
-  run_dir,
-  total_frames,
-  max_hours,
-  resume=False,
-  threads=None,
-  checkpoint_every=10,
-  progress=True,
-  backend="local",
-  ray_address=None,
-  ray_collectors=2,
-  init_from=None,
-  update_threads=None,
-  collectors=2,
-):
-  """Runs PPO; returns the final checkpoint payload (also written to run_dir).
+def train(config, run_dir, run=None, init_from=None):
+  """Runs PPO on a `PPOConfig`; returns the final checkpoint payload (also written to run_dir).
 
-  update_threads: torch threads for the PPO update (default: `threads`, or all cores).
+  run: a `RunConfig` (default: its defaults), the budget and where the run collects. Its backend "local" steps the
+  batched env in this process (no Ray needed); "multiprocess" in `run.collectors` worker
+  processes on this machine (`make_multiprocess_collector`); "ray" runs
+  `run.ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at
+  `run.ray_address` (a new local instance when None), each with its share of the worlds.
+  Its update_threads default to `run.threads`, or all cores.
 
   init_from: a checkpoint payload (e.g. a shipped template) to start from instead of
   random weights; its samples and hours count towards this run's (the cost of a
   template is the whole of its training).
 
-  config["overlap"] (absent: off): collect the next batch while the update runs
-  (`OverlappedCollection`).
-
-  backend: "local" steps the batched env in this process (no Ray needed);
-  "multiprocess" in `collectors` worker processes on this machine
-  (`make_multiprocess_collector`); "ray" runs `ray_collectors` TorchRL `RayCollector`
-  workers on the Ray cluster at `ray_address` (a new local instance when None), each with
-  its share of the worlds.
+  config.overlap: collect the next batch while the update runs (`OverlappedCollection`).
+  config.env.init_from_states > 0: start that fraction of the episodes from rollouts of
+  the shipped templates of `config.init_state_sources` (default: every other motion).
   """
-  torch.manual_seed(config["seed"])
-  np.random.seed(config["seed"])
-  motion = motions.get(config["motion"])
-  env_kwargs = {
-    "motion": config["motion"],
-    "max_episode_steps": config["max_episode_steps"],
-    "action_scale": config["action_scale"],
-    "push_dv": config["push_dv"],
-    "push_interval": config["push_interval"],
-    "init_other_motions": config["init_other_motions"],
-    "init_noise": config["init_noise"],
-    # Absent from the configs of templates trained before it existed.
-    "contact_weight": config.get("contact_weight", 0.0),
-    "cycle_speed_weight": config.get("cycle_speed_weight", 0.0),
-    "cycle_speed_grace": config.get("cycle_speed_grace", 0.0),
-    "init_other_speeds": config.get("init_other_speeds", False),
-    "directive_edges": config.get("directive_edges", 0.0),
-  }
+  if not isinstance(config, PPOConfig):
+    raise TypeError(f"config must be a PPOConfig; got {type(config).__name__}")
+  run = RunConfig() if run is None else run
+  if config.env.init_from_states > 0.0 and config.init_state_sources is None:
+    others = tuple(m for m in motions.MOTIONS if m != config.motion)
+    config = config.replace(init_state_sources=others)
+  torch.manual_seed(config.seed)
+  np.random.seed(config.seed)
+  motion = motions.get(config.motion)
+  env_kwargs = {"motion": config.motion, "config": config.env}
   metadata = {"motion_hash": checkpoint.motion_hash(motion)}
   setup_started = time.time()
-  if config.get("init_from_states", 0.0) > 0.0:
+  if config.env.init_from_states > 0.0:
     # Imported here: only runs that start from other templates' states need them.
     from tmt_dmc.templates import entry_states
 
     env_kwargs["init_states"], metadata["init_state_templates"] = entry_states.template_states(
-      config["init_state_sources"],
-      per_motion=config.get("init_state_rows", 2048),
-      seed=config["seed"],
-      num_worlds=config["num_worlds"],
-      num_threads=threads,
+      list(config.init_state_sources),
+      per_motion=config.init_state_rows,
+      seed=config.seed,
+      num_worlds=config.num_worlds,
+      num_threads=run.threads,
     )
-    env_kwargs["init_from_states"] = config["init_from_states"]
   setup_seconds = time.time() - setup_started
-  actor, critic, normalizer = networks.make_networks(
-    config["observation_size"], hidden=config["hidden"]
-  )
-  if backend not in BACKENDS:
-    raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
-  overlap = bool(config.get("overlap", False))
-  if overlap and backend != "local":
+  actor, critic, normalizer = networks.make_networks(config.observation_size, hidden=config.hidden)
+  if run.backend not in BACKENDS:
+    raise ValueError(f"backend must be one of {BACKENDS}; got {run.backend!r}")
+  if config.overlap and run.backend != "local":
     raise ValueError("overlap (collection beside the update) is for the local backend")
   # Overlapped, the collector acts with its own copy, which the update does not touch.
-  collect_actor = copy.deepcopy(actor) if overlap else actor
+  collect_actor = copy.deepcopy(actor) if config.overlap else actor
 
   def make_collector(seed, frames_per_batch, remaining):
-    if backend == "ray":
+    worlds = config.num_worlds
+    if run.backend == "ray":
       return make_ray_collector(
         actor,
         env_kwargs,
-        config["num_worlds"],
+        worlds,
         seed,
         frames_per_batch,
         remaining,
-        ray_address,
-        ray_collectors,
+        run.ray_address,
+        run.ray_collectors,
       )
-    if backend == "multiprocess":
+    if run.backend == "multiprocess":
       return make_multiprocess_collector(
-        actor, env_kwargs, config["num_worlds"], seed, frames_per_batch, remaining, collectors
+        actor, env_kwargs, worlds, seed, frames_per_batch, remaining, run.collectors
       )
     env = BatchedQuadrupedEnv(
-      num_worlds=config["num_worlds"],
-      num_threads=threads or os.cpu_count(),
-      seed=seed,
-      **env_kwargs,
+      worlds, seed=seed, num_threads=run.threads or os.cpu_count(), **env_kwargs
     )
     return local_collector(env, collect_actor, frames_per_batch, remaining)
 
+  update_threads = run.update_threads or run.threads or os.cpu_count()
   return optimize(
     config,
     run_dir,
@@ -227,17 +200,12 @@ def train(
     critic,
     normalizer,
     make_collector,
-    total_frames,
-    max_hours,
-    resume=resume,
-    checkpoint_every=checkpoint_every,
-    progress=progress,
-    name=config["motion"],
+    dataclasses.replace(run, update_threads=update_threads),
+    name=config.motion,
     metadata=metadata,
     init_from=init_from,
-    update_threads=update_threads or threads or os.cpu_count(),
     setup_seconds=setup_seconds,
-    collect_policy=collect_actor if overlap else None,
+    collect_policy=collect_actor if config.overlap else None,
   )
 
 
@@ -365,6 +333,15 @@ class OverlappedCollection:
     self._collector.shutdown()
 
 
+def _stored_config(config, stored, where):
+  """A checkpoint's `config` dict as `config` is given: a template's through
+  `PPOConfig.from_dict` (older checkpoints lack the settings added since), a baseline's
+  dict as it is."""
+  if isinstance(config, PPOConfig):
+    return PPOConfig.from_dict(stored, where=where).to_dict()
+  return dict(stored)
+
+
 def optimize(
   config,
   run_dir,
@@ -372,32 +349,33 @@ def optimize(
   critic,
   normalizer,
   make_collector,
-  total_frames,
-  max_hours,
-  resume=False,
-  checkpoint_every=10,
-  progress=True,
+  run,
   name="ppo",
   metadata=None,
   init_from=None,
-  update_threads=None,
   setup_seconds=0.0,
   collect_policy=None,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
   make_collector(seed, frames_per_batch, remaining_frames) builds the TorchRL collector
-  once the run knows where it starts (a resumed run collects with a new seed). config
-  needs the PPO settings (`seed`, `num_worlds`, `steps_per_batch`, `epochs`,
-  `minibatch`, `learning_rate`, `gamma`, `lmbda`, `clip_epsilon`, `entropy_coef`) and is
-  stored in the checkpoint, whose `metadata` gets `samples`, `wall_hours` and the extra
-  `metadata` given. update_threads: torch threads for the update (default: the
-  caller's). setup_seconds: time the caller spent preparing this run (e.g. entry states),
-  counted in its wall hours. collect_policy: a copy of `actor` that the collector
-  built by make_collector acts with; given, collection overlaps the update
+  once the run knows where it starts (a resumed run collects with a new seed). config: a
+  `PPOConfig`, or a baseline's dict config with the `PPO_KEYS` settings; it is stored in
+  the checkpoint (as a dict), whose `metadata` gets `samples`, `wall_hours` and the extra
+  `metadata` given. run: a `RunConfig` (total_frames, max_hours, resume,
+  checkpoint_every, progress; update_threads, the torch threads for the update, default
+  the caller's). setup_seconds: time the caller spent preparing this run (e.g. entry
+  states), counted in its wall hours. collect_policy: a copy of `actor` that the
+  collector built by make_collector acts with; given, collection overlaps the update
   (`OverlappedCollection`). Returns the final checkpoint payload (also in
   run_dir/checkpoint.pt).
   """
+  typed, config = config, config.to_dict() if isinstance(config, PPOConfig) else dict(config)
+  missing = [key for key in PPO_KEYS if key not in config]
+  if missing:
+    raise ValueError(f"optimize: the config lacks the PPO settings {missing}")
+  total_frames, max_hours, resume = run.total_frames, run.max_hours, run.resume
+  checkpoint_every, update_threads = run.checkpoint_every, run.update_threads
   overlap = collect_policy is not None
   if overlap and config["entropy_coef"] > 0.0:
     # TanhNormal's entropy is estimated by sampling torch's global generator, which the
@@ -424,11 +402,11 @@ def optimize(
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
   metadata = dict(metadata or {})
   if init_from is not None and not resume:
+    start = _stored_config(typed, init_from["config"], "init_from")
     for key in ("observation_size", "hidden", "action_scale"):
-      if init_from["config"].get(key) != config.get(key):
+      if start.get(key) != config.get(key):
         raise ValueError(
-          f"init_from: the checkpoint has {key}={init_from['config'].get(key)!r}, this run "
-          f"{config.get(key)!r}"
+          f"init_from: the checkpoint has {key}={start.get(key)!r}, this run {config.get(key)!r}"
         )
     actor.load_state_dict(init_from["actor"])
     critic.load_state_dict(init_from["critic"])
@@ -441,8 +419,9 @@ def optimize(
     if not os.path.exists(checkpoint_path):
       raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint_path}")
     state = checkpoint.load(checkpoint_path)
-    if state["config"] != config:
-      differing = sorted(k for k in config if state["config"].get(k) != config[k])
+    stored = _stored_config(typed, state["config"], checkpoint_path)
+    if stored != config:
+      differing = sorted(k for k in config.keys() | stored.keys() if stored.get(k) != config.get(k))
       raise ValueError(f"--resume: {checkpoint_path} was trained with other settings: {differing}")
     actor.load_state_dict(state["actor"])
     critic.load_state_dict(state["critic"])
@@ -491,7 +470,7 @@ def optimize(
       out.update(optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state())
     return out
 
-  bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not progress)
+  bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not run.progress)
   started = time.time() - wall_seconds
   timings = {}
   # Whole iterations (logging and checkpoints included) of late, to keep within the budget.

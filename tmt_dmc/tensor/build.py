@@ -15,34 +15,17 @@ import time
 import torch
 from absl import app, flags
 
+from tmt_dmc import config as settings
 from tmt_dmc import motions, templates
-from tmt_dmc.tensor import population, storage, transitions
+from tmt_dmc.tensor import population, storage
+from tmt_dmc.tensor.population import PopulationConfig
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
 flags.DEFINE_string("out", None, "Tensor file (default tmt_dmc/tensor/data/<vocab>.npz).")
 flags.DEFINE_integer("cells", 24, "Phase cells along both the source and destination axes.")
-flags.DEFINE_integer("repetitions", 4, "Samples per (phi, omega) cell.")
-flags.DEFINE_integer("seed", 0, "Seed.")
-flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
-flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
-flags.DEFINE_integer(
-  "workers", None, "--backend=local: chunks simulated at once, on threads (default: one per core)."
-)
-flags.DEFINE_integer(
-  "steady_speed_bins",
-  transitions.STEADY_SPEED_BINS,
-  "Measure each destination's 'stable' thresholds in this many bins of its speed range.",
-)
-flags.DEFINE_bool(
-  "source_jitter",
-  False,
-  "Beyond the paper: switch anywhere in each source cell (where the controller's switches "
-  "land), not at its grid phase.",
-)
-flags.DEFINE_bool("resume", True, "Continue a partly built file instead of starting over.")
-flags.DEFINE_enum("backend", "local", ["local", "ray"], "Where to simulate.")
-flags.DEFINE_string("address", None, "--backend=ray: the cluster's address (default: start one).")
+# The rest, from the fields of `PopulationConfig`: names, defaults and help.
+settings.define_flags(PopulationConfig, exclude=("source_cells", "destination_cells"))
 
 
 def main(argv):
@@ -55,23 +38,10 @@ def main(argv):
   loaded = {name: templates.load(name) for name in vocabulary}
   path = FLAGS.out or storage.default_path(vocabulary)
   started = time.time()
-  tensor = population.populate(
-    loaded,
-    vocabulary,
-    FLAGS.cells,
-    FLAGS.cells,
-    FLAGS.repetitions,
-    seed=FLAGS.seed,
-    num_worlds=FLAGS.num_worlds,
-    path=path,
-    resume=FLAGS.resume,
-    num_threads=FLAGS.threads,
-    workers=FLAGS.workers,
-    backend=FLAGS.backend,
-    ray_address=FLAGS.address,
-    steady_speed_bins=FLAGS.steady_speed_bins,
-    source_jitter=FLAGS.source_jitter,
+  config = settings.from_flags(
+    PopulationConfig, source_cells=FLAGS.cells, destination_cells=FLAGS.cells
   )
+  tensor = population.populate(loaded, vocabulary, config, path=path)
   summary = {
     "path": os.path.relpath(path),
     "fill_fraction": tensor.fill_fraction(),

@@ -18,39 +18,26 @@ import os
 import torch
 from absl import app, flags
 
+from tmt_dmc import config as settings
 from tmt_dmc import templates, utils
 from tmt_dmc.tensor import evaluation, storage, transitions, verification
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
-from tmt_dmc.unified import SELECTIONS, UnifiedController
+from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
 flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
-flags.DEFINE_integer("seed", 0, "Seed.")
-flags.DEFINE_enum("selection", "quality", list(SELECTIONS), "How the switch timing is chosen.")
-flags.DEFINE_float("max_wait_s", 2.0, "Longest wait for the chosen source phase.")
+flags.DEFINE_integer("seed", 0, "Seed of the trials and of the controller's own draws.")
 flags.DEFINE_list("preferences", None, evaluation.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
-flags.DEFINE_bool("route", False, "Follow multi-hop routes where they are more reliable.")
-flags.DEFINE_float(
-  "route_max_s",
-  None,
-  "--route: only routes whose destination is expected to have settled within this many seconds.",
-)
 flags.DEFINE_string(
   "route_reliability",
   None,
   "--route: rate routes by the success rates of this tensor.evaluate JSON (measure them "
   "with another --seed) instead of the tensor's alive fractions.",
-)
-flags.DEFINE_float(
-  "speed_ramp",
-  None,
-  "Beyond the paper: after a switch, raise the speed directive from the walker's own speed "
-  "at this rate (m/s per s); unset: the requested speed at once, the paper's protocol.",
 )
 flags.DEFINE_float(
   "delta",
@@ -62,28 +49,9 @@ flags.DEFINE_string(
   None,
   "--selection=verified: the verification file (default: the tensor's, <tensor>_verified.npz).",
 )
-flags.DEFINE_bool(
-  "nearest_phase",
-  False,
-  "Beyond the paper: switch at the control step nearest the chosen cell's grid phase "
-  "(within a source cycle), not the first that rounds to it.",
-)
-flags.DEFINE_integer(
-  "speed_bins",
-  None,
-  "Beyond the paper: plan each request on tables of the samples whose destination speed lay "
-  "in the same B-th of its range as the speed asked (needs a tensor that records speeds).",
-)
-flags.DEFINE_integer(
-  "speed_reach", 0, "--speed_bins: also count the samples of this many bins either side."
-)
-flags.DEFINE_float(
-  "speed_outside",
-  0.0,
-  "--speed_bins: the weight, in [0, 1], of the samples of the other bins (0: left out; 1: "
-  "every sample alike, as the paper's Q).",
-)
-flags.DEFINE_float("value_threshold", None, "--selection=value: switch once V reaches this.")
+# The controller's options, from the fields of `UnifiedOptions` (--seed above seeds both the
+# trials and the controller).
+settings.define_flags(UnifiedOptions, exclude=("seed",))
 flags.DEFINE_integer(
   "steady_speed_bins",
   transitions.STEADY_SPEED_BINS,
@@ -138,24 +106,11 @@ def main(argv):
       tables = compute_quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
-  controller = UnifiedController(
-    loaded,
-    tensor,
-    tables=tables,
-    selection=FLAGS.selection,
-    preferences=preferences,  # the speed bins' tables are computed with them too
-    max_wait_s=FLAGS.max_wait_s,
-    value_threshold=FLAGS.value_threshold,
-    route=FLAGS.route,
-    route_max_s=FLAGS.route_max_s,
-    route_reliability=reliability,
-    speed_ramp=FLAGS.speed_ramp,
-    seed=FLAGS.seed,
-    nearest_phase=FLAGS.nearest_phase,
-    speed_bins=FLAGS.speed_bins,
-    speed_reach=FLAGS.speed_reach,
-    speed_outside=FLAGS.speed_outside,
+  # The speed bins' tables are computed with the preferences too.
+  options = settings.from_flags(
+    UnifiedOptions, preferences=preferences, route_reliability=reliability
   )
+  controller = UnifiedController(loaded, tensor, options, tables=tables)
   pairs = evaluation.evaluate_pairs(
     controller,
     vocabulary,

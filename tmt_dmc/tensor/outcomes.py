@@ -18,7 +18,7 @@ Optional (None in tensors built before it was recorded):
 
   speed     float  the destination's forward-speed directive of the sample, m/s (NaN
                    where not filled), for queries at the speed asked (`quality`'s
-                   `sample_mask`, `UnifiedController(speed_bins=...)`).
+                   `sample_mask`, `UnifiedOptions(speed_bins=...)`).
 
 Diagonal entries (m == n) are unused and never filled. `metadata` is a free-form,
 JSON-serializable dict (template hashes, seed, code version, β, δ, ...).

@@ -9,10 +9,12 @@ run, bit for bit.
 """
 
 import concurrent.futures
+import dataclasses
 import itertools
 import os
 import queue
 import time
+import typing
 
 import numpy as np
 import torch
@@ -35,95 +37,137 @@ def sample_chunks(tensor, num_worlds, seed):
   return [samples[k : k + num_worlds] for k in range(0, len(samples), num_worlds)]
 
 
-def populate(
-  templates,
-  vocabulary,
-  source_cells=24,
-  destination_cells=24,
-  repetitions=4,
-  seed=0,
-  num_worlds=256,
-  path=None,
-  resume=True,
-  progress=True,
-  warmup_s=1.0,
-  horizon_s=5.0,
-  num_threads=None,
-  workers=None,
-  max_chunks=None,
-  backend="local",
-  ray_address=None,
-  steady_speed_bins=transitions.STEADY_SPEED_BINS,
-  source_jitter=False,
-  _fail_once=None,
-):
+@dataclasses.dataclass(frozen=True)
+class PopulationConfig:
+  """How a transition tensor is populated. The grid, seed and source jitter are recorded in
+  the tensor, and a resumed file must match them; the rest says where and how the chunks
+  are simulated, which does not change the tensor, bit for bit."""
+
+  source_cells: int = 24
+  """Source phase cells φ."""
+  destination_cells: int = 24
+  """Destination phase cells ω."""
+  repetitions: int = 4
+  """Samples per (phi, omega) cell."""
+  seed: int = 0
+  """Seed."""
+  num_worlds: int = 256
+  """Samples simulated together."""
+  warmup_s: float = 1.0
+  """Seconds the source template plays before the switch."""
+  horizon_s: float = 5.0
+  """Seconds the destination template is scored after the switch."""
+  steady_speed_bins: int = transitions.STEADY_SPEED_BINS
+  """Measure each destination's 'stable' thresholds in this many bins of its speed range."""
+  source_jitter: bool = False
+  """Beyond the paper: switch anywhere in each source cell (where the controller's switches
+  land), not at its grid phase."""
+  resume: bool = True
+  """Continue a partly built file instead of starting over."""
+  backend: typing.Literal["local", "ray"] = "local"
+  """Where to simulate: here (local), or on a Ray cluster (ray)."""
+  num_threads: int | None = dataclasses.field(default=None, metadata={"flag": "threads"})
+  """Physics threads (default: all cores)."""
+  workers: int | None = None
+  """--backend=local: chunks simulated at once, on threads (default: one per core)."""
+  ray_address: str | None = dataclasses.field(default=None, metadata={"flag": "address"})
+  """--backend=ray: the cluster's address (default: start one)."""
+  max_chunks: int | None = dataclasses.field(default=None, metadata={"flag": None})
+  """Stop after simulating this many chunks (None: until done), as a kill would."""
+  progress: bool = dataclasses.field(default=True, metadata={"flag": None})
+  """Show a progress bar."""
+
+
+def populate(templates, vocabulary, config=None, path=None, _fail_once=None):
   """Fills (or resumes filling) a `TransitionTensor`; returns it, saved at `path` if given.
 
-  backend: "local" simulates the chunks here, `workers` chunks at a time (default: one
-  per core), each worker thread with its own worlds on num_threads // workers physics
-  threads; "ray" sends each chunk (a shard: samples of several pairs and phase cells)
-  to the Ray cluster at `ray_address` (a new local instance when None), where a shard
-  whose worker dies is retried. Both give the same tensor, bit for bit. `_fail_once`
-  (tests only) names a file whose absence makes the first Ray worker to see it die
-  mid-shard. source_jitter (beyond the paper): each sample switches at a source phase drawn
-  uniformly from its cell, where the controller's control-step switches land, instead of
-  at the cell's grid phase (`tensor.verification`).
+  config: a `PopulationConfig` (default: its defaults). Its backend "local" simulates the
+  chunks here, `workers` chunks at a time (default: one per core), each worker thread with
+  its own worlds on num_threads // workers physics threads; "ray" sends each chunk (a
+  shard: samples of several pairs and phase cells) to the Ray cluster at `ray_address` (a
+  new local instance when None), where a shard whose worker dies is retried. Both give the
+  same tensor, bit for bit. `_fail_once` (tests only) names a file whose absence makes the
+  first Ray worker to see it die mid-shard. source_jitter (beyond the paper): each sample
+  switches at a source phase drawn uniformly from its cell, where the controller's
+  control-step switches land, instead of at the cell's grid phase (`tensor.verification`).
   """
+  config = PopulationConfig() if config is None else config
+  if not isinstance(config, PopulationConfig):
+    raise TypeError(f"config must be a PopulationConfig; got {type(config).__name__}")
   vocabulary = tuple(vocabulary)
   missing = [name for name in vocabulary if name not in templates]
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
   hashes = storage.template_hashes(templates, vocabulary)
   started = time.time()
-  if path and resume and os.path.exists(path):
-    tensor = storage.load(path, expected_templates=hashes)
-    grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
-    jitter = bool(tensor.metadata.get("source_jitter", False))
-    if (
-      grid != (source_cells, destination_cells, repetitions)
-      or tensor.metadata["seed"] != seed
-      or jitter != bool(source_jitter)
-    ):
-      raise ValueError(
-        f"{path} holds a tensor of grid {grid}, seed {tensor.metadata['seed']} and source "
-        f"jitter {jitter}; asked for {(source_cells, destination_cells, repetitions)}, seed "
-        f"{seed} and source jitter {bool(source_jitter)}: delete the file or "
-        "pass the same settings"
-      )
+  if path and config.resume and os.path.exists(path):
+    tensor = _resumed(path, hashes, config)
   else:
-    steady = transitions.steady_state(
-      templates, vocabulary, seed=seed, num_threads=num_threads, speed_bins=steady_speed_bins
+    tensor = _empty(templates, vocabulary, hashes, config)
+  return _fill(tensor, templates, vocabulary, config, path, started, _fail_once)
+
+
+def _resumed(path, hashes, config):
+  """The partly built tensor at `path`, checked to be of `config`'s grid, seed and jitter."""
+  tensor = storage.load(path, expected_templates=hashes)
+  grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
+  asked = (config.source_cells, config.destination_cells, config.repetitions)
+  jitter = bool(tensor.metadata.get("source_jitter", False))
+  if (
+    grid != asked or tensor.metadata["seed"] != config.seed or jitter != bool(config.source_jitter)
+  ):
+    raise ValueError(
+      f"{path} holds a tensor of grid {grid}, seed {tensor.metadata['seed']} and source "
+      f"jitter {jitter}; asked for {asked}, seed {config.seed} and source jitter "
+      f"{bool(config.source_jitter)}: delete the file or pass the same settings"
     )
-    tensor = TransitionTensor.empty(
-      vocabulary,
-      source_cells,
-      destination_cells,
-      repetitions,
-      metadata={
-        "templates": hashes,
-        "seed": seed,
-        "source_jitter": bool(source_jitter),
-        "code_version": utils.code_version(),
-        # Per destination: effort normalizer and what "stable" means for it.
-        "steady_state": steady,
-        "warmup_s": warmup_s,
-        "horizon_s": horizon_s,
-        "num_worlds": num_worlds,
-      },
-    )
+  return tensor
+
+
+def _empty(templates, vocabulary, hashes, config):
+  """A new tensor of `config`'s grid, with the destinations' steady-state statistics."""
+  steady = transitions.steady_state(
+    templates,
+    vocabulary,
+    seed=config.seed,
+    num_threads=config.num_threads,
+    speed_bins=config.steady_speed_bins,
+  )
+  return TransitionTensor.empty(
+    vocabulary,
+    config.source_cells,
+    config.destination_cells,
+    config.repetitions,
+    metadata={
+      "templates": hashes,
+      "seed": config.seed,
+      "source_jitter": bool(config.source_jitter),
+      "code_version": utils.code_version(),
+      # Per destination: effort normalizer and what "stable" means for it.
+      "steady_state": steady,
+      "warmup_s": config.warmup_s,
+      "horizon_s": config.horizon_s,
+      "num_worlds": config.num_worlds,
+    },
+  )
+
+
+def _fill(tensor, templates, vocabulary, config, path, started, fail_once):
+  """Simulates the chunks of `tensor` not filled yet, saving after each; returns it."""
+  num_worlds, seed = config.num_worlds, config.seed
   steady = tensor.metadata["steady_state"]
   # Wall-clock seconds spent populating, summed over resumed runs: the tensor's cost.
   spent_before = float(tensor.metadata.get("population_wall_s", 0.0))
   chunks = sample_chunks(tensor, num_worlds, seed)
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
-  if max_chunks is not None:
-    todo = todo[:max_chunks]
+  if config.max_chunks is not None:
+    todo = todo[: config.max_chunks]
   bar = tqdm(
     total=len(chunks),
     initial=len(chunks) - len(todo),
     unit="chunk",
     desc="populating",
-    disable=not progress,
+    disable=not config.progress,
   )
 
   def record(k, outcome):
@@ -151,17 +195,18 @@ def populate(
   settings = {
     "num_worlds": num_worlds,
     "seed": seed,
-    "warmup_s": warmup_s,
-    "horizon_s": horizon_s,
+    "warmup_s": config.warmup_s,
+    "horizon_s": config.horizon_s,
     "steady": steady,
     "vocabulary": vocabulary,
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
-    "source_jitter": bool(source_jitter),
+    "source_jitter": bool(config.source_jitter),
   }
+  backend, num_threads = config.backend, config.num_threads
   try:
     if backend == "local":
-      workers = min(workers or num_threads or os.cpu_count() or 1, max(len(todo), 1))
+      workers = min(config.workers or num_threads or os.cpu_count() or 1, max(len(todo), 1))
       local = LocalWorkers(vocabulary, num_worlds, seed, num_threads, workers)
       try:
         for k, outcome in local.run(templates, chunks, todo, settings):
@@ -172,7 +217,7 @@ def populate(
       from tmt_dmc.tensor import ray_backend
 
       for k, outcome in ray_backend.run_chunks(
-        templates, chunks, todo, settings, ray_address, fail_once=_fail_once
+        templates, chunks, todo, settings, config.ray_address, fail_once=fail_once
       ):
         record(k, outcome)
     else:

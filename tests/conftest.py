@@ -1,0 +1,72 @@
+"""The tiny configurations the tests share: a few worlds, a few steps, small networks.
+
+Fixtures return frozen settings; a test changes one with `.replace(...)` (`PPOConfig`'s
+takes its `env` fields by name too) or `dataclasses.replace`.
+"""
+
+import dataclasses
+
+import pytest
+
+from tmt_dmc.sim import EnvConfig
+from tmt_dmc.templates.config import PPOConfig, RunConfig
+from tmt_dmc.tensor.population import PopulationConfig
+
+# A template trained for a few hundred frames: 16 worlds, 16 steps a batch, 2x32 networks,
+# on the training task without pushes (short episodes, some started in other motions).
+TINY_PPO = PPOConfig(
+  num_worlds=16,
+  steps_per_batch=16,
+  epochs=2,
+  minibatch=128,
+  hidden=(32, 32),
+  env=EnvConfig(max_episode_steps=100, init_other_motions=0.2, init_noise=0.03),
+)
+# The untrained stand-ins of the population tests: 8 worlds, one epoch, 2x16 networks, on
+# the plain imitation task (no pushes, no noise, every episode on the motion's own cycle).
+TINY_TEMPLATE_PPO = PPOConfig(
+  num_worlds=8,
+  steps_per_batch=8,
+  epochs=1,
+  minibatch=64,
+  hidden=(16, 16),
+  env=EnvConfig(max_episode_steps=50),
+)
+# A run of a few iterations: no progress bar, no time limit to speak of.
+TINY_RUN = RunConfig(total_frames=256, max_hours=1.0, progress=False)
+# A 2x2 grid, 2 samples a cell, short warm-up and horizon.
+TINY_POPULATION = PopulationConfig(
+  source_cells=2,
+  destination_cells=2,
+  repetitions=2,
+  seed=3,
+  num_worlds=4,
+  warmup_s=0.25,
+  horizon_s=1.5,
+  progress=False,
+)
+
+
+@pytest.fixture(scope="session")
+def tiny_ppo():
+  return TINY_PPO
+
+
+@pytest.fixture(scope="session")
+def tiny_template_ppo():
+  return TINY_TEMPLATE_PPO
+
+
+@pytest.fixture(scope="session")
+def tiny_run():
+  """A function of the frames (and any other `RunConfig` fields) giving a tiny run."""
+
+  def run(total_frames=TINY_RUN.total_frames, **changes):
+    return dataclasses.replace(TINY_RUN, total_frames=total_frames, **changes)
+
+  return run
+
+
+@pytest.fixture(scope="session")
+def tiny_population():
+  return TINY_POPULATION
