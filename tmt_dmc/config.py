@@ -52,7 +52,8 @@ class Setting:
 
 @functools.cache
 def field_docs(cls):
-  """{field name: docstring} of a dataclass, from the string under each field in its source."""
+  """{field name: docstring} of a dataclass, from the string under each field in its source
+  (whitespace collapsed: one paragraph, as flag help)."""
   tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
   body = tree.body[0].body
   docs = {}
@@ -64,7 +65,7 @@ def field_docs(cls):
       and isinstance(following.value, ast.Constant)
       and isinstance(following.value.value, str)
     ):
-      docs[statement.target.id] = inspect.cleandoc(following.value.value)
+      docs[statement.target.id] = " ".join(following.value.value.split())  # one paragraph
   return docs
 
 

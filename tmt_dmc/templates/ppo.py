@@ -123,10 +123,10 @@ def make_multiprocess_collector(
 def train(config, run_dir, run=None, init_from=None):
   """Runs PPO on a `PPOConfig`; returns the final checkpoint payload (also written to run_dir).
 
-  run: a `RunConfig` (default: its defaults), the budget and where the run collects. Its backend "local" steps the
-  batched env in this process (no Ray needed); "multiprocess" in `run.collectors` worker
-  processes on this machine (`make_multiprocess_collector`); "ray" runs
-  `run.ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at
+  run: a `RunConfig` (default: its defaults), the budget and where the run collects. Its
+  backend "local" steps the batched env in this process (no Ray needed); "multiprocess"
+  in `run.collectors` worker processes on this machine (`make_multiprocess_collector`);
+  "ray" runs `run.ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at
   `run.ray_address` (a new local instance when None), each with its share of the worlds.
   Its update_threads default to `run.threads`, or all cores.
 
@@ -370,7 +370,8 @@ def optimize(
   (`OverlappedCollection`). Returns the final checkpoint payload (also in
   run_dir/checkpoint.pt).
   """
-  typed, config = config, config.to_dict() if isinstance(config, PPOConfig) else dict(config)
+  # From here on `config` is the dict the checkpoint stores; `given` what the caller passed.
+  given, config = config, config.to_dict() if isinstance(config, PPOConfig) else dict(config)
   missing = [key for key in PPO_KEYS if key not in config]
   if missing:
     raise ValueError(f"optimize: the config lacks the PPO settings {missing}")
@@ -402,7 +403,7 @@ def optimize(
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
   metadata = dict(metadata or {})
   if init_from is not None and not resume:
-    start = _stored_config(typed, init_from["config"], "init_from")
+    start = _stored_config(given, init_from["config"], "init_from")
     for key in ("observation_size", "hidden", "action_scale"):
       if start.get(key) != config.get(key):
         raise ValueError(
@@ -419,7 +420,7 @@ def optimize(
     if not os.path.exists(checkpoint_path):
       raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint_path}")
     state = checkpoint.load(checkpoint_path)
-    stored = _stored_config(typed, state["config"], checkpoint_path)
+    stored = _stored_config(given, state["config"], checkpoint_path)
     if stored != config:
       differing = sorted(k for k in config.keys() | stored.keys() if stored.get(k) != config.get(k))
       raise ValueError(f"--resume: {checkpoint_path} was trained with other settings: {differing}")
