@@ -152,11 +152,11 @@ def parse_schedule(steps):
   schedule = []
   for text in steps:
     vocabulary = tuple(m.strip() for m in str(text).split("+") if m.strip())
-    unknown = [m for m in vocabulary if m not in motions.MOTIONS]
+    unknown = [m for m in vocabulary if m not in motions.names()]
     if unknown:
       raise ValueError(
         f"vocabulary step {text!r} has unknown motions {unknown}; "
-        f"valid: {', '.join(motions.MOTIONS)}"
+        f"valid: {', '.join(motions.names())}"
       )
     try:
       common.check_vocabulary(vocabulary)

@@ -136,4 +136,6 @@ def read_npz(path, expected):
     with archive:
       return {key: archive[key] for key in archive.files}
   except unreadable as error:
-    raise ValueError(f"{path}: not readable as {expected}; truncated or corrupt? ({error})") from error
+    raise ValueError(
+      f"{path}: not readable as {expected}; truncated or corrupt? ({error})"
+    ) from error

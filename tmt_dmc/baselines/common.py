@@ -348,9 +348,9 @@ def train_policy(
 
 def check_vocabulary(vocabulary):
   vocabulary = tuple(vocabulary)
-  unknown = [m for m in vocabulary if m not in motions.MOTIONS]
+  unknown = [m for m in vocabulary if m not in motions.names()]
   if unknown:
-    raise ValueError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
+    raise ValueError(f"unknown motions {unknown}; valid: {', '.join(motions.names())}")
   if len(vocabulary) < 2 or len(set(vocabulary)) != len(vocabulary):
     raise ValueError(f"a vocabulary needs two or more distinct motions; got {vocabulary}")
   return vocabulary

@@ -72,8 +72,9 @@ class _Reference:
 
   speed = 1.0
 
-  def __init__(self, state):
+  def __init__(self, state, character):
     self._state = state
+    self.character = character  # the worlds' character's name, as a `Motion` has
 
   # `speed` is accepted and ignored: the stitched reference is already per world.
   def joint_angles(self, phase, speed=None):
@@ -315,7 +316,7 @@ class StitchedReference:
     index = worlds.index
     qpos, qvel = worlds.physics.qpos, worlds.physics.qvel
     terms = rewards.imitation_terms(
-      _Reference(self.reference()),
+      _Reference(self.reference(), worlds.character.name),
       None,
       worlds.directive,
       qpos[:, index.root_qpos],

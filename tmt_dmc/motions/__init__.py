@@ -18,7 +18,14 @@ import dataclasses
 import functools
 
 from tmt_dmc.motions import kinematics, registry
-from tmt_dmc.motions.clip import FORMAT_VERSION, clip_path, load_clip, save_clip
+from tmt_dmc.motions.clip import (
+  FORMAT_VERSION,
+  clip_arrays,
+  clip_path,
+  load_clip,
+  motion_from_arrays,
+  save_clip,
+)
 from tmt_dmc.motions.gait import Gait, GaitParameters, ballistic_knots
 from tmt_dmc.motions.library import (
   MOTIONS,
@@ -76,11 +83,13 @@ __all__ = [
   "builtin",
   "check_names",
   "check_phase",
+  "clip_arrays",
   "clip_path",
   "get",
   "is_clip_path",
   "kinematics",
   "load_clip",
+  "motion_from_arrays",
   "names",
   "names_from_flag",
   "num_samples",

@@ -54,6 +54,18 @@ def clip_path(name):
   return os.path.join(CLIPS_DIR, f"{name}.npz")
 
 
+def clip_arrays(motion):
+  """The clip format's arrays of `motion`, as a dict (what `save_clip` writes)."""
+  if not isinstance(motion, Motion):
+    raise TypeError(f"a clip needs a Motion; got {type(motion).__name__}")
+  arrays = {key: np.asarray(motion.samples[key]) for key in ARRAY_KEYS}
+  arrays["name"] = np.array(motion.name)
+  arrays["period"] = np.array(motion.period, dtype=np.float64)
+  arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+  arrays["character"] = np.array(motion.character)
+  return arrays
+
+
 def save_clip(motion, path):
   """Writes `motion` to `path` as an `.npz` clip, atomically.
 
@@ -61,15 +73,8 @@ def save_clip(motion, path):
     motion: a `Motion`.
     path: the file to write (used as given: no ".npz" is appended).
   """
-  if not isinstance(motion, Motion):
-    raise TypeError(f"save_clip needs a Motion; got {type(motion).__name__}")
-  path = os.fspath(path)
-  arrays = {key: motion.samples[key] for key in ARRAY_KEYS}
-  arrays["name"] = np.array(motion.name)
-  arrays["period"] = np.array(motion.period, dtype=np.float64)
-  arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
-  arrays["character"] = np.array(motion.character)
-  with utils.atomic_write(path) as file:
+  arrays = clip_arrays(motion)
+  with utils.atomic_write(os.fspath(path)) as file:
     np.savez_compressed(file, **arrays)
 
 
@@ -92,7 +97,12 @@ def load_clip(path):
   path = os.fspath(path)
   if not os.path.exists(path):
     raise FileNotFoundError(f"no clip at {path}")
-  arrays = utils.read_npz(path, "an .npz clip archive")
+  return motion_from_arrays(utils.read_npz(path, "an .npz clip archive"), path)
+
+
+def motion_from_arrays(arrays, path):
+  """The `Motion` of a dict in the clip format (a clip file's or a checkpoint's), validated;
+  errors name `path`, where the arrays came from."""
   missing = [key for key in ARRAY_KEYS + SCALAR_KEYS if key not in arrays]
   if missing:
     raise ValueError(

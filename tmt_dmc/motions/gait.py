@@ -458,6 +458,4 @@ class Gait:
 
   def motion(self, num_samples=DEFAULT_SAMPLES):
     """The cycle tabulated at `num_samples` phases, as a `Motion`."""
-    return Motion(
-      self.name, self.period, self.samples(num_samples), character=self.character.name
-    )
+    return Motion(self.name, self.period, self.samples(num_samples), character=self.character.name)

@@ -19,8 +19,7 @@ from tmt_dmc.motions.gait import (
 CHARACTER = characters.get("quadruped")
 # Root height at which the home pose (0, 0.9, -1.8) puts the feet exactly on the ground.
 STAND_BODY_HEIGHT = float(
-  CHARACTER.foot_radius
-  - CHARACTER.limbs.leg_fk("front_left", CHARACTER.nominal_pose()[:3])[2]
+  CHARACTER.foot_radius - CHARACTER.limbs.leg_fk("front_left", CHARACTER.nominal_pose()[:3])[2]
 )
 
 

@@ -12,7 +12,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from tmt_dmc import motions
+from tmt_dmc import characters, motions
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import checkpoint, networks
 from tmt_dmc.templates.config import PPOConfig
@@ -39,13 +39,13 @@ class PhaseClock:
 
 
 class TemplateController:
-  """A trained template: `act` maps observations to residual actions in [-1, 1]^12."""
+  """A trained template: `act` maps observations to residual actions in [-1, 1]^J."""
 
   def __init__(self, payload, where="checkpoint"):
     # Every template checkpoint, of any version, reads through the one `PPOConfig.from_dict`.
     config = PPOConfig.from_dict(payload["config"], where=where)
     self.name = config.motion
-    self.motion = motions.get(self.name)
+    self.motion = motion_of(payload, where)
     expected = payload["metadata"]["motion_hash"]
     if checkpoint.motion_hash(self.motion) != expected:
       raise ValueError(
@@ -53,12 +53,15 @@ class TemplateController:
         f"the installed motion hashes to {checkpoint.motion_hash(self.motion)}); retrain with "
         f"python -m tmt_dmc.templates.train --motion={self.name}"
       )
-    if config.observation_size != observations.SIZE:
+    self.character = characters.get(self.motion.character)
+    size = observations.layout(self.character).size
+    if config.observation_size != size:
       raise ValueError(
-        f"{where}: expects observations of size {config.observation_size}, "
-        f"this version's are {observations.SIZE}"
+        f"{where}: expects observations of size {config.observation_size}, this version's "
+        f"for the {self.character.name!r} character are {size}"
       )
     self.config = config  # a PPOConfig
+    self.path = where  # the checkpoint it was loaded from
     self.metadata = payload["metadata"]
     self.content_hash = checkpoint.content_hash(payload)
     self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
@@ -113,20 +116,92 @@ class TemplateController:
     return self.actor
 
 
-def load(name_or_path):
-  """A shipped template by motion name (`load("trot")`), or any checkpoint by path."""
-  if name_or_path in motions.MOTIONS:
-    path = checkpoint.shipped_path(name_or_path)
-    if not os.path.exists(path):
+def motion_of(payload, where="checkpoint"):
+  """A checkpoint's motion: the registered one of its name, or else the clip it carries
+  (a template trained on a user's clip keeps the clip, and registers it on loading)."""
+  name = payload["config"]["motion"]
+  clip = payload.get("motion_clip")
+  if clip is not None and name not in motions.names():
+    motion = motions.motion_from_arrays(clip, f"{where} (its motion clip)")
+    motions.register(motion)
+  try:
+    motion = motions.get(name)
+  except ValueError as error:
+    raise ValueError(
+      f"{where}: a template of {name!r}, which is not registered ({error})"
+    ) from error
+  characters.check_same(
+    motion.character, payload.get("metadata", {}).get("character"), f"{where}'s template"
+  )
+  return motion
+
+
+def path_for(name_or_path, path=None):
+  """The checkpoint file of a template: `<path>/<name>.pt` in a folder of templates, a
+  `.pt` path as given, or the shipped template of a built-in motion."""
+  name_or_path = str(name_or_path)
+  if path is not None:
+    found = os.path.join(path, f"{name_or_path}.pt")
+    if not os.path.exists(found):
+      present = (
+        sorted(f for f in os.listdir(path) if f.endswith(".pt")) if os.path.isdir(path) else []
+      )
       raise FileNotFoundError(
-        f"no shipped template for {name_or_path!r} at {path}; train one with "
+        f"no template {name_or_path!r} in {path} (expected {found}; the folder has "
+        f"{present or 'no .pt files'})"
+      )
+    return found
+  if name_or_path.endswith(".pt"):
+    return name_or_path
+  if name_or_path in motions.MOTIONS:
+    found = checkpoint.shipped_path(name_or_path)
+    if not os.path.exists(found):
+      raise FileNotFoundError(
+        f"no shipped template for {name_or_path!r} at {found}; train one with "
         f"python -m tmt_dmc.templates.train --motion={name_or_path} --ship"
       )
-  elif str(name_or_path).endswith(".pt"):
-    path = name_or_path
-  else:
-    raise ValueError(
-      f"unknown template {name_or_path!r}: give a motion name ({', '.join(motions.MOTIONS)}) "
-      "or a .pt checkpoint path"
-    )
-  return TemplateController(checkpoint.load(path), where=path)
+    return found
+  raise ValueError(
+    f"unknown template {name_or_path!r}: give a built-in motion ({', '.join(motions.MOTIONS)}), "
+    "a .pt checkpoint path, or the folder of your templates (path=..., --templates_dir)"
+  )
+
+
+def load(name_or_path, path=None):
+  """A template: `load("trot")` (shipped), `load("bound", path="my_templates")` (a folder
+  of `<motion>.pt` checkpoints) or `load("runs/bound/checkpoint.pt")`."""
+  where = path_for(name_or_path, path)
+  return TemplateController(checkpoint.load(where), where=where)
+
+
+def load_all(vocabulary, templates_dir=None):
+  """{motion: template} of a vocabulary: each from `templates_dir` when it holds one, else
+  the shipped template; every template must be of one character."""
+  loaded = {}
+  for name in vocabulary:
+    folder = templates_dir
+    if folder is not None and not os.path.exists(os.path.join(folder, f"{name}.pt")):
+      folder = None  # a built-in motion not retrained there: the shipped one
+    loaded[name] = load(name, folder)
+  found = sorted({template.character.name for template in loaded.values()})
+  if len(found) > 1:
+    raise ValueError(f"templates of one character are needed; {list(vocabulary)} are of {found}")
+  return loaded
+
+
+def vocabulary_from_flag(values, templates_dir=None, flag="--vocab"):
+  """(names, {name: template}) of a command's vocabulary: registered motion names, `.npz`
+  clip paths (registered here) or motions whose templates lie in `templates_dir`.
+
+  Raises:
+    absl.app.UsageError: naming the flag, for an empty list or an entry with no template.
+  """
+  from absl import app
+
+  if not values:
+    raise app.UsageError(f"{flag} needs at least one motion")
+  try:
+    names = [motions.resolve(v) if motions.is_clip_path(v) else str(v) for v in values]
+    return names, load_all(names, templates_dir)
+  except (ValueError, FileNotFoundError) as error:
+    raise app.UsageError(f"{flag}: {error}") from error

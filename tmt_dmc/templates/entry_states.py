@@ -37,9 +37,9 @@ def template_states(
   {motion: content hash} of the templates used.
   """
   counts = collections.Counter(sources)
-  unknown = sorted(set(counts) - set(motions.MOTIONS))
+  unknown = sorted(set(counts) - set(motions.names()))
   if unknown:
-    raise ValueError(f"unknown source motion(s) {unknown}; expected some of {motions.MOTIONS}")
+    raise ValueError(f"unknown source motion(s) {unknown}; registered: {motions.names()}")
   if not counts:
     raise ValueError("template_states needs at least one source motion")
   names = tuple(counts)

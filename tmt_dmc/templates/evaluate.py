@@ -10,12 +10,13 @@ import os
 import torch
 from absl import app, flags
 
-from tmt_dmc import motions, utils
+from tmt_dmc import utils
 from tmt_dmc.templates import controller as template_controller
 from tmt_dmc.templates.evaluation import evaluate
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Template to evaluate.")
+flags.DEFINE_string("motion", "trot", "Template to evaluate: its motion's name.")
+flags.DEFINE_string("templates_dir", None, "Folder of your own templates (<motion>.pt).")
 flags.DEFINE_string("checkpoint", None, "A checkpoint path (default: the shipped template).")
 flags.DEFINE_integer("episodes", 100, "Episodes (batched worlds).")
 flags.DEFINE_integer("seed", 0, "Seed.")
@@ -35,7 +36,12 @@ flags.DEFINE_float("video_seconds", 6.0, "Length of the video episode.")
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  template = template_controller.load(FLAGS.checkpoint or FLAGS.motion)
+  try:
+    template = template_controller.load(
+      FLAGS.checkpoint or FLAGS.motion, None if FLAGS.checkpoint else FLAGS.templates_dir
+    )
+  except (ValueError, FileNotFoundError) as error:
+    raise app.UsageError(str(error)) from error
   result = evaluate(
     template,
     FLAGS.episodes,

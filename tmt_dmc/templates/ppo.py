@@ -27,7 +27,7 @@ from torchrl.record.loggers import CSVLogger, TensorboardLogger
 from tqdm import tqdm
 
 from tmt_dmc import motions, utils
-from tmt_dmc.sim import BatchedQuadrupedEnv
+from tmt_dmc.sim import BatchedQuadrupedEnv, observations
 from tmt_dmc.templates import checkpoint, networks
 from tmt_dmc.templates.config import BACKENDS, PPO_KEYS, PPOConfig, RunConfig
 
@@ -141,14 +141,18 @@ def train(config, run_dir, run=None, init_from=None):
   if not isinstance(config, PPOConfig):
     raise TypeError(f"config must be a PPOConfig; got {type(config).__name__}")
   run = RunConfig() if run is None else run
+  motion = motions.get(config.motion)
   if config.env.init_from_states > 0.0 and config.init_state_sources is None:
-    others = tuple(m for m in motions.MOTIONS if m != config.motion)
+    others = tuple(m for m in motions.names(motion.character) if m != config.motion)
     config = config.replace(init_state_sources=others)
+  # Recorded, not chosen: the observation size of the motion's character.
+  config = config.replace(observation_size=observations.layout(motion.character).size)
   torch.manual_seed(config.seed)
   np.random.seed(config.seed)
-  motion = motions.get(config.motion)
-  env_kwargs = {"motion": config.motion, "config": config.env}
-  metadata = {"motion_hash": checkpoint.motion_hash(motion)}
+  # The motion itself travels to worker processes, which have not seen a user's registration.
+  env_kwargs = {"motion": motion, "config": config.env}
+  metadata = {"motion_hash": checkpoint.motion_hash(motion), "character": motion.character}
+  extra = {} if config.motion in motions.MOTIONS else {"motion_clip": motions.clip_arrays(motion)}
   setup_started = time.time()
   if config.env.init_from_states > 0.0:
     # Imported here: only runs that start from other templates' states need them.
@@ -203,6 +207,7 @@ def train(config, run_dir, run=None, init_from=None):
     dataclasses.replace(run, update_threads=update_threads),
     name=config.motion,
     metadata=metadata,
+    extra_payload=extra,
     init_from=init_from,
     setup_seconds=setup_seconds,
     collect_policy=collect_actor if config.overlap else None,
@@ -355,6 +360,7 @@ def optimize(
   init_from=None,
   setup_seconds=0.0,
   collect_policy=None,
+  extra_payload=None,
 ):
   """The PPO loop itself, for any actor, critic and collector (templates and baselines).
 
@@ -466,6 +472,7 @@ def optimize(
       "critic": critic.state_dict(),
       "metadata": out_metadata,
       "iteration": iteration,
+      **(extra_payload or {}),
     }
     if with_optimizer:
       out.update(optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state())

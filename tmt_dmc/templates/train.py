@@ -26,8 +26,16 @@ from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.templates.ppo import train
 
 FLAGS = flags.FLAGS
-flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Motion to imitate.")
+flags.DEFINE_string(
+  "motion", "trot", "Motion to imitate: a registered name or a .npz clip path (your own)."
+)
 flags.DEFINE_string("run_dir", None, "Folder for logs and checkpoints (default runs/<motion>).")
+flags.DEFINE_string(
+  "templates_dir",
+  None,
+  "Also save the final template as <templates_dir>/<motion>.pt, the folder other commands' "
+  "--templates_dir reads.",
+)
 # Every other training setting, from the fields of `PPOConfig` (its `env` included) and
 # `RunConfig`: names, defaults and help.
 settings.define_flags(PPOConfig, exclude=("motion",))
@@ -39,7 +47,9 @@ flags.DEFINE_string(
   "its samples and hours count towards this run's, and --total_frames/--max_hours are "
   "cumulative.",
 )
-flags.DEFINE_bool("ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/.")
+flags.DEFINE_bool(
+  "ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/ (built-in motions)."
+)
 
 
 def _init_payload():
@@ -59,12 +69,20 @@ def _init_payload():
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  config = settings.from_flags(PPOConfig)
+  FLAGS.motion = motions.names_from_flag([FLAGS.motion], "--motion")[0]
+  if FLAGS.ship and FLAGS.motion not in motions.MOTIONS:
+    raise app.UsageError(
+      f"--ship writes the package's built-in templates; {FLAGS.motion!r} is your own motion: "
+      "save it with --templates_dir=DIR instead"
+    )
+  config = settings.from_flags(PPOConfig).replace(motion=FLAGS.motion)
   run_dir = FLAGS.run_dir or os.path.join("runs", FLAGS.motion)
   final = train(config, run_dir, settings.from_flags(RunConfig), init_from=_init_payload())
+  shipped = {k: v for k, v in final.items() if k not in ("optimizer", "torch_rng")}
   if FLAGS.ship:
-    shipped = {k: v for k, v in final.items() if k not in ("optimizer", "torch_rng")}
     checkpoint.save(checkpoint.shipped_path(FLAGS.motion), shipped)
+  if FLAGS.templates_dir:
+    checkpoint.save(os.path.join(FLAGS.templates_dir, f"{FLAGS.motion}.pt"), shipped)
   print(TensorDict(final["metadata"], []))
 
 

@@ -16,12 +16,17 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import config as settings
-from tmt_dmc import motions, templates
+from tmt_dmc import templates
 from tmt_dmc.tensor import population, storage
 from tmt_dmc.tensor.population import PopulationConfig
 
 FLAGS = flags.FLAGS
-flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_list(
+  "vocab", ["trot", "canter", "jump"], "Motions of the vocabulary: names or .npz clip paths."
+)
+flags.DEFINE_string(
+  "templates_dir", None, "Folder of your own templates (<motion>.pt); others are the shipped ones."
+)
 flags.DEFINE_string("out", None, "Tensor file (default tmt_dmc/tensor/data/<vocab>.npz).")
 flags.DEFINE_integer("cells", 24, "Phase cells along both the source and destination axes.")
 # The rest, from the fields of `PopulationConfig`: names, defaults and help.
@@ -31,11 +36,8 @@ settings.define_flags(PopulationConfig, exclude=("source_cells", "destination_ce
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  unknown = [m for m in FLAGS.vocab if m not in motions.MOTIONS]
-  if unknown:
-    raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
-  vocabulary = tuple(FLAGS.vocab)
-  loaded = {name: templates.load(name) for name in vocabulary}
+  names, loaded = templates.vocabulary_from_flag(FLAGS.vocab, FLAGS.templates_dir)
+  vocabulary = tuple(names)
   path = FLAGS.out or storage.default_path(vocabulary)
   started = time.time()
   config = settings.from_flags(

@@ -26,7 +26,12 @@ from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
 FLAGS = flags.FLAGS
-flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_list(
+  "vocab", ["trot", "canter", "jump"], "Motions of the vocabulary: names or .npz clip paths."
+)
+flags.DEFINE_string(
+  "templates_dir", None, "Folder of your own templates (<motion>.pt); others are the shipped ones."
+)
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
 flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
 flags.DEFINE_integer("seed", 0, "Seed of the trials and of the controller's own draws.")
@@ -70,8 +75,8 @@ def _pairs_flag(vocabulary):
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  vocabulary = tuple(FLAGS.vocab)
-  loaded = {name: templates.load(name) for name in vocabulary}
+  names, loaded = templates.vocabulary_from_flag(FLAGS.vocab, FLAGS.templates_dir)
+  vocabulary = tuple(names)
   tensor = None
   if FLAGS.selection not in ("random", "value"):
     path = FLAGS.tensor or storage.default_path(vocabulary)

@@ -140,6 +140,7 @@ def _empty(templates, vocabulary, hashes, config):
     config.repetitions,
     metadata={
       "templates": hashes,
+      "character": templates[vocabulary[0]].character.name,
       "seed": config.seed,
       "source_jitter": bool(config.source_jitter),
       "code_version": utils.code_version(),

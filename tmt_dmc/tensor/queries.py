@@ -170,10 +170,10 @@ def _period(source, period_s):
   if period_s is None:
     from tmt_dmc import motions
 
-    if source not in motions.MOTIONS:
+    if source not in motions.names():
       raise ValueError(
-        f"no built-in period for motion {source!r} (built-ins: {list(motions.MOTIONS)}); "
-        "pass period_s, its cycle's duration in seconds"
+        f"no registered motion {source!r} to take the period of (registered: "
+        f"{list(motions.names())}); pass period_s, its cycle's duration in seconds"
       )
     return motions.get(source).period
   period = float(period_s)

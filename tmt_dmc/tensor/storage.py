@@ -21,7 +21,7 @@ import zlib
 
 import numpy as np
 
-from tmt_dmc import utils
+from tmt_dmc import characters, utils
 from tmt_dmc.tensor.outcomes import FIELDS, TEMPLATE_HASHES, TransitionTensor
 
 FORMAT = "tmt_dmc.transition_tensor"
@@ -203,7 +203,10 @@ def load_for(templates, path=None):
     raise FileNotFoundError(
       f"no transition tensor at {path}; build it with {rebuild_command(vocabulary)}"
     )
-  return load(path, expected_templates=template_hashes(templates))
+  tensor = load(path, expected_templates=template_hashes(templates))
+  character = next(iter(templates.values())).character.name
+  characters.check_same(character, tensor.metadata.get("character"), f"the tensor {path}")
+  return tensor
 
 
 def template_hashes(templates, vocabulary=None):

@@ -15,12 +15,17 @@ import os
 import torch
 from absl import app, flags
 
-from tmt_dmc import motions, templates, utils
+from tmt_dmc import templates, utils
 from tmt_dmc.tensor import evaluation, storage, verification
 from tmt_dmc.tensor.quality import BETA, quality
 
 FLAGS = flags.FLAGS
-flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Motions of the vocabulary.")
+flags.DEFINE_list(
+  "vocab", ["trot", "canter", "jump"], "Motions of the vocabulary: names or .npz clip paths."
+)
+flags.DEFINE_string(
+  "templates_dir", None, "Folder of your own templates (<motion>.pt); others are the shipped ones."
+)
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
 flags.DEFINE_string("out", None, "Verification file (default: next to the shipped tensor).")
 flags.DEFINE_integer("repetitions", 16, "Fresh samples per verified cell.")
@@ -93,12 +98,9 @@ def _number(value):
 def main(argv):
   del argv
   torch.set_num_threads(1)
-  unknown = [m for m in FLAGS.vocab if m not in motions.MOTIONS]
-  if unknown:
-    raise app.UsageError(f"unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
-  vocabulary = tuple(FLAGS.vocab)
+  names, loaded = templates.vocabulary_from_flag(FLAGS.vocab, FLAGS.templates_dir)
+  vocabulary = tuple(names)
   path = FLAGS.tensor or storage.default_path(vocabulary)
-  loaded = {name: templates.load(name) for name in vocabulary}
   try:
     tensor = storage.load_for(loaded, path)
   except FileNotFoundError as error:
