@@ -246,18 +246,25 @@ PINNED = {
 
 
 def test_the_programs_keep_their_flags():
+  # One process for the three: each program's flags are read, then removed before the next
+  # defines its own of the same names.
   script = (
-    "import importlib, json, sys; from absl import flags; "
-    "importlib.import_module(sys.argv[1]); "
-    "print(json.dumps({k: flags.FLAGS[k].default for k in json.loads(sys.argv[2])}))"
+    "import importlib, json, sys; from absl import flags\n"
+    "pinned, out = json.loads(sys.argv[1]), {}\n"
+    "for module, names in pinned.items():\n"
+    "  before = set(flags.FLAGS)\n"
+    "  importlib.import_module(module)\n"
+    "  out[module] = {k: flags.FLAGS[k].default for k in names}\n"
+    "  for name in set(flags.FLAGS) - before:\n"
+    "    delattr(flags.FLAGS, name)\n"
+    "print(json.dumps(out))\n"
   )
-  for module, pinned in PINNED.items():
-    result = subprocess.run(
-      [sys.executable, "-c", script, module, json.dumps(list(pinned))],
-      cwd=REPO_ROOT,
-      capture_output=True,
-      text=True,
-      timeout=120,
-    )
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert json.loads(result.stdout.splitlines()[-1]) == pinned, module
+  result = subprocess.run(
+    [sys.executable, "-c", script, json.dumps({m: list(p) for m, p in PINNED.items()})],
+    cwd=REPO_ROOT,
+    capture_output=True,
+    text=True,
+    timeout=120,
+  )
+  assert result.returncode == 0, result.stderr[-2000:]
+  assert json.loads(result.stdout.splitlines()[-1]) == PINNED

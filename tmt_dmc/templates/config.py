@@ -32,6 +32,12 @@ PPO_KEYS = (
 )
 
 
+# Keys that checkpoints once stored under another name (old key -> field) or that no longer
+# mean anything (old key -> None). None so far: every key of the shipped and the benchmark
+# checkpoints is a field; any other key is an error naming it.
+LEGACY_KEYS = {}
+
+
 def training_env():
   """The task templates train on: pushed, a fifth of the episodes started in other motions."""
   return EnvConfig(push_dv=0.5, init_other_motions=0.2, init_noise=0.03)
@@ -82,7 +88,7 @@ class PPOConfig:
   @classmethod
   def from_dict(cls, config, where="checkpoint"):
     """A `PPOConfig` from a checkpoint's `config` dict (see the module docstring)."""
-    return settings.from_dict(cls, config, where=where)
+    return settings.from_dict(cls, config, where=where, legacy=LEGACY_KEYS)
 
   def to_dict(self):
     """The flat dict a checkpoint stores (tuples as lists)."""
