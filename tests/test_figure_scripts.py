@@ -67,8 +67,8 @@ def test_jump_plans_reports_every_plan_and_plots_it(tmp_path):
   program = (
     "import functools, sys\n"
     "from absl import app\n"
-    "from tmt_dmc import planners\n"
-    "planners.footprint_of = functools.partial(planners.footprint_of, worlds=16)\n"
+    "from tmt_dmc.tasks.planners import hole_jump\n"
+    "hole_jump.footprint_of = functools.partial(hole_jump.footprint_of, worlds=16)\n"
     "from benchmarks import jump_plans\n"
     "sys.argv = ['jump_plans'] + sys.argv[1:]\n"
     "app.run(jump_plans.main)\n"
