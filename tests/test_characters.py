@@ -151,3 +151,27 @@ def test_no_module_outside_the_quadruped_character_imports_its_constants():
       if CONSTANT_IMPORT.search(path.read_text()):
         offenders.append(relative)
   assert offenders == [], f"these modules import the quadruped's constants: {offenders}"
+
+
+def test_a_tensor_of_another_character_is_refused(tmp_path, long_legged):
+  from tmt_dmc import templates
+  from tmt_dmc.tensor import storage
+
+  loaded = templates.load_all(("trot", "canter"))
+  tensor = storage.load_for(loaded)
+  assert tensor.metadata.get("character", "quadruped") == "quadruped"
+  tensor.metadata["character"] = long_legged.name
+  path = tmp_path / "other.npz"
+  storage.save(tensor, path)
+  with pytest.raises(ValueError, match="is for character 'long_legged_test', not 'quadruped'"):
+    storage.load_for(loaded, path)
+
+
+def test_a_checkpoint_of_another_character_is_refused(long_legged):
+  from tmt_dmc.templates import checkpoint
+  from tmt_dmc.templates.controller import TemplateController
+
+  payload = checkpoint.load(checkpoint.shipped_path("stand"))
+  payload["metadata"] = {**payload["metadata"], "character": long_legged.name}
+  with pytest.raises(ValueError, match="is for character 'long_legged_test', not 'quadruped'"):
+    TemplateController(payload, where="stand.pt")
