@@ -39,28 +39,41 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from tmt_dmc import utils
+from tmt_dmc import characters, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
-from tmt_dmc.walkers.quadruped import FALL_TOUCH_SENSORS, JOINT_NAMES, LEGS
 
 SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
 
-PAIRS = {
-  "diagonal": ((0, 3), (1, 2)),  # front_left + hind_right, front_right + hind_left
-  "lateral": ((0, 2), (1, 3)),  # left pair, right pair
-  "front": ((0, 1),),
-  "hind": ((2, 3),),
-}
+def foot_pairs(feet):
+  """Named pairs of feet (indices) whose contacts a gait keeps together or apart: for
+  four feet named front/hind + left/right the diagonal, lateral, front and hind pairs; for
+  any feet the mirrored (left, right) ones."""
+  index = {name: k for k, name in enumerate(feet)}
+  quadruped = ("front_left", "front_right", "hind_left", "hind_right")
+  if set(quadruped) <= set(index):
+    fl, fr, hl, hr = (index[name] for name in quadruped)
+    return {
+      "diagonal": ((fl, hr), (fr, hl)),
+      "lateral": ((fl, hl), (fr, hr)),
+      "front": ((fl, fr),),
+      "hind": ((hl, hr),),
+    }
+  mirrored = tuple(
+    (index[name], index[name.replace("left", "right")])
+    for name in feet
+    if "left" in name and name.replace("left", "right") in index
+  )
+  return {"left_right": mirrored} if mirrored else {}
 
 
-def footfall_summary(contacts):
-  """Duty per foot, flight fraction and pair agreement of (T, N, 4) contact flags."""
-  contacts = np.asarray(contacts, dtype=bool).reshape(-1, 4)
+def footfall_summary(contacts, feet=characters.QUADRUPED.feet):
+  """Duty per foot, flight fraction and pair agreement of (T, N, F) contact flags."""
+  contacts = np.asarray(contacts, dtype=bool).reshape(-1, len(feet))
   summary = {
     "duty": contacts.mean(axis=0).round(3).tolist(),
     "flight": float((~contacts.any(axis=1)).mean()),
   }
-  for name, pairs in PAIRS.items():
+  for name, pairs in foot_pairs(feet).items():
     summary[f"{name}_agreement"] = float(
       np.mean([(contacts[:, a] == contacts[:, b]).mean() for a, b in pairs])
     )
@@ -69,20 +82,23 @@ def footfall_summary(contacts):
 
 def reference_footfalls(motion):
   phases = np.linspace(0.0, 1.0, 400, endpoint=False)
-  return footfall_summary(motion.foot_contacts(phases))
+  return footfall_summary(motion.foot_contacts(phases), characters.get(motion.character).feet)
 
 
 def contacts_by_phase(motion, contacts, phases, bins=20):
   """Per twentieth of the cycle, the fraction of alive steps each foot is down, beside the
-  reference's schedule: a gait diagram averaged over every episode ((bins, 4) lists)."""
+  reference's schedule: a gait diagram averaged over every episode ((bins, F) lists)."""
+  feet = characters.get(motion.character).feet
   bin_of = np.minimum((phases * bins).astype(int), bins - 1)
   counts = np.maximum(np.bincount(bin_of, minlength=bins), 1)[:, None]
-  template = np.stack([np.bincount(bin_of, contacts[:, f], minlength=bins) for f in range(4)], 1)
+  template = np.stack(
+    [np.bincount(bin_of, contacts[:, f], minlength=bins) for f in range(len(feet))], 1
+  )
   centres = (np.arange(bins) + 0.5) / bins
   fine = (centres[:, None] + (np.arange(8) / 8 - 0.5 + 1 / 16) / bins).reshape(-1) % 1.0
-  reference = motion.foot_contacts(fine).reshape(bins, 8, 4).mean(1)
+  reference = motion.foot_contacts(fine).reshape(bins, 8, len(feet)).mean(1)
   return {
-    "feet": list(LEGS),
+    "feet": list(feet),
     "template": (template / counts).round(3).tolist(),
     "reference": np.asarray(reference, float).round(3).tolist(),
   }
@@ -161,7 +177,8 @@ def evaluate(
   fall_causes = collections.Counter()
   fall_phases = []
   # Saturated actions (|a| > 0.98 of the residual range), per joint and per tenth of the cycle.
-  saturated = np.zeros(len(JOINT_NAMES))
+  character = characters.get(motion.character)
+  saturated = np.zeros(character.num_joints)
   saturated_by_phase, steps_by_phase, alive_steps = np.zeros(10), np.zeros(10), 0
   for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
     obs = td["observation"].numpy()
@@ -177,7 +194,7 @@ def evaluate(
     fell = td["terminated"].numpy().reshape(-1)
     for world in np.flatnonzero(fell & alive):
       touched = np.flatnonzero(env.fall_touches[world])
-      names = [FALL_TOUCH_SENSORS[k].removesuffix("_touch") for k in touched]
+      names = [character.fall_touch_sensors[k].removesuffix("_touch") for k in touched]
       fall_causes.update(names or ["torso_low"])
       fall_phases.append(float(env.phase[world]))
     alive &= ~fell
@@ -247,11 +264,13 @@ def evaluate(
     # saturated, and of joint actions saturated in each tenth of the cycle.
     "action_saturation": {
       "per_joint": dict(
-        zip(JOINT_NAMES, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True)
+        zip(
+          character.joint_names, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True
+        )
       ),
       "per_phase": (saturated_by_phase / np.maximum(steps_by_phase, 1)).round(4).tolist(),
     },
-    "footfalls": footfall_summary(np.concatenate(contacts)) if contacts else None,
+    "footfalls": footfall_summary(np.concatenate(contacts), character.feet) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "contacts_by_phase": (
       contacts_by_phase(motion, np.concatenate(contacts), np.concatenate(contact_phases))
@@ -315,8 +334,9 @@ def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
       yaw = observations.yaw_of(sim.physics.qpos[:, 3:7])
       heading = np.stack([np.cos(yaw), np.sin(yaw)], -1)
       steps = round(seconds / sim.control_timestep)
-      contacts = np.zeros((steps, worlds, 4), dtype=bool)
-      feet_x = np.zeros((steps, worlds, 4))
+      feet_count = sim.character.num_feet
+      contacts = np.zeros((steps, worlds, feet_count), dtype=bool)
+      feet_x = np.zeros((steps, worlds, feet_count))
       forward = np.zeros((steps, worlds))
       fell = np.zeros(worlds, dtype=bool)
       for step in range(steps):
@@ -324,7 +344,9 @@ def leap_statistics(template, speeds, worlds=64, seconds=5.0, seed=0):
         fell |= result["fell"] | result["diverged"]
         qpos = sim.physics.qpos
         along = np.sum((qpos[:, :2] - start_xy) * heading, axis=-1)
-        feet = rewards.foot_positions_in_heading_frame(qpos[:, :7], qpos[:, 7:19])
+        feet = rewards.foot_positions_in_heading_frame(
+          qpos[:, sim.index.root_qpos], qpos[:, sim.index.joint_qpos], sim.character
+        )
         contacts[step] = result["contacts"]
         feet_x[step] = along[:, None] + feet[..., 0]
         forward[step] = np.sum(sim.physics.qvel[:, :2] * heading, axis=-1)
