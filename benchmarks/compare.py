@@ -13,7 +13,7 @@ the same `--out` continues or reuses the checkpoints). Costs are CUMULATIVE over
 steps: every training run so far, plus the templates' own training (their checkpoints'
 hours) for every strategy that uses templates, plus the tensors' population for TMT.
 Then every ordered transition's success rate is measured with
-`tmt_dmc.tensor.evaluation.evaluate_pairs`, with one set of stability thresholds
+`tmt_dmc.tensor.success.evaluate_pairs`, with one set of stability thresholds
 (`transitions.steady_state` of the templates, computed once) shared by all strategies.
 
 Writes `<out>/compare.json` (every cell with its seed, commit, budget and trials),
@@ -44,7 +44,7 @@ from tmt_dmc.baselines import (
   value_function,
 )
 from tmt_dmc.templates import checkpoint as template_checkpoint
-from tmt_dmc.tensor import evaluation, storage, transitions
+from tmt_dmc.tensor import storage, success, transitions
 
 FLAGS = flags.FLAGS
 
@@ -312,7 +312,7 @@ def run(settings):
         hours = hours + population_so_far if population_known else None
       samples = breakdown["templates_samples"] + trained_so_far[strategy]["samples"]
       started = time.time()
-      pairs = evaluation.evaluate_pairs(
+      pairs = success.evaluate_pairs(
         controller,
         vocabulary,
         trials=settings.trials,

@@ -17,7 +17,7 @@ from absl import app, flags
 from tmt_dmc import motions, templates, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.templates import TemplateController, checkpoint
-from tmt_dmc.templates.evaluation import leap_statistics
+from tmt_dmc.templates.robustness import leap_statistics
 
 FLAGS = flags.FLAGS
 

@@ -15,7 +15,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import motions
-from tmt_dmc.templates import checkpoint, controller, evaluation
+from tmt_dmc.templates import checkpoint, controller, robustness
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("templates", list(motions.MOTIONS), "Motions to report.")
@@ -72,7 +72,7 @@ def report(
         if result["checkpoint"]["samples"] != meta["samples"]:
           result = None  # an evaluation of other weights
     elif evaluate:
-      result = evaluation.evaluate(template, episodes, seed, seconds, push_dv, progress=False)
+      result = robustness.evaluate(template, episodes, seed, seconds, push_dv, progress=False)
     if result is not None:
       row.update({k: result[k] for k in ("alive_rate", "recovery_rate", "pose_error")})
       # Older evaluations predate the every-step figure.

@@ -393,7 +393,7 @@ class Population:
   def __init__(self, vocabulary, num_worlds, threads, seed=0):
     from tmt_dmc import templates as template_library
     from tmt_dmc.tensor import population, transitions
-    from tmt_dmc.tensor.outcomes import TransitionTensor
+    from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
     self.templates = {name: template_library.load(name) for name in vocabulary}
     steady = transitions.steady_state(self.templates, vocabulary, num_worlds=16, seconds=2.5)

@@ -24,8 +24,8 @@ from absl import app, flags  # noqa: E402
 
 from tmt_dmc import utils  # noqa: E402
 from tmt_dmc.tensor import storage  # noqa: E402
-from tmt_dmc.tensor.evaluation import compare_selections  # noqa: E402
 from tmt_dmc.tensor.quality import SELECTIONS  # noqa: E402
+from tmt_dmc.tensor.success import compare_selections  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump"], "Vocabulary (for the default tensor).")

@@ -25,9 +25,9 @@ from tqdm import tqdm
 from tmt_dmc import motions, templates, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.tensor import evaluation, storage, transitions
-from tmt_dmc.tensor.outcomes import TransitionTensor
+from tmt_dmc.tensor import storage, success, transitions
 from tmt_dmc.tensor.quality import quality
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("vocab", ["trot", "canter", "jump", "pace", "stand", "sit"], "The tensor's.")
@@ -79,7 +79,7 @@ def main(argv):
   torch.set_num_threads(1)
   vocabulary = tuple(FLAGS.vocab)
   try:
-    pairs = evaluation.parse_pairs(FLAGS.pairs, vocabulary)
+    pairs = success.parse_pairs(FLAGS.pairs, vocabulary)
   except ValueError as error:
     raise app.UsageError(str(error)) from error
   loaded = {name: templates.load(name) for name in vocabulary}

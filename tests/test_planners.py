@@ -190,7 +190,7 @@ def test_leap_statistics_measure_the_shipped_jump():
   short of its reference's 0.77 m (docs/tasks.md's explanation, kept honest)."""
   from benchmarks.jump_leap import reference_gap
   from tmt_dmc import templates
-  from tmt_dmc.templates.evaluation import leap_statistics
+  from tmt_dmc.templates.robustness import leap_statistics
 
   jump = templates.load("jump")
   (row,) = leap_statistics(jump, [2.4], worlds=4, seconds=2.5)

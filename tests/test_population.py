@@ -17,7 +17,7 @@ import pytest
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import TemplateController, checkpoint, ppo
-from tmt_dmc.tensor import evaluation, population, storage, transitions
+from tmt_dmc.tensor import population, storage, success, transitions
 from tmt_dmc.tensor.quality import quality
 from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
@@ -227,7 +227,7 @@ def test_cautious_selection_follows_its_own_table(templates, populate):
 
 def test_evaluation_reports_every_pair(templates):
   controller = UnifiedController(templates, options=UnifiedOptions(selection="random", seed=0))
-  result = evaluation.evaluate_pairs(
+  result = success.evaluate_pairs(
     controller,
     VOCABULARY,
     trials=3,
@@ -254,11 +254,11 @@ def test_success_by_speed_splits_trials_over_the_destination_speed_range():
   jump = motions.get("jump")
   speed = np.linspace(0.75, 1.25, 40) * jump.speed
   success = speed < 1.125 * jump.speed
-  rows = evaluation.success_by_speed(success, speed, jump)
+  rows = success.success_by_speed(success, speed, jump)
   assert [row["trials"] for row in rows] == [10, 10, 10, 10]
   assert [row["success_rate"] for row in rows] == [1.0, 1.0, 1.0, 0.0]
   assert rows[0]["speed"][0] == round(0.75 * jump.speed, 3)
-  assert evaluation.success_by_speed(success[:0], speed[:0], jump)[0]["success_rate"] is None
+  assert success.success_by_speed(success[:0], speed[:0], jump)[0]["success_rate"] is None
 
 
 def test_value_strategy_switches_at_the_best_value(templates):
@@ -477,7 +477,7 @@ def test_thresholds_by_speed_hold_each_speed_to_its_own_tracking():
 
 
 def test_evaluate_command_line_pairs_are_checked():
-  parse_pairs = evaluation.parse_pairs
+  parse_pairs = success.parse_pairs
   assert parse_pairs(None, VOCABULARY) is None
   assert parse_pairs(["stand:sit", "sit:stand"], VOCABULARY) == [("stand", "sit"), ("sit", "stand")]
   for bad in ("stand", "stand:stand", "stand:gallop", "stand:sit:stand"):
@@ -486,11 +486,11 @@ def test_evaluate_command_line_pairs_are_checked():
 
 
 def _verify(templates, tensor, path=None, **kwargs):
-  from tmt_dmc.tensor import verification
+  from tmt_dmc.tensor import resampling
 
   settings = dict(repetitions=3, seed=11, max_cells=3, cells_per_round=2, num_worlds=4)
   settings.update(kwargs)
-  return verification.verify(templates, tensor, path=path, progress=False, **settings)
+  return resampling.verify(templates, tensor, path=path, progress=False, **settings)
 
 
 def test_verification_is_deterministic_resumable_and_verifies_each_argmax(
@@ -568,13 +568,13 @@ def test_source_jitter_spreads_a_chunks_switches_over_each_source_cell(monkeypat
 def test_preferences_flag_is_checked():
   from tmt_dmc.tensor.quality import Preferences
 
-  assert evaluation.parse_preferences(None) == Preferences()
-  assert evaluation.parse_preferences(["0", "0.5", "2"]) == Preferences(0.0, 0.5, 2.0)
+  assert success.parse_preferences(None) == Preferences()
+  assert success.parse_preferences(["0", "0.5", "2"]) == Preferences(0.0, 0.5, 2.0)
   for bad in (["1", "1"], ["1", "x", "1"]):
     with pytest.raises(ValueError, match="--preferences takes three weights"):
-      evaluation.parse_preferences(bad)
+      success.parse_preferences(bad)
   with pytest.raises(ValueError, match="duration must be finite and >= 0"):
-    evaluation.parse_preferences(["-1", "0", "0"])
+    success.parse_preferences(["-1", "0", "0"])
 
 
 def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates, populate):
@@ -617,7 +617,7 @@ def test_simulate_takes_the_destination_directive_asked(templates):
 def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates, populate):
   from tmt_dmc import motions
   from tmt_dmc.sim.env import directive_range
-  from tmt_dmc.tensor.outcomes import TransitionTensor
+  from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
   # trot→jump: cell (1, 1) of 4×4 is good at the jump's slow speeds, (3, 3) at its fast ones.
   tensor = TransitionTensor.empty(("trot", "jump"), 4, 4, 4)

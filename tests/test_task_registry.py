@@ -1,5 +1,5 @@
 """The task registry: built-in entries, options as flags, and a new task registered from the
-docs and evaluated through `evaluation.evaluate_task`, the path of `tasks.evaluate`."""
+docs and evaluated through `episodes.evaluate_task`, the path of `tasks.evaluate`."""
 
 import inspect
 import pathlib
@@ -9,7 +9,7 @@ import pytest
 from absl import flags
 
 from tmt_dmc import tasks
-from tmt_dmc.tasks import evaluation, planners, registry
+from tmt_dmc.tasks import episodes, planners, registry
 from tmt_dmc.tasks.hole_jump import HOLE_WIDTH, HoleCorridor, HoleJump, hole_jump
 
 DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs" / "tasks.md"
@@ -42,9 +42,9 @@ def test_builtin_tasks_are_entries_with_planners_vocabularies_and_options():
   assert set(tasks.names(with_planner=True)) == {"hole_jump", "goal_reach"}
   assert tasks.ALL_TASKS == tasks.names() and "imitation_sit" in tasks.ALL_TASKS
   with pytest.raises(ValueError, match="no planner to drive it; tasks with one: goal_reach"):
-    evaluation.planned_task("imitation_trot")
+    episodes.planned_task("imitation_trot")
   with pytest.raises(ValueError, match="unknown task 'hole_run'; valid tasks: .*hole_jump"):
-    evaluation.planned_task("hole_run")
+    episodes.planned_task("hole_run")
 
 
 def test_one_default_hole_width_everywhere():

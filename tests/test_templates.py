@@ -15,8 +15,8 @@ from tensordict import TensorDict
 from tmt_dmc import motions
 from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 from tmt_dmc.templates import PhaseClock, TemplateController, checkpoint, networks
-from tmt_dmc.templates import evaluation as evaluate
 from tmt_dmc.templates import ppo as train
+from tmt_dmc.templates import robustness as evaluate
 
 
 def test_networks_shapes():

@@ -548,7 +548,7 @@ def test_plan_route_by_measured_reliability(tmp_path):
   with pytest.raises(ValueError, match=r"in \[0, 1\]"):
     plan_route(tensor, "trot", "jump", reliability={("trot", "jump"): 1.5})
   # From a tensor.evaluate JSON.
-  from tmt_dmc.tensor.evaluation import load_reliability
+  from tmt_dmc.tensor.success import load_reliability
 
   path = tmp_path / "evaluate.json"
   path.write_text(json.dumps({"success": {"trot:jump": 0.9, "canter:jump": 1.0}}))
@@ -697,7 +697,7 @@ def test_merge_update_and_resume_chunk_by_chunk(tmp_path):
 
 
 def test_selection_truth_scores_each_pick_on_the_held_out_tensor():
-  from tmt_dmc.tensor.evaluation import compare_selections
+  from tmt_dmc.tensor.success import compare_selections
 
   # The lucky cell, and a held-out tensor where that cell falls half the time: Q's pick
   # scores 0.5 there, Q̃'s (a safe cell) 1.0.
@@ -801,12 +801,12 @@ def test_verification_must_be_of_the_same_tensor():
 
 
 def test_verification_candidates_are_each_pairs_best_unverified_cells():
-  from tmt_dmc.tensor import verification
+  from tmt_dmc.tensor import resampling
 
   tensor = lucky_cell_tensor()
   fresh = verification_of(tensor)
   tables = quality(tensor, verification=fresh)
-  cells = verification.candidates(tables, max_cells=3, cells_per_round=2)
+  cells = resampling.candidates(tables, max_cells=3, cells_per_round=2)
   assert len(cells) == 6 * 2  # every pair's argmax is unverified
   canter_jump = [cell[1::2] for cell in cells if cell[0] == 1 and cell[2] == 2]
   assert canter_jump[0] == [2, 2]  # Q's argmax first
@@ -824,10 +824,10 @@ def test_verification_candidates_are_each_pairs_best_unverified_cells():
       )
       fresh.set_samples(m, n, i, j, [0, 1, 2, 3], alive=True, duration=0, effort=1, accuracy=2)
   tables = quality(tensor, verification=fresh)
-  cells = verification.candidates(tables, max_cells=3, cells_per_round=4)
+  cells = resampling.candidates(tables, max_cells=3, cells_per_round=4)
   assert [cell[0::2] for cell in cells] == [[1, 2], [1, 2]]  # the budget leaves two
   assert [2, 2] not in [cell[1::2] for cell in cells]
-  assert verification.candidates(tables, max_cells=1, cells_per_round=4) == []
+  assert resampling.candidates(tables, max_cells=1, cells_per_round=4) == []
 
 
 # The destination speed of each sample, and tables per part of the speed range.
@@ -852,7 +852,7 @@ def speed_tensor():
 
 
 def test_speeds_are_recorded_saved_merged_and_fingerprinted(tmp_path):
-  from tmt_dmc.tensor.outcomes import FIELDS
+  from tmt_dmc.tensor.transition_tensor import FIELDS
 
   plain = lucky_cell_tensor()
   assert plain.speed is None

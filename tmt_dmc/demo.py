@@ -109,11 +109,11 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
 
 def run_task(task):
   # Loaded here: the motion gallery needs no templates or tensor.
-  from tmt_dmc.tasks import evaluation, planners
+  from tmt_dmc.tasks import episodes, planners
   from tmt_dmc.unified import ComposerRunner, make_controller
 
   render.check_gl()
-  entry = evaluation.planned_task(task)
+  entry = episodes.planned_task(task)
   controller = make_controller(entry.vocabulary)
   options = tasks.options_from_flags(entry)
   env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)

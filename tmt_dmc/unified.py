@@ -5,7 +5,7 @@ the source phases its clock will actually visit within `max_wait_s` (one per con
 step), picks the step and destination phase with the best value of the selection's
 table (Q by default; Γ, ψ or an immediate random switch for the paper's ablation; beyond
 the paper, the cautious Q̃ of `tensor.quality` or the verified quality of
-`tensor.verification`, and tables per destination-speed bin with `speed_bins`), waits
+`tensor.resampling`, and tables per destination-speed bin with `speed_bins`), waits
 for that step, and then switches the world to the destination template at omega*. A
 newer request replaces a pending one; `cancel` drops it.
 
@@ -100,7 +100,7 @@ class UnifiedOptions:
   seconds."""
   route_reliability: dict | None = dataclasses.field(default=None, metadata={"flag": None})
   """--route: {(source, destination): success rate} to rate routes by (measured on other
-  trials, `tensor.evaluation.load_reliability`) instead of the tensor's alive fractions."""
+  trials, `tensor.success.load_reliability`) instead of the tensor's alive fractions."""
   speed_ramp: float | None = None
   """Beyond the paper: after a switch, raise the speed directive from the walker's own speed
   at this rate (m/s per s); unset: the requested speed at once, the paper's protocol."""
@@ -124,7 +124,7 @@ class UnifiedController:
 
   options: a `UnifiedOptions` (default: the paper's). tables: the tensor's quality tables
   when computed already (else from `tensor`, with `verification`, the fresh samples of
-  `tensor.verification` that selection="verified" needs).
+  `tensor.resampling` that selection="verified" needs).
   """
 
   def __init__(self, templates, tensor=None, options=None, *, tables=None, verification=None):
@@ -173,7 +173,7 @@ class UnifiedController:
     # source phase rounds to the chosen cell within one source cycle of the first, for the
     # one nearest the cell's grid phase, where the tensor sampled it; by default the first.
     # A jump's step is 5% of its cycle, and 0.02 of a cycle off the grid phase can cost a
-    # tenth of its switches (`tensor.verification`).
+    # tenth of its switches (`tensor.resampling`).
     self.nearest_phase = bool(options.nearest_phase)
     self.ramps = {}  # world -> the speed directive it is being raised to
     self._arrived = {}  # world -> step of its last switch

@@ -6,7 +6,7 @@
 - `tmt`: the templates and the transition tensor.
 
 Each controller has `templates`, `pending`, `rng`, `request(runner, worlds, motion,
-directive=None)` and `act(runner)`, so one `tmt_dmc.tensor.evaluation.evaluate_pairs`
+directive=None)` and `act(runner)`, so one `tmt_dmc.tensor.success.evaluate_pairs`
 measures them all; `python -m benchmarks.compare` trains, times and compares them.
 """
 

@@ -96,7 +96,7 @@ class PolicyController:
 
   `request(runner, worlds, motion, directive=None)` and `act(runner)` drive any runner
   with the `SwitchingWorlds` interface; `pending` (world -> request) and `rng` are what
-  `tmt_dmc.tensor.evaluation.evaluate_pairs` clears and reseeds.
+  `tmt_dmc.tensor.success.evaluate_pairs` clears and reseeds.
   """
 
   def __init__(self, core, policy, templates=None, seed=0):

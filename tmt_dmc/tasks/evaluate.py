@@ -16,7 +16,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import tasks, utils
-from tmt_dmc.tasks.evaluation import evaluate_task, planned_task
+from tmt_dmc.tasks.episodes import evaluate_task, planned_task
 from tmt_dmc.unified import make_controller
 
 FLAGS = flags.FLAGS

@@ -10,7 +10,7 @@ planner and the options offered on the command line.
 
 An option's default and help are read off the factory's signature and the `Args:` section
 of its docstring, so they are written once. `tasks.load`, `tasks.evaluate`, the demo and
-`evaluation.evaluate_task` look tasks up here; a second registration of a name replaces
+`episodes.evaluate_task` look tasks up here; a second registration of a name replaces
 the first.
 """
 

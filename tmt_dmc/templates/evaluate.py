@@ -1,4 +1,4 @@
-"""Command line: evaluate a template under pushes (see `tmt_dmc.templates.evaluation`).
+"""Command line: evaluate a template under pushes (see `tmt_dmc.templates.robustness`).
 
     python -m tmt_dmc.templates.evaluate --motion=trot --episodes=100 --seed=0 \\
         --push_dv=0.5 --json_out=out/eval_trot.json
@@ -12,7 +12,7 @@ from absl import app, flags
 
 from tmt_dmc import utils
 from tmt_dmc.templates import controller as template_controller
-from tmt_dmc.templates.evaluation import evaluate
+from tmt_dmc.templates.robustness import evaluate
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string("motion", "trot", "Template to evaluate: its motion's name.")

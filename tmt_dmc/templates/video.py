@@ -100,7 +100,7 @@ def footfall_diagram(path, episode, motion, cycles=4):
 
 
 def contacts_by_phase_plot(path, by_phase, motion):
-  """The phase-averaged gait diagram (`evaluation.contacts_by_phase`): per foot, the
+  """The phase-averaged gait diagram (`robustness.contacts_by_phase`): per foot, the
   fraction of episodes with the foot down in each twentieth of the cycle, over the
   reference's schedule."""
   template, reference = np.asarray(by_phase["template"]), np.asarray(by_phase["reference"])

@@ -9,7 +9,6 @@
   `resume`).
 """
 
-from tmt_dmc.tensor.outcomes import TEMPLATE_HASHES, TransitionTensor
 from tmt_dmc.tensor.quality import (
   BETA,
   Preferences,
@@ -30,6 +29,7 @@ from tmt_dmc.tensor.queries import (
   top_k,
 )
 from tmt_dmc.tensor.storage import check_templates, load, merge, resume, save, update
+from tmt_dmc.tensor.transition_tensor import TEMPLATE_HASHES, TransitionTensor
 
 __all__ = [
   "BETA",

@@ -9,7 +9,7 @@ destination phase): the paper's ablation; `cautious` and `verified` (argmax Q wi
 cells re-measured on fresh samples, `--verification`, made by `tmt_dmc.tensor.verify`) go
 beyond it; `value` is the Value Function strategy (the
 destination template's V(s, omega) decides, no tensor). The protocol is
-`tmt_dmc.tensor.evaluation`'s.
+`tmt_dmc.tensor.success`'s.
 """
 
 import json
@@ -20,7 +20,7 @@ from absl import app, flags
 
 from tmt_dmc import config as settings
 from tmt_dmc import templates, utils
-from tmt_dmc.tensor import evaluation, storage, transitions, verification
+from tmt_dmc.tensor import resampling, storage, success, transitions
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.unified import UnifiedController, UnifiedOptions
@@ -35,7 +35,7 @@ flags.DEFINE_string(
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
 flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
 flags.DEFINE_integer("seed", 0, "Seed of the trials and of the controller's own draws.")
-flags.DEFINE_list("preferences", None, evaluation.PREFERENCES_HELP)
+flags.DEFINE_list("preferences", None, success.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Trials simulated together.")
 flags.DEFINE_list("pairs", None, "Ordered pairs source:destination (default: every pair).")
 flags.DEFINE_string(
@@ -67,7 +67,7 @@ flags.DEFINE_string("json_out", None, "Where to write the results.")
 
 def _pairs_flag(vocabulary):
   try:
-    return evaluation.parse_pairs(FLAGS.pairs, vocabulary)
+    return success.parse_pairs(FLAGS.pairs, vocabulary)
   except ValueError as error:
     raise app.UsageError(str(error)) from error
 
@@ -87,14 +87,14 @@ def main(argv):
   reliability = None
   if FLAGS.route_reliability:
     try:
-      reliability = evaluation.load_reliability(FLAGS.route_reliability, vocabulary)
+      reliability = success.load_reliability(FLAGS.route_reliability, vocabulary)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   if FLAGS.speed_bins is not None and (FLAGS.delta is not None or FLAGS.selection == "verified"):
     raise app.UsageError("--speed_bins takes neither --delta nor --selection=verified")
   fresh = None
   if FLAGS.selection == "verified":
-    fresh_path = FLAGS.verification or verification.path_for(path)
+    fresh_path = FLAGS.verification or resampling.path_for(path)
     if not os.path.exists(fresh_path):
       raise app.UsageError(
         f"no verification at {fresh_path}; make it with python -m tmt_dmc.tensor.verify "
@@ -102,7 +102,7 @@ def main(argv):
       )
     fresh = storage.load(fresh_path, expected_templates=storage.template_hashes(loaded))
   try:
-    preferences = evaluation.parse_preferences(FLAGS.preferences)
+    preferences = success.parse_preferences(FLAGS.preferences)
   except ValueError as error:
     raise app.UsageError(str(error)) from error
   tables = None
@@ -116,7 +116,7 @@ def main(argv):
     UnifiedOptions, preferences=preferences, route_reliability=reliability
   )
   controller = UnifiedController(loaded, tensor, options, tables=tables)
-  pairs = evaluation.evaluate_pairs(
+  pairs = success.evaluate_pairs(
     controller,
     vocabulary,
     pairs=_pairs_flag(vocabulary),

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from tmt_dmc import utils
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import storage, transitions
-from tmt_dmc.tensor.outcomes import TransitionTensor
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 
 def sample_chunks(tensor, num_worlds, seed):
@@ -89,7 +89,7 @@ def populate(templates, vocabulary, config=None, path=None, _fail_once=None):
   same tensor, bit for bit. `_fail_once` (tests only) names a file whose absence makes the
   first Ray worker to see it die mid-shard. source_jitter (beyond the paper): each sample
   switches at a source phase drawn uniformly from its cell, where the controller's
-  control-step switches land, instead of at the cell's grid phase (`tensor.verification`).
+  control-step switches land, instead of at the cell's grid phase (`tensor.resampling`).
   """
   config = PopulationConfig() if config is None else config
   if not isinstance(config, PopulationConfig):
@@ -301,7 +301,7 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
   source_phases = settings["source_phases"][i]
   if settings.get("source_jitter"):
     # Anywhere in the source cell (the phases that round to it), as the controller's
-    # switch, made at a control step, lands (`tensor.verification`).
+    # switch, made at a control step, lands (`tensor.resampling`).
     offsets = np.random.default_rng([settings["seed"], k, 1]).random(num_worlds) - 0.5
     source_phases = (source_phases + offsets / len(settings["source_phases"])) % 1.0
   outcome = transitions.simulate(

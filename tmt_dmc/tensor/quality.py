@@ -29,7 +29,7 @@ stand→jump broken) and loses at 12×12 (26 against 27), so Q stays the default
 (`benchmarks/results/tensor_selection/`).
 
 Also beyond the paper, the verified quality takes the other way out of the winner's curse:
-fresh samples. Given a verification (`tensor.verification.verify`: each pair's best cells
+fresh samples. Given a verification (`tensor.resampling.verify`: each pair's best cells
 simulated again with another seed), a verified cell's quality is ψ_w(δ) · Γ_v, with Γ_v the
 mean Γ over its fresh samples alone, and every other cell keeps Q_w.
 
@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from tmt_dmc.tensor.outcomes import _index
+from tmt_dmc.tensor.transition_tensor import _index
 
 BETA = 0.015
 SELECTIONS = ("quality", "outcome", "stability", "cautious", "verified")
@@ -237,7 +237,7 @@ def _ratio(numerator, denominator, empty):
 
 def check_verification(tensor, verification):
   """Raises ValueError unless `verification` was made for `tensor` (same grid and outcomes)."""
-  from tmt_dmc.tensor.outcomes import TransitionTensor
+  from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
   command = f"python -m tmt_dmc.tensor.verify --vocab={','.join(tensor.vocabulary)}"
   if not isinstance(verification, TransitionTensor):
@@ -391,7 +391,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     preferences: `Preferences` (or a dict of its fields); default (1, 1, 1), the paper's.
     beta: β of the stability, >= 0.
     delta: δ, the neighbourhood's half-width as a phase fraction; default one cell.
-    verification: optional, the fresh samples of `tensor.verification.verify` for this
+    verification: optional, the fresh samples of `tensor.resampling.verify` for this
       tensor (checked by its fingerprint).
     weights: optional (M, P, M, Q, R) weights >= 0 of the samples (beyond the paper, e.g.
       `speed_weights`): every mean, fraction and variance is then weighted by them, and a

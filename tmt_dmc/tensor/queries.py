@@ -10,7 +10,7 @@ the tables'), and motions by name.
 - `selection=` picks the table maximized, for the paper's ablation: "quality" (Q),
   "outcome" (Γ alone), "stability" (ψ alone), "cautious" (Q̃, beyond the paper, for fine
   grids: `tensor.quality`), "verified" (Q with the best cells' Γ re-measured on fresh
-  samples, beyond the paper: `tensor.verification`), or "random" (switch at once, to a random
+  samples, beyond the paper: `tensor.resampling`), or "random" (switch at once, to a random
   destination phase; needs `rng`, a `numpy.random.Generator`).
 - `plan_route`: beyond the paper, a route through intermediate motions when the direct
   transition is unreliable (Dijkstra; see its docstring for the edge cost).
@@ -25,8 +25,8 @@ import math
 import numpy as np
 
 from tmt_dmc.motions.motion import check_phase
-from tmt_dmc.tensor.outcomes import TransitionTensor
 from tmt_dmc.tensor.quality import SELECTIONS, QualityTables, _preferences, quality
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 ALL_SELECTIONS = SELECTIONS + ("random",)
 # Phases this close below a grid phase count as on it (float error of φ_i − φ0).
@@ -48,7 +48,7 @@ class Transition:
     wait_s: seconds to wait in the source motion before switching (`best_reachable`).
     selection: the rule that chose it.
     verified, verified_outcome: whether fresh samples verified the cell, and their mean Γ_v
-      (None if not verified; `tensor.verification`).
+      (None if not verified; `tensor.resampling`).
   """
 
   source: str
@@ -362,7 +362,7 @@ def plan_route(
       sit (2 s cycles) takes over 3 s.
     reliability: {(source name, destination name): success rate in [0, 1]} to rate those
       edges by instead of the tensor's neighbourhood alive fraction: the rates a
-      `tensor.evaluate` run measured (`evaluation.load_reliability`), say. Measure them
+      `tensor.evaluate` run measured (`success.load_reliability`), say. Measure them
       on other trials (another seed) than the ones you judge the routes by.
 
   Returns:

@@ -22,7 +22,7 @@ import zlib
 import numpy as np
 
 from tmt_dmc import characters, utils
-from tmt_dmc.tensor.outcomes import FIELDS, TEMPLATE_HASHES, TransitionTensor
+from tmt_dmc.tensor.transition_tensor import FIELDS, TEMPLATE_HASHES, TransitionTensor
 
 FORMAT = "tmt_dmc.transition_tensor"
 FORMAT_VERSION = 1

@@ -1,4 +1,4 @@
-"""Verifies the best cells of a tensor with fresh samples (`tensor.verification`).
+"""Verifies the best cells of a tensor with fresh samples (`tensor.resampling`).
 
     python -m tmt_dmc.tensor.verify --vocab=trot,canter,jump,pace,stand,sit
     python -m tmt_dmc.tensor.evaluate --vocab=... --selection=verified
@@ -16,7 +16,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import templates, utils
-from tmt_dmc.tensor import evaluation, storage, verification
+from tmt_dmc.tensor import resampling, storage, success
 from tmt_dmc.tensor.quality import BETA, quality
 
 FLAGS = flags.FLAGS
@@ -29,7 +29,7 @@ flags.DEFINE_string(
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for --vocab).")
 flags.DEFINE_string("out", None, "Verification file (default: next to the shipped tensor).")
 flags.DEFINE_integer("repetitions", 16, "Fresh samples per verified cell.")
-flags.DEFINE_integer("seed", verification.DEFAULT_SEED, "Seed of the fresh samples.")
+flags.DEFINE_integer("seed", resampling.DEFAULT_SEED, "Seed of the fresh samples.")
 flags.DEFINE_integer("max_cells", 16, "Most cells verified per pair.")
 flags.DEFINE_integer("cells_per_round", 4, "Cells verified per pair and round.")
 flags.DEFINE_float(
@@ -38,7 +38,7 @@ flags.DEFINE_float(
 flags.DEFINE_bool(
   "source_jitter", True, "Fresh samples anywhere in the source cell, not at its grid phase."
 )
-flags.DEFINE_list("preferences", None, evaluation.PREFERENCES_HELP)
+flags.DEFINE_list("preferences", None, success.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
 flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
@@ -107,12 +107,12 @@ def main(argv):
     raise app.UsageError(str(error)) from error
   if tensor.vocabulary != vocabulary:
     raise app.UsageError(f"{path} holds {list(tensor.vocabulary)}, not --vocab={list(vocabulary)}")
-  out = FLAGS.out or verification.path_for(path)
+  out = FLAGS.out or resampling.path_for(path)
   try:
-    preferences = evaluation.parse_preferences(FLAGS.preferences)
+    preferences = success.parse_preferences(FLAGS.preferences)
   except ValueError as error:
     raise app.UsageError(str(error)) from error
-  fresh = verification.verify(
+  fresh = resampling.verify(
     loaded,
     tensor,
     repetitions=FLAGS.repetitions,
@@ -129,7 +129,7 @@ def main(argv):
     source_jitter=FLAGS.source_jitter,
   )
   tables = quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
-  pairs = verification.summary(tables)
+  pairs = resampling.summary(tables)
   result = {
     "tensor": os.path.relpath(path),
     "verification": os.path.relpath(out),

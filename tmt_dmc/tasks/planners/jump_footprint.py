@@ -11,7 +11,7 @@ import numpy as np
 
 from tmt_dmc import motions
 from tmt_dmc.sim import observations
-from tmt_dmc.templates.evaluation import flight_edges
+from tmt_dmc.templates.robustness import flight_edges
 
 
 def flight_of(motion):

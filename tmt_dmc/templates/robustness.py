@@ -1,4 +1,4 @@
-"""Evaluates a template controller under pushes: alive, recovery, tracking, footfalls.
+"""Template robustness and tracking under pushes: alive, recovery, tracking, footfalls.
 
     python -m tmt_dmc.templates.evaluate --motion=trot --episodes=100 --seed=0 \
         --push_dv=0.5 --json_out=out/eval_trot.json

@@ -36,8 +36,8 @@ from tqdm import tqdm
 
 from tmt_dmc import utils
 from tmt_dmc.tensor import population, storage
-from tmt_dmc.tensor.outcomes import TransitionTensor
 from tmt_dmc.tensor.quality import BETA, _preferences, quality
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 DEFAULT_SEED = 100
 SUFFIX = "_verified.npz"

@@ -254,7 +254,7 @@ class TransitionTensor:
     return [(m, n) for m in self.vocabulary for n in self.vocabulary if m != n]
 
   def fingerprint(self):
-    """A short hash of the outcome arrays: which tensor a verification (`tensor.verification`) is of."""
+    """A short hash of the outcome arrays: which tensor a verification (`tensor.resampling`) is of."""
     digest = hashlib.sha256()
     for name in FIELDS:
       digest.update(np.ascontiguousarray(getattr(self, name)).tobytes())
