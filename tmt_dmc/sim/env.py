@@ -14,7 +14,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
 
@@ -67,8 +67,14 @@ class BatchedQuadrupedEnv(EnvBase):
     super().__init__(device=device, batch_size=torch.Size([num_worlds]))
     self.motion = motions.get(motion) if isinstance(motion, str) else motion
     self.num_worlds = num_worlds
-    self.max_episode_steps = int(max_episode_steps)
-    self.action_scale = float(action_scale)
+    self.max_episode_steps = utils.check_count("max_episode_steps", max_episode_steps)
+    # Finite numbers only: a NaN push or noise passes every `<` test and poisons a run.
+    self.action_scale = utils.check_finite("action_scale", action_scale, 0.0, low_open=True)
+    utils.check_finite("push_dv", push_dv, low=0.0)
+    utils.check_finite("push_interval", push_interval, low=0.0, low_open=True)
+    utils.check_finite("push_duration", push_duration, low=0.0, low_open=True)
+    utils.check_finite("init_noise", init_noise, low=0.0)
+    utils.check_finite("cycle_speed_grace", cycle_speed_grace, low=0.0)
     if not 0.0 <= init_other_motions <= 1.0:
       raise ValueError(f"init_other_motions is a fraction in [0, 1], got {init_other_motions}")
     # Starting some episodes from other motions' cycles teaches the template to pull
@@ -151,6 +157,9 @@ class BatchedQuadrupedEnv(EnvBase):
     self._push_steps_left = np.zeros(num_worlds, dtype=np.int64)
     self._xfrc = np.zeros((num_worlds, self.model.nbody, 6))
     self.divergence_count = 0
+    # The last step's diverged worlds (already reset): what an evaluation must count as
+    # failed, since the reset hides the divergence from every later step.
+    self.diverged = np.zeros(num_worlds, dtype=bool)
     self.fall_count = 0
     # FALL_TOUCH_SENSORS order (torso, head, then thigh and calf per leg).
     self.fall_touches = np.zeros((num_worlds, len(self.index.fall_touch)), dtype=bool)
@@ -341,6 +350,7 @@ class BatchedQuadrupedEnv(EnvBase):
     reward[diverged | fell] = 0.0
     truncated = (self.episode_steps >= self.max_episode_steps) | diverged
     self.divergence_count += int(diverged.sum())
+    self.diverged = diverged
     self.fall_count += int(fell.sum())
     if np.any(diverged):
       # A diverged world restarts on its own; its `truncated` flag tells the learner.

@@ -11,6 +11,7 @@ environment's (`BatchedQuadrupedEnv`), so a template acts here exactly as it lea
 import numpy as np
 
 from tmt_dmc import motions as motion_library
+from tmt_dmc import utils
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.env import (
   CONTROL_TIMESTEP,
@@ -30,9 +31,11 @@ class SwitchingWorlds:
       vocabulary = (vocabulary,)
     self.motions = tuple(motion_library.get(m) if isinstance(m, str) else m for m in vocabulary)
     self.names = tuple(m.name for m in self.motions)
+    if not self.names:
+      raise ValueError("SwitchingWorlds needs a vocabulary of at least one motion; got none")
     if len(set(self.names)) != len(self.names):
       raise ValueError(f"the vocabulary repeats a motion: {self.names}")
-    self.num_worlds = int(num_worlds)
+    self.num_worlds = utils.check_count("num_worlds", num_worlds)
     self.action_scale = float(action_scale)
     self.control_timestep = CONTROL_TIMESTEP
     self.physics_timestep = PHYSICS_TIMESTEP
@@ -57,6 +60,25 @@ class SwitchingWorlds:
 
   def close(self):
     self.physics.close()
+
+  def _checked(self, worlds, motion_ids):
+    """(worlds, motion ids) as int arrays of one shape, or ValueError naming the bad ones:
+    an id outside the vocabulary would index an unset row (or, negative, the last motion)."""
+    worlds = np.asarray(worlds).reshape(-1)
+    ids = np.asarray(motion_ids)
+    for name, values, count in (("worlds", worlds, self.num_worlds), ("motion ids", ids, None)):
+      count = len(self.names) if count is None else count
+      whole = values.dtype.kind in "iu" or (
+        values.dtype.kind == "f" and np.all(np.isfinite(values) & (values == np.round(values)))
+      )
+      bad = values[(values < 0) | (values >= count)] if whole else values
+      if not whole or bad.size:
+        of = f"this vocabulary's {self.names}" if name == "motion ids" else "the worlds"
+        raise ValueError(
+          f"{name} must be integers in 0..{count - 1} (of {of}); got {np.unique(bad)[:5].tolist()}"
+        )
+    worlds = worlds.astype(np.int64)
+    return worlds, np.broadcast_to(ids.astype(np.int64), worlds.shape)
 
   # ---- per-motion helpers -----------------------------------------------------------
 
@@ -88,15 +110,17 @@ class SwitchingWorlds:
 
   def reset_to_reference(self, worlds, motion_ids, phases, directive=None, noise=0.0):
     """Puts `worlds` in the reference state of their motion at `phases` (random yaw)."""
-    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
-    motion_ids = np.broadcast_to(np.asarray(motion_ids, dtype=np.int64), worlds.shape)
+    worlds, motion_ids = self._checked(worlds, motion_ids)
     phases = np.broadcast_to(motion_library.check_phase(phases), worlds.shape)
+    utils.check_finite("noise", noise, low=0.0)
     states = np.empty((len(worlds), self.physics.state_size))
     yaw = self.rng.uniform(-np.pi, np.pi, len(worlds))
     # The directive first: a stride-scaled motion's reference state depends on its speed.
     if directive is None:
       directive = self.random_directive(motion_ids)
     directive = np.broadcast_to(np.asarray(directive, dtype=np.float64), (len(worlds), 2))
+    if not np.all(np.isfinite(directive)):
+      raise ValueError(f"directive must be finite (speed m/s, turn rad/s); got {directive[:3]}")
     for k, motion in enumerate(self.motions):
       chosen = np.flatnonzero(motion_ids == k)
       if not len(chosen):
@@ -122,11 +146,12 @@ class SwitchingWorlds:
 
   def switch(self, worlds, motion_ids, phases, directive=None):
     """Hands `worlds` to another motion's controller at `phases`; the physics carries on."""
-    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
-    motion_ids = np.broadcast_to(np.asarray(motion_ids, dtype=np.int64), worlds.shape)
+    worlds, motion_ids = self._checked(worlds, motion_ids)
     self.active[worlds] = motion_ids
     self.phase[worlds] = motion_library.check_phase(np.broadcast_to(phases, worlds.shape))
     if directive is not None:
+      if not np.all(np.isfinite(np.asarray(directive, dtype=np.float64))):
+        raise ValueError(f"directive must be finite (speed m/s, turn rad/s); got {directive}")
       self.directive[worlds] = directive
 
   # ---- stepping ------------------------------------------------------------------------

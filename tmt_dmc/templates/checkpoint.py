@@ -5,6 +5,11 @@ configuration that rebuilds them, the motion's content hash, and metadata: sampl
 used, wall-clock hours, samples per hour, code version. Training checkpoints add the
 optimizer and counters so that `--resume` continues where a killed run stopped; the
 shipped ones in `checkpoints/` drop them to stay small. Writes are atomic.
+
+Each file written by `save` also stores `content_hash`, the hash of its weights; `load`
+recomputes it and refuses a file whose weights no longer match (flipped bytes), or whose
+weights are not all finite. Checkpoints written before the hash was stored load on the
+finiteness check alone.
 """
 
 import hashlib
@@ -54,13 +59,53 @@ def content_hash(payload):
 
 
 def save(path, payload):
-  """Writes `payload` to `path` atomically (a temporary file, then a rename)."""
+  """Writes `payload` to `path` atomically (a temporary file, then a rename), with the
+  content hash of its weights (checked by `load`)."""
+  check_weights(payload, where=path)
+  stored = {"format": FORMAT, **payload, "content_hash": content_hash(payload)}
   with utils.atomic_write(path) as file:
-    torch.save({"format": FORMAT, **payload}, file)
+    torch.save(stored, file)
+
+
+def check_weights(payload, where="checkpoint"):
+  """Raises ValueError naming `where` unless `payload` holds the parts of a checkpoint
+  (`config` and `metadata` dicts, `actor` and `critic` weights), its weights are all
+  finite, and they match the stored `content_hash` (where the file has one)."""
+  if not isinstance(payload, dict):
+    raise ValueError(f"{where}: expected a checkpoint dict, found {type(payload).__name__}")
+  missing = [key for key in ("config", "metadata", "actor", "critic") if key not in payload]
+  if missing:
+    raise ValueError(
+      f"{where}: not a complete checkpoint, it lacks {missing} (a checkpoint holds config, "
+      "metadata, actor and critic)"
+    )
+  for key in ("config", "metadata", "actor", "critic"):
+    if not isinstance(payload[key], dict):
+      raise ValueError(f"{where}: {key!r} must be a dict, found {type(payload[key]).__name__}")
+  broken = [
+    f"{part}.{key}"
+    for part in ("actor", "critic")
+    for key, tensor in payload[part].items()
+    if not isinstance(tensor, torch.Tensor)
+    or (tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()))
+  ]
+  if broken:
+    raise ValueError(
+      f"{where}: weights that are not finite tensors (NaN or infinite): {broken[:6]}"
+      f"{' ...' if len(broken) > 6 else ''}; the checkpoint cannot act, retrain or restore it"
+    )
+  stored = payload.get("content_hash")
+  if stored is not None and content_hash(payload) != stored:
+    raise ValueError(
+      f"{where}: its weights hash to {content_hash(payload)}, not to the {stored} stored when it "
+      "was written: the file is corrupt; restore it or retrain"
+    )
 
 
 def load(path):
-  """Reads a checkpoint, checking that it is one."""
+  """Reads a checkpoint, checking that it is one and that its weights are intact
+  (`check_weights`)."""
+  path = os.fspath(path)
   if not os.path.exists(path):
     raise FileNotFoundError(f"no template checkpoint at {path}")
   try:
@@ -70,6 +115,7 @@ def load(path):
   if not isinstance(payload, dict) or payload.get("format") != FORMAT:
     found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
     raise ValueError(f"{path}: expected a checkpoint of format {FORMAT!r}, found {found!r}")
+  check_weights(payload, where=path)
   return payload
 
 

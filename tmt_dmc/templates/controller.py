@@ -41,9 +41,22 @@ class TemplateController:
   """A trained template: `act` maps observations to residual actions in [-1, 1]^12."""
 
   def __init__(self, payload, where="checkpoint"):
+    checkpoint.check_weights(payload, where)
     config = payload["config"]
+    required = ("motion", "observation_size", "hidden", "action_scale")
+    missing = [k for k in required if k not in config]
+    if missing:
+      raise ValueError(
+        f"{where}: not a template checkpoint: its config lacks {missing} (a template's "
+        f"config holds {list(required)})"
+      )
+    if "motion_hash" not in payload["metadata"]:
+      raise ValueError(f"{where}: not a template checkpoint: its metadata lacks 'motion_hash'")
     self.name = config["motion"]
-    self.motion = motions.get(self.name)
+    try:
+      self.motion = motions.get(self.name)
+    except ValueError as error:
+      raise ValueError(f"{where}: {error}") from error
     expected = payload["metadata"]["motion_hash"]
     if checkpoint.motion_hash(self.motion) != expected:
       raise ValueError(
@@ -64,8 +77,14 @@ class TemplateController:
     self.actor, self.critic, self.normalizer = networks.make_networks(
       config["observation_size"], hidden=config["hidden"]
     )
-    self.actor.load_state_dict(payload["actor"])
-    self.critic.load_state_dict(payload["critic"])
+    try:
+      self.actor.load_state_dict(payload["actor"])
+      self.critic.load_state_dict(payload["critic"])
+    except (RuntimeError, KeyError, TypeError) as error:
+      raise ValueError(
+        f"{where}: its weights do not fit the networks its config describes (hidden "
+        f"{config['hidden']}, observations {config['observation_size']}): {error}"
+      ) from error
     self.actor.eval()
     self.critic.eval()
     # The normalized MLP that gives the TanhNormal's loc: a deterministic action is

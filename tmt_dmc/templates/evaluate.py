@@ -12,7 +12,7 @@ from absl import app, flags
 
 from tmt_dmc import motions, utils
 from tmt_dmc.templates import controller as template_controller
-from tmt_dmc.templates.evaluation import evaluate
+from tmt_dmc.templates.evaluation import check_protocol, evaluate
 
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("motion", "trot", list(motions.MOTIONS), "Template to evaluate.")
@@ -32,10 +32,34 @@ flags.DEFINE_string(
 flags.DEFINE_float("video_seconds", 6.0, "Length of the video episode.")
 
 
+def check_flags():
+  """Every flag checked before any work, naming the flag and what it takes."""
+  names = {name: f"--{name}" for name in ("episodes", "seconds", "push_dv", "push_interval")}
+  names["recovered_pose_error"] = "--recovered_pose_error"
+  check_protocol(
+    FLAGS.episodes,
+    FLAGS.seconds,
+    FLAGS.push_dv,
+    FLAGS.push_interval,
+    FLAGS.recovered_pose_error,
+    names=names,
+    error=app.UsageError,
+  )
+  utils.check_count("--seed", FLAGS.seed, minimum=0, error=app.UsageError)
+  utils.check_finite("--video_seconds", FLAGS.video_seconds, 0.025, error=app.UsageError)
+  for flag in ("json_out", "video_out"):
+    if FLAGS[flag].value:
+      utils.check_writable(FLAGS[flag].value, f"--{flag}", error=app.UsageError)
+
+
 def main(argv):
   del argv
+  check_flags()
   torch.set_num_threads(1)
-  template = template_controller.load(FLAGS.checkpoint or FLAGS.motion)
+  try:
+    template = template_controller.load(FLAGS.checkpoint or FLAGS.motion)
+  except (ValueError, FileNotFoundError) as error:
+    raise app.UsageError(f"--checkpoint: {error}" if FLAGS.checkpoint else str(error)) from error
   result = evaluate(
     template,
     FLAGS.episodes,

@@ -8,11 +8,14 @@ under random control directives in the motion's range. Every `--push_interval` (
 horizontal push in a random direction changes the torso's velocity by `--push_dv` m/s
 over 0.1 s. Figures:
 
-- `alive_rate`: episodes that never fall (a non-foot body on the ground).
+- `alive_rate`: episodes that never fall (a non-foot body on the ground) and never
+  diverge (the physics blowing up counts as a failure: the env resets such a world at
+  once, which would otherwise hide it); `diverged` counts the episodes that did.
 - `recovery_rate`: pushes after which the walker is back in its cycle within two cycles
   (or before the next push, if sooner): alive, and over some whole-cycle stretch inside
   that window (half the window for the long stand and sit cycles) the RMS joint
-  tracking error, taken over the stretch, is below `--recovered_pose_error` (rad).
+  tracking error, taken over the stretch, is below `--recovered_pose_error` (rad); None
+  when no push was given (`push_dv` 0, or episodes shorter than a push and its window).
   `recovery_rate_every_step` asks it of every step of the stretch (stricter; an unpushed
   jump fails it on its own landings).
 - `pose_error`: mean RMS joint tracking error (rad) over alive steps.
@@ -134,7 +137,14 @@ def evaluate(
   recovered_pose_error=0.2,
   progress=True,
 ):
-  """Runs the protocol; returns the figures as a dict."""
+  """Runs the protocol; returns the figures as a dict.
+
+  Raises:
+    ValueError: naming the argument, for episodes < 1, seconds shorter than one control
+      step, a push_dv that is not a finite number >= 0, a push_interval too short for a
+      push and a recovery window (0.15 s), or a recovered_pose_error that is not > 0.
+  """
+  check_protocol(episodes, seconds, push_dv, push_interval, recovered_pose_error)
   motion = template.motion
   steps = round(seconds / 0.025)
   env = BatchedQuadrupedEnv(
@@ -165,6 +175,7 @@ def evaluate(
   # Saturated actions (|a| > 0.98 of the residual range), per joint and per tenth of the cycle.
   saturated = np.zeros(len(JOINT_NAMES))
   saturated_by_phase, steps_by_phase, alive_steps = np.zeros(10), np.zeros(10), 0
+  diverged_episodes = 0
   for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
     obs = td["observation"].numpy()
     action = template.act(obs)
@@ -176,13 +187,17 @@ def evaluate(
     alive_steps += int(alive.sum())
     td["action"] = torch.from_numpy(action)
     td = env.step(td)["next"]
-    fell = td["terminated"].numpy().reshape(-1)
-    for world in np.flatnonzero(fell & alive):
+    # A diverged world was reset by the env (only `truncated` says so): a failure too.
+    diverged = env.diverged & alive
+    fell = td["terminated"].numpy().reshape(-1) & alive
+    for world in np.flatnonzero(fell):
       touched = np.flatnonzero(env.fall_touches[world])
       names = [FALL_TOUCH_SENSORS[k].removesuffix("_touch") for k in touched]
       fall_causes.update(names or ["torso_low"])
       fall_phases.append(float(env.phase[world]))
-    alive &= ~fell
+    fall_causes.update(["diverged"] * int(diverged.sum()))
+    diverged_episodes += int(diverged.sum())
+    alive &= ~(fell | diverged)
     joints = env.physics.qpos[:, env.index.joint_qpos]
     reference = motion.joint_angles(env.phase, env.directive[:, 0])
     rms = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
@@ -203,7 +218,9 @@ def evaluate(
 
   # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
   recovered, recovered_every_step, pushes = 0, 0, 0
-  for start in range(push_steps - 1, steps, push_steps):
+  # No push given (push_dv 0): no recovery to count, rather than 1.0 over none.
+  starts = range(push_steps - 1, steps, push_steps) if push_dv > 0.0 else ()
+  for start in starts:
     begin, end = start + push_length, start + push_length + window
     if end > steps:
       break
@@ -227,8 +244,9 @@ def evaluate(
     "seconds": seconds,
     "push_dv": push_dv,
     "alive_rate": float(alive.mean()),
-    "recovery_rate": recovered / max(pushes, 1),
-    "recovery_rate_every_step": recovered_every_step / max(pushes, 1),
+    "diverged": diverged_episodes,
+    "recovery_rate": recovered / pushes if pushes else None,
+    "recovery_rate_every_step": recovered_every_step / pushes if pushes else None,
     "pushes": pushes,
     "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
     "speed_error": speed_error,
@@ -263,6 +281,29 @@ def evaluate(
     "checkpoint": template.metadata,
   }
   return result
+
+
+# The shortest push interval: the 0.1 s push, then at least a control step of recovery window.
+MIN_PUSH_INTERVAL = 0.15
+
+
+def check_protocol(
+  episodes, seconds, push_dv, push_interval, recovered_pose_error, names=None, error=ValueError
+):
+  """Raises `error` naming the argument (or its flag, `names[argument]`) for settings the
+  push protocol cannot run: see `evaluate`."""
+  names = names or {}
+
+  def name(argument):
+    return names.get(argument, argument)
+
+  utils.check_count(name("episodes"), episodes, error=error)
+  utils.check_finite(name("seconds"), seconds, low=0.025, error=error)
+  utils.check_finite(name("push_dv"), push_dv, low=0.0, error=error)
+  utils.check_finite(name("push_interval"), push_interval, low=MIN_PUSH_INTERVAL, error=error)
+  utils.check_finite(
+    name("recovered_pose_error"), recovered_pose_error, low=0.0, low_open=True, error=error
+  )
 
 
 def recovered_in_window(errors, cycle_steps, threshold, every_step=False):

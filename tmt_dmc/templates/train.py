@@ -13,13 +13,15 @@ CPU. Every `--checkpoint_every` iterations the run writes `<run_dir>/checkpoint.
 weights to `tmt_dmc/templates/checkpoints/<motion>.pt`.
 """
 
+import glob
 import os
+import shutil
 
 import torch
 from absl import app, flags
 from tensordict import TensorDict
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import checkpoint
 from tmt_dmc.templates.ppo import BACKENDS, train
@@ -84,6 +86,9 @@ flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_integer("checkpoint_every", 10, "Iterations between checkpoints.")
 flags.DEFINE_bool("resume", False, "Continue from <run_dir>/checkpoint.pt.")
+flags.DEFINE_bool(
+  "overwrite", False, "Replace the run already in --run_dir (its checkpoint and logs)."
+)
 flags.DEFINE_enum(
   "backend",
   "local",
@@ -156,11 +161,102 @@ def _init_payload():
   return payload
 
 
+# Flags that count (at least 1), and the float flags' valid (low, high, low excluded).
+COUNTS = ("num_worlds", "steps_per_batch", "total_frames", "epochs", "minibatch")
+COUNTS += ("max_episode_steps", "checkpoint_every", "collectors", "ray_collectors")
+FRACTION = (0.0, 1.0, False)
+RANGES = {
+  "max_hours": (0.0, None, True),
+  "learning_rate": (0.0, None, True),
+  "gamma": FRACTION,
+  "lmbda": FRACTION,
+  "clip_epsilon": (0.0, None, True),
+  "entropy_coef": (0.0, None, False),
+  "push_dv": (0.0, None, False),
+  "push_interval": (0.0, None, True),
+  "init_noise": (0.0, None, False),
+  "cycle_speed_grace": (0.0, None, False),
+  "init_other_motions": FRACTION,
+  "contact_weight": FRACTION,
+  "cycle_speed_weight": FRACTION,
+  "init_from_states": FRACTION,
+  "directive_edges": FRACTION,
+}
+
+
+def check_flags():
+  """Every count and float flag checked before any work, naming the flag and its range."""
+  for name in COUNTS:
+    if name in FLAGS:
+      utils.check_count(f"--{name}", FLAGS[name].value, error=app.UsageError)
+  utils.check_count("--seed", FLAGS.seed, minimum=0, error=app.UsageError)
+  if FLAGS.threads is not None:
+    utils.check_count("--threads", FLAGS.threads, error=app.UsageError)
+  for name, (low, high, low_open) in RANGES.items():
+    if name in FLAGS:
+      utils.check_finite(
+        f"--{name}", FLAGS[name].value, low, high, low_open=low_open, error=app.UsageError
+      )
+  if FLAGS.resume and FLAGS.overwrite:
+    raise app.UsageError(
+      "--resume continues the run in --run_dir, --overwrite replaces it: not both"
+    )
+
+
+def prepare_run_dir(run_dir):
+  """Refuses to train over an earlier run in `run_dir` unless --resume (continue it) or
+  --overwrite (replace it) says what to do; a resumed run's CSV logs lose the rows logged
+  after its checkpoint (a kill between checkpoints), which it is about to log again."""
+  saved = os.path.join(run_dir, "checkpoint.pt")
+  logs = os.path.join(run_dir, FLAGS.motion)
+  if FLAGS.resume:
+    if os.path.exists(saved):
+      try:
+        samples = checkpoint.load(saved)["metadata"]["samples"]
+      except (ValueError, KeyError) as error:
+        raise app.UsageError(f"--resume: {error}") from error
+      trim_logs(logs, samples)
+    return
+  earlier = [path for path in (saved, logs) if os.path.exists(path)]
+  if earlier and not FLAGS.overwrite:
+    raise app.UsageError(
+      f"--run_dir={run_dir} already holds a run ({', '.join(earlier)}): continue it with "
+      "--resume, start a fresh one with another --run_dir, or replace it with --overwrite"
+    )
+  if os.path.exists(saved):
+    os.remove(saved)
+  shutil.rmtree(logs, ignore_errors=True)
+
+
+def trim_logs(logs, samples):
+  """Drops the CSV rows of steps after `samples` (and any torn last line) under `logs`."""
+
+  def kept(line):
+    try:
+      return float(line.split(",", 1)[0]) <= samples and line.endswith("\n")
+    except ValueError:
+      return False
+
+  for path in glob.glob(os.path.join(logs, "scalars", "*.csv")):
+    with open(path) as file:
+      lines = file.readlines()
+    rows = [line for line in lines if kept(line)]
+    if len(rows) != len(lines):
+      with utils.atomic_write(path, "w") as file:
+        file.writelines(rows)
+
+
 def main(argv):
   del argv
+  check_flags()
   torch.set_num_threads(1)
   config = config_from_flags()
   run_dir = FLAGS.run_dir or os.path.join("runs", FLAGS.motion)
+  try:
+    init_from = _init_payload()
+  except (ValueError, FileNotFoundError) as error:
+    raise app.UsageError(f"--init_from: {error}") from error
+  prepare_run_dir(run_dir)
   final = train(
     config,
     run_dir,
@@ -173,7 +269,7 @@ def main(argv):
     ray_address=FLAGS.address,
     ray_collectors=FLAGS.ray_collectors,
     collectors=FLAGS.collectors,
-    init_from=_init_payload(),
+    init_from=init_from,
   )
   if FLAGS.ship:
     shipped = {k: v for k, v in final.items() if k not in ("optimizer", "torch_rng")}

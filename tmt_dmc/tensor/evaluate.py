@@ -99,10 +99,31 @@ def _pairs_flag(vocabulary):
     raise app.UsageError(str(error)) from error
 
 
+def check_flags():
+  """The flags checked before any work (naming each and its range); returns the vocabulary."""
+  vocabulary = storage.check_vocabulary(FLAGS.vocab, "--vocab", error=app.UsageError)
+  usage = {"error": app.UsageError}
+  for name in ("trials", "num_worlds", "steady_speed_bins"):
+    utils.check_count(f"--{name}", FLAGS[name].value, **usage)
+  utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
+  utils.check_count("--speed_reach", FLAGS.speed_reach, minimum=0, **usage)
+  if FLAGS.speed_bins is not None:
+    utils.check_count("--speed_bins", FLAGS.speed_bins, **usage)
+  utils.check_finite("--max_wait_s", FLAGS.max_wait_s, low=0.0, **usage)
+  utils.check_finite("--speed_outside", FLAGS.speed_outside, 0.0, 1.0, **usage)
+  for name in ("route_max_s", "speed_ramp"):
+    utils.check_finite(f"--{name}", FLAGS[name].value, 0.0, low_open=True, none=True, **usage)
+  utils.check_finite("--delta", FLAGS.delta, 0.0, 1.0, high_open=True, none=True, **usage)
+  utils.check_finite("--value_threshold", FLAGS.value_threshold, none=True, **usage)
+  if FLAGS.json_out:
+    utils.check_writable(FLAGS.json_out, "--json_out", **usage)
+  return vocabulary
+
+
 def main(argv):
   del argv
+  vocabulary = check_flags()
   torch.set_num_threads(1)
-  vocabulary = tuple(FLAGS.vocab)
   loaded = {name: templates.load(name) for name in vocabulary}
   tensor = None
   if FLAGS.selection not in ("random", "value"):

@@ -6,6 +6,11 @@ generator seeded by (seed, chunk), and the tensor is saved atomically after ever
 A run killed at any moment resumes from its last finished chunk, and since every chunk
 is simulated exactly as it would have been, the result is the same as an uninterrupted
 run, bit for bit.
+
+A sample's draws come from its chunk's generator, so the result depends on the templates,
+the grid, the seed and `num_worlds` (which cuts the chunks), and on the protocol
+(`warmup_s`, `horizon_s`, `source_jitter`, `steady_speed_bins`): the tensor's metadata
+records them, and a resume with any of them changed is refused, naming it.
 """
 
 import concurrent.futures
@@ -18,7 +23,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from tmt_dmc import utils
+from tmt_dmc import motions, utils
+from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import storage, transitions
 from tmt_dmc.tensor.outcomes import TransitionTensor
@@ -73,23 +79,25 @@ def populate(
   missing = [name for name in vocabulary if name not in templates]
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
+  utils.check_count("num_worlds", num_worlds)
   hashes = storage.template_hashes(templates, vocabulary)
   started = time.time()
   if path and resume and os.path.exists(path):
-    tensor = storage.load(path, expected_templates=hashes)
-    grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
-    jitter = bool(tensor.metadata.get("source_jitter", False))
-    if (
-      grid != (source_cells, destination_cells, repetitions)
-      or tensor.metadata["seed"] != seed
-      or jitter != bool(source_jitter)
-    ):
-      raise ValueError(
-        f"{path} holds a tensor of grid {grid}, seed {tensor.metadata['seed']} and source "
-        f"jitter {jitter}; asked for {(source_cells, destination_cells, repetitions)}, seed "
-        f"{seed} and source jitter {bool(source_jitter)}: delete the file or "
-        "pass the same settings"
-      )
+    try:
+      tensor = storage.load(path, expected_templates=hashes)
+    except ValueError as error:
+      raise ResumeRefused(str(error)) from error
+    check_resume(
+      tensor,
+      path,
+      grid=(source_cells, destination_cells, repetitions),
+      seed=seed,
+      source_jitter=bool(source_jitter),
+      num_worlds=num_worlds,
+      warmup_s=warmup_s,
+      horizon_s=horizon_s,
+      steady_speed_bins=steady_speed_bins,
+    )
   else:
     steady = transitions.steady_state(
       templates, vocabulary, seed=seed, num_threads=num_threads, speed_bins=steady_speed_bins
@@ -109,6 +117,7 @@ def populate(
         "warmup_s": warmup_s,
         "horizon_s": horizon_s,
         "num_worlds": num_worlds,
+        "steady_speed_bins": steady_speed_bins,
       },
     )
   steady = tensor.metadata["steady_state"]
@@ -180,6 +189,79 @@ def populate(
   finally:
     bar.close()
   return tensor
+
+
+# What a tensor file built before a setting was recorded was built with (the default of
+# its time), and the tensor.build flag that sets each setting.
+RECORDED_BEFORE = {"source_jitter": False, "num_worlds": 256}
+FLAGS_OF = {
+  "grid": "--cells/--repetitions",
+  "seed": "--seed",
+  "source_jitter": "--source_jitter",
+  "num_worlds": "--num_worlds",
+  "steady_speed_bins": "--steady_speed_bins",
+}
+
+
+class ResumeRefused(ValueError):
+  """The file to resume holds a tensor this run cannot continue (other settings, other
+  templates, unreadable): the message says which and what to do."""
+
+
+def _recorded_speed_bins(tensor):
+  """The steady_speed_bins a tensor was built with: recorded, or read from the speed bins
+  its steady state measured (none for a moving motion: 1); None where it cannot tell."""
+  if "steady_speed_bins" in tensor.metadata:
+    return tensor.metadata["steady_speed_bins"]
+  steady = tensor.metadata.get("steady_state") or {}
+  edges = [len(v["speed_edges"]) - 1 for v in steady.values() if "speed_edges" in v]
+  if edges:
+    return edges[0]
+  moving = [name for name in tensor.vocabulary if directive_range(motions.get(name))[1][0] > 0]
+  return 1 if moving else None
+
+
+def check_resume(tensor, path, **asked):
+  """Raises ValueError naming every setting (and its tensor.build flag) that differs
+  between the partly built `tensor` at `path` and this run's `asked` ones: resumed with
+  another, the remaining chunks would be cut or simulated otherwise than the finished ones,
+  a tensor matching no clean build. A file that predates a setting's record is taken to
+  have the default of its time (`RECORDED_BEFORE`), and the message says so."""
+  recorded = {
+    "grid": (tensor.source_cells, tensor.destination_cells, tensor.repetitions),
+    "seed": tensor.metadata.get("seed"),
+    "steady_speed_bins": _recorded_speed_bins(tensor),
+  }
+  guessed = set()
+  for name in asked:
+    if name in recorded:
+      continue
+    if name in tensor.metadata:
+      recorded[name] = tensor.metadata[name]
+    else:
+      recorded[name] = RECORDED_BEFORE.get(name)
+      guessed.add(name)
+  differing = []
+  for name, value in asked.items():
+    if recorded[name] is None or not _differs(recorded[name], value):
+      continue  # None: not recorded and no default known, so nothing to hold it to
+    flag = f" ({FLAGS_OF[name]})" if name in FLAGS_OF else ""
+    note = " (not recorded: the default when it was built)" if name in guessed else ""
+    differing.append(f"{name}{flag}: the file's {recorded[name]!r}{note}, asked {value!r}")
+  if differing:
+    raise ResumeRefused(
+      f"{path}: cannot resume with other settings than it was started with: "
+      f"{'; '.join(differing)}. Pass the same settings, or start over with --noresume "
+      "(or another --out)"
+    )
+
+
+def _differs(recorded, asked):
+  if isinstance(asked, tuple):
+    return tuple(recorded) != asked
+  if isinstance(asked, float) or isinstance(recorded, float):
+    return float(recorded) != float(asked)
+  return recorded != asked
 
 
 class LocalWorkers:

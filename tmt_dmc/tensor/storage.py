@@ -6,7 +6,13 @@ tensor built before it was recorded has none), and `header`, a 0-d string array 
 
   {"format": "tmt_dmc.transition_tensor", "format_version": 1,
    "vocabulary": [...], "source_cells": P, "destination_cells": Q, "repetitions": R,
-   "metadata": {...}}                          (the tensor's metadata, e.g. template hashes)
+   "metadata": {...},                          (the tensor's metadata, e.g. template hashes)
+   "vocabulary_templates": [...]}              (the template hash of each vocabulary position)
+
+`vocabulary_templates` ties each position of the arrays to its template: a header whose
+vocabulary was reordered, or that names another motion than the one whose template filled
+that position, fails to load (files written before it was recorded are checked by name
+only). Every vocabulary motion must be a motion of this installation.
 
 `np.load(path)` reads it. A partially filled tensor round-trips with its `filled` mask,
 so population can be resumed chunk by chunk: `resume` opens (or starts) the file,
@@ -21,7 +27,7 @@ import zlib
 
 import numpy as np
 
-from tmt_dmc import utils
+from tmt_dmc import motions, utils
 from tmt_dmc.tensor.outcomes import FIELDS, TEMPLATE_HASHES, TransitionTensor
 
 FORMAT = "tmt_dmc.transition_tensor"
@@ -38,9 +44,32 @@ def default_path(vocabulary):
   return os.path.join(DATA_DIR, "_".join(vocabulary) + ".npz")
 
 
-def rebuild_command(vocabulary):
-  """The command that rebuilds a tensor for `vocabulary`."""
-  return f"python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)}"
+def check_vocabulary(names, name="vocabulary", error=ValueError):
+  """`names` as a tuple, or `error` naming `name` (e.g. "--vocab") unless they are two or
+  more distinct motions of this installation: what a tensor is built over."""
+  names = tuple(names)
+  unknown = []
+  for motion in names:
+    try:
+      motions.get(motion)
+    except ValueError:
+      unknown.append(motion)
+  if unknown:
+    raise error(f"{name}: unknown motions {unknown}; valid: {', '.join(motions.MOTIONS)}")
+  if len(names) < 2 or len(set(names)) != len(names):
+    raise error(f"{name} takes two or more distinct motions to transition between; got {names}")
+  return names
+
+
+def rebuild_command(vocabulary, path=None, fresh=False):
+  """The command that (re)builds the tensor of `vocabulary` at `path` (default: the shipped
+  one, which needs --ship); `fresh`: over an existing file that cannot be resumed."""
+  command = f"python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)}"
+  if path is None or os.path.abspath(path) == os.path.abspath(default_path(vocabulary)):
+    command += " --ship"
+  else:
+    command += f" --out={path}"
+  return command + (" --noresume" if fresh else "")
 
 
 def _plain(value):
@@ -73,6 +102,9 @@ def save(tensor, path):
     "repetitions": tensor.repetitions,
     "metadata": tensor.metadata,
   }
+  recorded = tensor.metadata.get(TEMPLATE_HASHES)
+  if isinstance(recorded, dict) and all(m in recorded for m in tensor.vocabulary):
+    header["vocabulary_templates"] = [recorded[m] for m in tensor.vocabulary]
   try:
     text = json.dumps(header, allow_nan=True, sort_keys=True, default=_plain)
   except (TypeError, ValueError) as error:
@@ -126,9 +158,47 @@ def _header(arrays, path):
   if header["format_version"] != FORMAT_VERSION:
     raise ValueError(
       f"{path}: format version {header['format_version']!r}; this code reads version "
-      f"{FORMAT_VERSION}: rebuild with {rebuild_command(header.get('vocabulary') or [])}"
+      f"{FORMAT_VERSION}: rebuild with "
+      f"{rebuild_command(header.get('vocabulary') or [], path, fresh=True)}"
     )
   return header
+
+
+def _check_vocabulary(header, path):
+  """Every vocabulary motion known here, and (where the file records it) each position's
+  template hash that of the motion the header names there."""
+  vocabulary = header["vocabulary"]
+  if not isinstance(vocabulary, list) or not all(isinstance(m, str) for m in vocabulary):
+    raise ValueError(f"{path}: header 'vocabulary' must be a list of motion names")
+  unknown = []
+  for name in vocabulary:
+    try:
+      motions.get(name)
+    except ValueError:
+      unknown.append(name)
+  if unknown:
+    raise ValueError(
+      f"{path}: the header's vocabulary names {unknown}, which are not motions of this "
+      f"installation ({', '.join(motions.MOTIONS)}); a tensor is of known motions"
+    )
+  positional = header.get("vocabulary_templates")
+  recorded = header["metadata"].get(TEMPLATE_HASHES)
+  if positional is None or not isinstance(recorded, dict):
+    return
+  owners = {value: name for name, value in recorded.items()}
+  if not isinstance(positional, list) or len(positional) != len(vocabulary):
+    raise ValueError(f"{path}: header 'vocabulary_templates' must list one hash per motion")
+  wrong = [
+    f"position {k} is {name!r} but holds the samples of {owners.get(value, value)!r}'s template"
+    for k, (name, value) in enumerate(zip(vocabulary, positional, strict=True))
+    if recorded.get(name) != value
+  ]
+  if wrong:
+    raise ValueError(
+      f"{path}: the header's vocabulary order {vocabulary} does not match its template hashes' "
+      f"owners ({'; '.join(wrong)}): the header was edited or reordered; rebuild with "
+      f"{rebuild_command(vocabulary, path, fresh=True)}"
+    )
 
 
 def load(path, expected_templates=None):
@@ -156,6 +226,9 @@ def load(path, expected_templates=None):
   missing = [name for name in FIELDS if name not in arrays]
   if missing:
     raise ValueError(f"{path}: missing arrays {missing}; a tensor needs {list(FIELDS)}")
+  if not isinstance(header["metadata"], dict):
+    raise ValueError(f"{path}: header 'metadata' must be a JSON object")
+  _check_vocabulary(header, path)
   vocabulary = header["vocabulary"]
   try:
     shape = (
@@ -173,8 +246,6 @@ def load(path, expected_templates=None):
         f"{path}: {name!r} has shape {arrays[name].shape}; the header's vocabulary and grid "
         f"(M, P, M, Q, R) expect {shape}"
       )
-  if not isinstance(header["metadata"], dict):
-    raise ValueError(f"{path}: header 'metadata' must be a JSON object")
   try:
     tensor = TransitionTensor(
       vocabulary,
@@ -185,7 +256,7 @@ def load(path, expected_templates=None):
   except ValueError as error:
     raise ValueError(f"{path}: {error}") from error
   if expected_templates is not None:
-    check_templates(tensor, expected_templates, where=path)
+    check_templates(tensor, expected_templates, where=path, path=path)
   return tensor
 
 
@@ -201,7 +272,7 @@ def load_for(templates, path=None):
   path = os.fspath(path or default_path(vocabulary))
   if not os.path.exists(path):
     raise FileNotFoundError(
-      f"no transition tensor at {path}; build it with {rebuild_command(vocabulary)}"
+      f"no transition tensor at {path}; build it with {rebuild_command(vocabulary, path)}"
     )
   return load(path, expected_templates=template_hashes(templates))
 
@@ -213,8 +284,9 @@ def template_hashes(templates, vocabulary=None):
   return {name: templates[name].content_hash for name in names}
 
 
-def check_templates(tensor, expected_templates, where="tensor"):
-  """Raises ValueError naming each vocabulary motion whose recorded template hash differs."""
+def check_templates(tensor, expected_templates, where="tensor", path=None):
+  """Raises ValueError naming each vocabulary motion whose recorded template hash differs
+  (motion by motion, by name), and the command that rebuilds the file at `path`."""
   if not isinstance(expected_templates, dict):
     raise ValueError(
       f"expected_templates must be a dict motion -> hash; got {expected_templates!r}"
@@ -230,7 +302,7 @@ def check_templates(tensor, expected_templates, where="tensor"):
   if stale:
     raise ValueError(
       f"{where}: built with other templates than those installed for: {', '.join(stale)}; "
-      f"rebuild it with {rebuild_command(tensor.vocabulary)}"
+      f"rebuild it with {rebuild_command(tensor.vocabulary, path, fresh=path is not None)}"
     )
 
 
@@ -301,7 +373,7 @@ def update(path, tensor, expected_templates=None, overwrite=False):
   if os.path.exists(path):
     tensor = merge(load(path, expected_templates), tensor, overwrite=overwrite)
   elif expected_templates is not None:
-    check_templates(tensor, expected_templates, where=path)
+    check_templates(tensor, expected_templates, where=path, path=path)
   save(tensor, path)
   return tensor
 
