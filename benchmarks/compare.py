@@ -2,8 +2,8 @@ r"""The paper's Table 1: training cost and transition success of four strategies
 
     python -m benchmarks.compare --strategies=imitation,gating,value_function,tmt \
         --vocab_schedule=trot+canter,trot+canter+jump --trials=200 --seed=0 \
-        --budget_hours=0.12 --out=benchmarks/results/compare
-    python -m benchmarks.compare --quick --out=out/compare      # end to end in minutes
+        --budget_hours=0.12 --out=benchmarks/results/compare   # the committed results
+    python -m benchmarks.compare --quick      # end to end in minutes, into out/compare
 
 For each vocabulary step it trains what each strategy needs (`imitation`: one policy on
 the stitched clip, re-trained from scratch; `gating`: a gate over the frozen templates,
@@ -61,7 +61,10 @@ def define_flags():
   flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
   flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
   flags.DEFINE_string(
-    "out", "benchmarks/results/compare", "Output folder (runs/ holds checkpoints)."
+    "out",
+    "out/compare",
+    "Output folder (runs/ holds checkpoints); the committed results are benchmarks/results/"
+    "compare, named explicitly.",
   )
   flags.DEFINE_bool("quick", False, "Tiny settings (unless given explicitly): minutes end to end.")
   flags.DEFINE_integer("num_worlds", 256, "Evaluation worlds simulated together.")
@@ -120,7 +123,7 @@ class Settings:
   seed: int = 0
   budget_hours: float = 0.12
   budget_frames: int | None = None
-  out: str = "benchmarks/results/compare"
+  out: str = "out/compare"
   num_worlds: int = 256
   train_worlds: int = 256
   steps_per_batch: int = 32
@@ -181,6 +184,27 @@ def pairs_of(vocabulary):
   return [f"{m}:{n}" for m, n in itertools.permutations(vocabulary, 2)]
 
 
+COUNTS = ("trials", "num_worlds", "train_worlds", "steps_per_batch", "minibatch", "steady_worlds")
+
+
+def check_settings(settings, prefix="", error=ValueError):
+  """Raises `error` naming the setting (`prefix` + name: "--" for the flags) for a count
+  below 1, a budget that is not a finite number of hours > 0, or an output folder that
+  cannot be written: before any training, not after the first step."""
+  for name in COUNTS:
+    utils.check_count(prefix + name, getattr(settings, name), error=error)
+  utils.check_count(prefix + "seed", settings.seed, minimum=0, error=error)
+  for name in ("budget_frames", "threads"):
+    if getattr(settings, name) is not None:
+      utils.check_count(prefix + name, getattr(settings, name), error=error)
+  utils.check_finite(
+    prefix + "budget_hours", settings.budget_hours, 0.0, low_open=True, error=error
+  )
+  for size in settings.hidden:
+    utils.check_count(prefix + "hidden", int(size), error=error)
+  utils.check_writable(settings.out, prefix + "out", folder=True, error=error)
+
+
 def _training_overrides(settings):
   frames_per_batch = settings.train_worlds * settings.steps_per_batch
   return {
@@ -236,6 +260,7 @@ def run(settings):
       [step_key(v) if not isinstance(v, str) else v for v in settings.schedule]
     ),
   )
+  check_settings(settings)
   _check_inputs(settings)
   torch.set_num_threads(1)
   commit = utils.code_version()
@@ -528,7 +553,7 @@ def settings_from_flags():
     for name, value in QUICK.items():
       if not FLAGS[name].present:
         values[name] = value
-  return Settings(
+  settings = Settings(
     strategies=parse_strategies(FLAGS.strategies),
     schedule=parse_schedule(FLAGS.vocab_schedule),
     seed=FLAGS.seed,
@@ -545,6 +570,8 @@ def settings_from_flags():
     hidden=tuple(int(h) for h in values["hidden"]),
     steady_worlds=values["steady_worlds"],
   )
+  check_settings(settings, prefix="--")
+  return settings
 
 
 def main(argv):

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
+from tmt_dmc import utils  # noqa: E402
 from tmt_dmc.tensor import storage  # noqa: E402
 from tmt_dmc.tensor.quality import quality  # noqa: E402
 
@@ -113,15 +114,32 @@ def plot_all_pairs(tables, path):
   plt.close(figure)
 
 
+def parse_pairs(texts, vocabulary):
+  """[(source, destination)] of `--pair`, or a UsageError: two different motions of the
+  tensor's vocabulary (a motion to itself is the unused diagonal, no quality to plot)."""
+  pairs = []
+  for text in texts:
+    names = text.split(":")
+    if len(names) != 2 or names[0] == names[1] or not set(names) <= set(vocabulary):
+      raise app.UsageError(
+        f"--pair takes source:destination, two different motions of the tensor's vocabulary "
+        f"({', '.join(vocabulary)}); got {text!r}"
+      )
+    pairs.append(tuple(names))
+  return pairs
+
+
 def main(argv):
   del argv
   path = FLAGS.tensor or storage.default_path(tuple(FLAGS.vocab))
-  tables = quality(storage.load(path))
-  os.makedirs(FLAGS.out, exist_ok=True)
-  for pair in FLAGS.pair:
-    if ":" not in pair:
-      raise app.UsageError(f"--pair takes source:destination, got {pair!r}")
-    source, destination = pair.split(":", 1)
+  try:
+    tensor = storage.load(path)
+  except (FileNotFoundError, ValueError) as error:
+    raise app.UsageError(str(error)) from error
+  pairs = parse_pairs(FLAGS.pair, tensor.vocabulary)
+  utils.check_writable(FLAGS.out, "--out", folder=True, error=app.UsageError)
+  tables = quality(tensor)
+  for source, destination in pairs:
     out = os.path.join(FLAGS.out, f"{source}_{destination}.png")
     chosen = plot_pair(tables, source, destination, out)
     print(f"wrote {out}: {chosen}")

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reruns every shipped figure that depends on the templates, after a new checkpoint in
 # tmt_dmc/templates/checkpoints/: the four shipped tensors (T+C, T+C+J, all six, and
-# trot+canter+stand+sit for goal_reach), the template, tensor, task and Table 1 figures.
+# trot+canter+stand+sit for goal_reach; written with tensor.build --ship), the template,
+# tensor, task and Table 1 figures (benchmarks.compare --out=benchmarks/results/compare).
 # About 100 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock
 # training hours, so leave the machine otherwise idle while it runs.
 #
@@ -51,7 +52,7 @@ for stage in $STAGES; do
     wants tcj && pairs+=" tensor:trot,canter,jump"
     for pair in $pairs; do
       dir=${pair%%:*} vocab=${pair#*:}
-      record "$R/$dir/build.txt" python -m tmt_dmc.tensor.build --vocab=$vocab --noresume
+      record "$R/$dir/build.txt" python -m tmt_dmc.tensor.build --vocab=$vocab --ship --noresume
       for s in quality outcome stability value random; do
         record "$R/$dir/evaluate_$s.txt" python -m tmt_dmc.tensor.evaluate --vocab=$vocab \
           --trials=200 --seed=0 --selection=$s --json_out=$R/$dir/evaluate_$s.json
@@ -67,8 +68,8 @@ for stage in $STAGES; do
     fi
     if wants all; then
       all=trot,canter,jump,pace,stand,sit
-      record "$R/tensor_all/build.txt" python -m tmt_dmc.tensor.build --vocab=$all --cells=12 \
-        --repetitions=4 --noresume
+      record "$R/tensor_all/build.txt" python -m tmt_dmc.tensor.build --vocab=$all --ship \
+        --cells=12 --repetitions=4 --noresume
       record "$R/tensor_all/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
         --trials=200 --seed=0 --selection=quality --json_out=$R/tensor_all/evaluate_quality.json
       record "$R/tensor_all/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
@@ -77,8 +78,8 @@ for stage in $STAGES; do
     fi
     if wants goal; then
       goal=trot,canter,stand,sit
-      record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --cells=12 \
-        --repetitions=4 --noresume
+      record "$R/tensor_goal/build.txt" python -m tmt_dmc.tensor.build --vocab=$goal --ship \
+        --cells=12 --repetitions=4 --noresume
       record "$R/tensor_goal/evaluate_quality.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=$goal --trials=50 --seed=0 --selection=quality \
         --json_out=$R/tensor_goal/evaluate_quality.json
@@ -110,8 +111,8 @@ for stage in $STAGES; do
     # The baselines' runs carry the hashes of the templates they were trained with; a
     # stale run would be refused, so every one is retrained against the current templates.
     rm -rf "$R/compare/runs/gating" "$R/compare/runs/imitation"
-    record "$R/compare/compare.txt" python -m benchmarks.compare --trials=200 --seed=0 \
-      --budget_frames=1500000 --budget_hours=0.25
+    record "$R/compare/compare.txt" python -m benchmarks.compare --out=$R/compare --trials=200 \
+      --seed=0 --budget_frames=1500000 --budget_hours=0.25
     ;;
   *)
     echo "unknown stage $stage; expected some of: templates tensor tasks compare" >&2

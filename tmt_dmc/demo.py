@@ -160,8 +160,32 @@ def run_task(task):
     utils.write_json(FLAGS.json_out, summary)
 
 
+def check_flags():
+  """The flags checked before any work (an episode takes minutes), naming each."""
+  usage = {"error": app.UsageError}
+  for name in ("key_poses", "cycles", "width", "height", "fps"):
+    utils.check_count(f"--{name}", FLAGS[name].value, **usage)
+  utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
+  if FLAGS.task == "motions":
+    unknown = [name for name in FLAGS.play if name not in motions.MOTIONS]
+    if not FLAGS.play or unknown:
+      raise app.UsageError(
+        f"--play takes one or more motions of {', '.join(motions.MOTIONS)}; got {FLAGS.play}"
+      )
+  if FLAGS.task == "hole_jump":
+    from tmt_dmc.tasks.hole_jump import MAX_HOLE_WIDTH
+
+    utils.check_finite(
+      "--hole_width", FLAGS.hole_width, 0.0, MAX_HOLE_WIDTH, low_open=True, **usage
+    )
+  utils.check_writable(FLAGS.out, "--out", folder=True, **usage)
+  if FLAGS.json_out:
+    utils.check_writable(FLAGS.json_out, "--json_out", **usage)
+
+
 def main(argv):
   del argv
+  check_flags()
   if FLAGS.task != "motions":
     run_task(FLAGS.task)
     return

@@ -25,9 +25,10 @@ import dataclasses
 import numpy as np
 
 from tmt_dmc import motions as motion_library
+from tmt_dmc import utils
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
-from tmt_dmc.tensor import queries
+from tmt_dmc.tensor import queries, storage
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
 from tmt_dmc.tensor.quality import quality as compute_quality
 from tmt_dmc.tensor.quality import speed_bin, speed_weights
@@ -72,6 +73,11 @@ class UnifiedController:
   ):
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
+    _check_templates(templates)
+    max_wait_s = utils.check_finite("max_wait_s", max_wait_s, low=0.0)
+    utils.check_finite("value_threshold", value_threshold, none=True)
+    utils.check_finite("speed_outside", speed_outside, 0.0, 1.0)
+    utils.check_count("speed_reach", speed_reach, minimum=0)
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
@@ -79,6 +85,13 @@ class UnifiedController:
       tables = compute_quality(tensor, preferences, verification=verification)
     if selection in TABLE_SELECTIONS:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
+      uncovered = [name for name in templates if name not in tables.vocabulary]
+      if uncovered:
+        raise ValueError(
+          f"the tensor covers {list(tables.vocabulary)}, not the templates {uncovered}: no "
+          "transition to or from them could be planned; give a tensor of every template's "
+          f"motion ({storage.rebuild_command(tuple(templates))})"
+        )
     # Beyond the paper: with speed_bins=B, one set of tables per B-th of each destination's
     # speed range, from the samples whose destination speed lay in it; a request is
     # planned on the tables of the speed it asks (`benchmarks.speed_conditioning`);
@@ -203,6 +216,21 @@ class UnifiedController:
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
       raise ValueError(f"unknown motion {motion!r}; this controller has {', '.join(runner.names)}")
+    self._template_of(motion)
+    if directive is not None:
+      directive = np.asarray(directive, dtype=np.float64)
+      if directive.shape != (2,) or not np.all(np.isfinite(directive)):
+        raise ValueError(
+          f"directive is (forward speed m/s, turning rate rad/s), two finite numbers; got "
+          f"{directive.tolist()}"
+        )
+    if omega_range is not None:
+      bounds = np.asarray(omega_range, dtype=np.float64)
+      if bounds.shape != (2,) or not np.all(np.isfinite(bounds)):
+        raise ValueError(
+          f"omega_range is (low, high), a cyclic window of destination phases, two finite "
+          f"numbers; got {bounds.tolist()}"
+        )
     destination = runner.names.index(motion)
     for world in worlds:
       world = int(world)
@@ -341,9 +369,18 @@ class UnifiedController:
     observation = runner.observe()
     actions = np.zeros((runner.num_worlds, 12))
     for k, _motion, chosen in runner.groups():
-      actions[chosen] = self.templates[runner.names[k]].act(observation[chosen])
+      actions[chosen] = self._template_of(runner.names[k]).act(observation[chosen])
     self.steps += 1
     return actions
+
+  def _template_of(self, name):
+    template = self.templates.get(name)
+    if template is None:
+      raise ValueError(
+        f"the runner's motion {name!r} has no template here (templates: "
+        f"{', '.join(self.templates) or 'none'}); give the controller one for each runner motion"
+      )
+    return template
 
   def status(self, runner, world=0):
     """The active template, its phase and the pending request of `world`."""
@@ -359,6 +396,17 @@ class UnifiedController:
         "destination_phase": pending.destination_phase,
       },
     }
+
+
+def _check_templates(templates):
+  """Each template under its own motion's name: one given under another's would act for it."""
+  misnamed = [
+    f"{key!r} holds the {template.name!r} template"
+    for key, template in templates.items()
+    if getattr(template, "name", key) != key
+  ]
+  if misnamed:
+    raise ValueError(f"templates must be keyed by their own motion: {'; '.join(misnamed)}")
 
 
 class ComposerRunner:

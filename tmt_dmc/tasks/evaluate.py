@@ -14,6 +14,8 @@ from absl import app, flags
 
 from tmt_dmc import utils
 from tmt_dmc.tasks.evaluation import VOCABULARIES, evaluate_task, make_controller
+from tmt_dmc.tasks.hole_jump import MAX_HOLE_WIDTH
+from tmt_dmc.tensor import storage
 
 FLAGS = flags.FLAGS
 flags.DEFINE_enum("task", "hole_jump", ["hole_jump", "goal_reach"], "Task to evaluate.")
@@ -29,11 +31,35 @@ flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for t
 flags.DEFINE_string("json_out", None, "Where to write the results.")
 
 
+def check_flags():
+  """The flags checked before any work, naming each and what it takes; the vocabulary."""
+  usage = {"error": app.UsageError}
+  utils.check_count("--episodes", FLAGS.episodes, **usage)
+  utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
+  if FLAGS.task == "hole_jump":
+    utils.check_finite(
+      "--hole_width", FLAGS.hole_width, 0.0, MAX_HOLE_WIDTH, low_open=True, **usage
+    )
+    utils.check_count("--holes", FLAGS.holes, **usage)
+    utils.check_finite("--platform_length", FLAGS.platform_length, 0.0, low_open=True, **usage)
+  else:
+    low = utils.check_finite("--distance_min", FLAGS.distance_min, 0.0, low_open=True, **usage)
+    utils.check_finite("--distance_max", FLAGS.distance_max, low, **usage)
+  vocabulary = VOCABULARIES[FLAGS.task] if FLAGS.vocab is None else FLAGS.vocab
+  vocabulary = storage.check_vocabulary(vocabulary, "--vocab", **usage)
+  if FLAGS.json_out:
+    utils.check_writable(FLAGS.json_out, "--json_out", **usage)
+  return vocabulary
+
+
 def main(argv):
   del argv
+  vocabulary = check_flags()
   torch.set_num_threads(1)
-  vocabulary = tuple(FLAGS.vocab or VOCABULARIES[FLAGS.task])
-  controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
+  try:
+    controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
+  except (FileNotFoundError, ValueError) as error:
+    raise app.UsageError(str(error)) from error
   if FLAGS.task == "hole_jump":
     task_kwargs = {"hole_width": FLAGS.hole_width}
     if FLAGS.holes != 1 or FLAGS.platform_length != 4.0:

@@ -8,9 +8,10 @@ rate of episodes one seed each.
 import dataclasses
 
 import numpy as np
+from dm_control.rl.control import PhysicsError
 from tqdm import tqdm
 
-from tmt_dmc import planners, tasks, templates
+from tmt_dmc import planners, tasks, templates, utils
 from tmt_dmc.tensor import storage
 from tmt_dmc.unified import ComposerRunner, UnifiedController
 
@@ -74,7 +75,13 @@ def plans_summary(planner):
 
 
 def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
-  """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1."""
+  """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1.
+
+  An episode whose physics diverges (MuJoCo's `PhysicsError`) is a failure, counted in
+  `diverged`, and the evaluation goes on.
+  """
+  utils.check_count("episodes", episodes)
+  utils.check_count("seed", seed, minimum=0)
   rows = []
   if task == "goal_reach":
     task_kwargs.setdefault("vocabulary", tuple(controller.templates))
@@ -82,8 +89,11 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
     env = tasks.load(task, random_state=seed + episode, **task_kwargs)
     runner = ComposerRunner(env)
     planner = make_planner(task, controller, runner)
-    result = planners.run_episode(env, controller, planner)
-    rows.append(result["metrics"])
+    try:
+      rows.append(planners.run_episode(env, controller, planner)["metrics"])
+    except PhysicsError as error:
+      failed = {"success": False, "fallen": False, "time_s": env.task.time_s}
+      rows.append({**failed, "transitions": list(env.task.transitions), "diverged": str(error)})
     env.close()
   times = [row["time_s"] for row in rows if row["success"]]
   extra = {}
@@ -101,6 +111,7 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
     "episodes": episodes,
     "seed": seed,
     "success_rate": float(np.mean([row["success"] for row in rows])),
+    "diverged": sum("diverged" in row for row in rows),
     "mean_time_s": float(np.mean(times)) if times else None,
     **extra,
     "episodes_detail": rows,

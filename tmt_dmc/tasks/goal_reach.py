@@ -10,6 +10,7 @@ import numpy as np
 from dm_control import composer
 from dm_control.locomotion.arenas import floors
 
+from tmt_dmc import utils
 from tmt_dmc.tasks.imitation import Imitation
 from tmt_dmc.walkers import quadruped
 
@@ -30,8 +31,12 @@ class GoalReach(Imitation):
     obstacles=(),
     **kwargs,
   ):
-    if not 0.0 < distance_min <= distance_max:
-      raise ValueError(f"need 0 < distance_min <= distance_max; got {distance_min}, {distance_max}")
+    if not 0.0 < distance_min <= distance_max < np.inf:
+      raise ValueError(
+        f"need 0 < distance_min <= distance_max, finite metres; got {distance_min}, {distance_max}"
+      )
+    utils.check_finite("radius", radius, 0.0, low_open=True)
+    utils.check_finite("rest_s", rest_s, 0.0, low_open=True)
     arena = floors.Floor(size=(distance_max + 4.0, distance_max + 4.0))
     kwargs.setdefault("directive", (0.0, 0.0))
     super().__init__(

@@ -9,6 +9,7 @@ into a hole is real. The walker starts trotting at the start of the run-up, faci
 
 from dm_control import composer
 
+from tmt_dmc import utils
 from tmt_dmc.tasks.imitation import Imitation
 from tmt_dmc.walkers import quadruped
 
@@ -30,8 +31,11 @@ class HoleCorridor(composer.Arena):
         f"hole_width must be in (0, {MAX_HOLE_WIDTH:.3f}] m (two body lengths of "
         f"{quadruped.BODY_LENGTH} m); got {hole_width}"
       )
-    if int(holes) < 1:
-      raise ValueError(f"holes must be at least 1, got {holes}")
+    # A whole count: 1.5 would pass `int(holes) >= 1` and then lay a second hole.
+    holes = utils.check_count("holes", holes)
+    for name, value in (("run_up", run_up), ("platform_length", platform_length)):
+      utils.check_finite(name, value, 0.0, low_open=True)
+    utils.check_finite("width", width, 0.0, low_open=True)
     self._mjcf_root.visual.headlight.set_attributes(
       ambient=(0.4, 0.4, 0.4), diffuse=(0.8, 0.8, 0.8), specular=(0.1, 0.1, 0.1)
     )
