@@ -94,7 +94,7 @@ def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(templat
   path = str(tmp_path / "tensor.npz")
   partial = _populate(templates, path=path, max_chunks=1, source_jitter=True)
   assert partial.metadata["source_jitter"] is True
-  with pytest.raises(ValueError, match="source jitter True"):
+  with pytest.raises(ValueError, match=r"source_jitter \(--source_jitter\): the file.s True"):
     _populate(templates, path=path)
   jittered = _populate(templates, path=path, source_jitter=True)
   assert jittered.is_complete()

@@ -216,7 +216,6 @@ class UnifiedController:
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
       raise ValueError(f"unknown motion {motion!r}; this controller has {', '.join(runner.names)}")
-    self._template_of(motion)
     if directive is not None:
       directive = np.asarray(directive, dtype=np.float64)
       if directive.shape != (2,) or not np.all(np.isfinite(directive)):

@@ -130,7 +130,7 @@ def main(argv):
     path = FLAGS.tensor or storage.default_path(vocabulary)
     try:
       tensor = storage.load_for(loaded, path)
-    except FileNotFoundError as error:
+    except (FileNotFoundError, ValueError) as error:  # absent, stale or broken: what to run
       raise app.UsageError(str(error)) from error
   reliability = None
   if FLAGS.route_reliability:
