@@ -368,8 +368,8 @@ def test_tensor_build_writes_under_out_unless_shipped(monkeypatch, tmp_path):
   assert build.check_flags() == (PAIR, os.path.join("out", "tensors", "trot_canter.npz"))
   build = parse_program(TB, "--vocab=trot,canter", "--ship")
   assert build.check_flags()[1] == storage.default_path(PAIR)
-  assert os.listdir(os.path.dirname(storage.default_path(PAIR)))  # the probe left nothing
-  assert not [n for n in os.listdir(os.path.dirname(storage.default_path(PAIR))) if "tmp" in n]
+  shipped_files = os.listdir(os.path.dirname(storage.default_path(PAIR)))
+  assert all(name.endswith(".npz") for name in shipped_files)  # the write probe left nothing
 
 
 def test_compare_writes_under_out_unless_named(monkeypatch, tmp_path):
@@ -1099,9 +1099,13 @@ refuse(
   r"f=.* is a folder",
   lambda c: utils.check_writable(c.files["root"], "f"),
 )
-api_row("check_finite returns the float")(
-  lambda c: utils.check_finite("x", np.float32(0.5), 0.0, 1.0) == 0.5
-)
+
+
+@api_row("check_finite and check_count return the value")
+def _checked_values(c):
+  assert utils.check_finite("x", np.float32(0.5), 0.0, 1.0) == 0.5
+  assert utils.check_finite("x", None, none=True) is None
+  assert utils.check_count("n", np.int64(3)) == 3
 
 
 @pytest.mark.parametrize("case, message, error", API)
