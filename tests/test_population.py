@@ -68,7 +68,7 @@ def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(
   path = str(tmp_path / "tensor.npz")
   partial = populate(templates, path=path, max_chunks=1, source_jitter=True)
   assert partial.metadata["source_jitter"] is True
-  with pytest.raises(ValueError, match="source jitter True"):
+  with pytest.raises(ValueError, match=r"source_jitter \(--source_jitter\): the file.s True"):
     populate(templates, path=path)
   jittered = populate(templates, path=path, source_jitter=True)
   assert jittered.is_complete()

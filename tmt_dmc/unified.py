@@ -26,7 +26,7 @@ import typing
 
 import numpy as np
 
-from tmt_dmc import characters
+from tmt_dmc import characters, utils
 from tmt_dmc import motions as motion_library
 from tmt_dmc import templates as template_library
 from tmt_dmc.sim import observations
@@ -135,12 +135,24 @@ class UnifiedController:
     selection, preferences = options.selection, options.preferences
     if selection not in SELECTIONS:
       raise ValueError(f"selection must be one of {SELECTIONS}; got {selection!r}")
+    _check_templates(templates)
+    utils.check_finite("max_wait_s", options.max_wait_s, low=0.0)
+    utils.check_finite("value_threshold", options.value_threshold, none=True)
+    utils.check_finite("speed_outside", options.speed_outside, 0.0, 1.0)
+    utils.check_count("speed_reach", options.speed_reach, minimum=0)
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
       tables = compute_quality(tensor, preferences, verification=verification)
     if selection in TABLE_SELECTIONS:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
+      uncovered = [name for name in templates if name not in tables.vocabulary]
+      if uncovered:
+        raise ValueError(
+          f"the tensor covers {list(tables.vocabulary)}, not the templates {uncovered}: no "
+          "transition to or from them could be planned; give a tensor of every template's "
+          f"motion ({storage.rebuild_command(tuple(templates))})"
+        )
     self.speed_tables = _speed_tables(tensor, options)
     self.templates = templates
     self.tables = tables
@@ -248,6 +260,20 @@ class UnifiedController:
     worlds = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
     if motion not in runner.names:
       raise ValueError(f"unknown motion {motion!r}; this controller has {', '.join(runner.names)}")
+    if directive is not None:
+      directive = np.asarray(directive, dtype=np.float64)
+      if directive.shape != (2,) or not np.all(np.isfinite(directive)):
+        raise ValueError(
+          f"directive is (forward speed m/s, turning rate rad/s), two finite numbers; got "
+          f"{directive.tolist()}"
+        )
+    if omega_range is not None:
+      bounds = np.asarray(omega_range, dtype=np.float64)
+      if bounds.shape != (2,) or not np.all(np.isfinite(bounds)):
+        raise ValueError(
+          f"omega_range is (low, high), a cyclic window of destination phases, two finite "
+          f"numbers; got {bounds.tolist()}"
+        )
     destination = runner.names.index(motion)
     for world in worlds:
       world = int(world)
@@ -395,9 +421,18 @@ class UnifiedController:
     observation = runner.observe()
     actions = np.zeros((runner.num_worlds, self.num_joints))
     for k, _motion, chosen in runner.groups():
-      actions[chosen] = self.templates[runner.names[k]].act(observation[chosen])
+      actions[chosen] = self._template_of(runner.names[k]).act(observation[chosen])
     self.steps += 1
     return actions
+
+  def _template_of(self, name):
+    template = self.templates.get(name)
+    if template is None:
+      raise ValueError(
+        f"the runner's motion {name!r} has no template here (templates: "
+        f"{', '.join(self.templates) or 'none'}); give the controller one for each runner motion"
+      )
+    return template
 
   def status(self, runner, world=0):
     """The active template, its phase and the pending request of `world`."""
@@ -422,6 +457,17 @@ def make_controller(vocabulary=DEFAULT_VOCABULARY, tensor_path=None, **options):
   loaded = {name: template_library.load(name) for name in vocabulary}
   tensor = storage.load_for(loaded, tensor_path)
   return UnifiedController(loaded, tensor, UnifiedOptions(**options))
+
+
+def _check_templates(templates):
+  """Each template under its own motion's name: one given under another's would act for it."""
+  misnamed = [
+    f"{key!r} holds the {template.name!r} template"
+    for key, template in templates.items()
+    if getattr(template, "name", key) != key
+  ]
+  if misnamed:
+    raise ValueError(f"templates must be keyed by their own motion: {'; '.join(misnamed)}")
 
 
 class ComposerRunner:

@@ -16,7 +16,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from tmt_dmc import characters, motions
+from tmt_dmc import characters, motions, utils
 from tmt_dmc.sim import observations, rewards
 from tmt_dmc.sim.physics import BatchedPhysics, ModelIndex, build_model
 
@@ -104,8 +104,16 @@ class BatchedQuadrupedEnv(EnvBase):
     self.character = characters.get(self.motion.character)
     num_joints = self.character.num_joints
     self.num_worlds = num_worlds
-    self.max_episode_steps = int(config.max_episode_steps)
-    self.action_scale = float(config.action_scale)
+    self.max_episode_steps = utils.check_count("max_episode_steps", config.max_episode_steps)
+    # Finite numbers only: a NaN push or noise passes every `<` test and poisons a run.
+    self.action_scale = utils.check_finite(
+      "action_scale", config.action_scale, 0.0, low_open=True
+    )
+    utils.check_finite("push_dv", config.push_dv, low=0.0)
+    utils.check_finite("push_interval", config.push_interval, low=0.0, low_open=True)
+    utils.check_finite("push_duration", config.push_duration, low=0.0, low_open=True)
+    utils.check_finite("init_noise", config.init_noise, low=0.0)
+    utils.check_finite("cycle_speed_grace", config.cycle_speed_grace, low=0.0)
     init_other_motions, init_from_states = config.init_other_motions, config.init_from_states
     if not 0.0 <= init_other_motions <= 1.0:
       raise ValueError(f"init_other_motions is a fraction in [0, 1], got {init_other_motions}")
@@ -195,6 +203,9 @@ class BatchedQuadrupedEnv(EnvBase):
     self._push_steps_left = np.zeros(num_worlds, dtype=np.int64)
     self._xfrc = np.zeros((num_worlds, self.model.nbody, 6))
     self.divergence_count = 0
+    # The last step's diverged worlds (already reset): what an evaluation must count as
+    # failed, since the reset hides the divergence from every later step.
+    self.diverged = np.zeros(num_worlds, dtype=bool)
     self.fall_count = 0
     # The character's fall_touch_sensors order (the dog's: torso, head, thigh, calf per leg).
     self.fall_touches = np.zeros((num_worlds, len(self.index.fall_touch)), dtype=bool)
@@ -391,6 +402,7 @@ class BatchedQuadrupedEnv(EnvBase):
     reward[diverged | fell] = 0.0
     truncated = (self.episode_steps >= self.max_episode_steps) | diverged
     self.divergence_count += int(diverged.sum())
+    self.diverged = diverged
     self.fall_count += int(fell.sum())
     if np.any(diverged):
       # A diverged world restarts on its own; its `truncated` flag tells the learner.

@@ -6,8 +6,10 @@ rate of its episodes, one seed each.
 """
 
 import numpy as np
+from dm_control.rl.control import PhysicsError
 from tqdm import tqdm
 
+from tmt_dmc import utils
 from tmt_dmc.tasks import planners, registry
 from tmt_dmc.unified import ComposerRunner
 
@@ -27,17 +29,23 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
   """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1.
 
   task_kwargs: the task's options (`registry.options_from_flags`, say); the task's
-  vocabulary is the controller's unless given.
+  vocabulary is the controller's unless given. An episode whose physics diverges
+  (MuJoCo's `PhysicsError`) is a failure, counted in `diverged`, and the evaluation goes on.
   """
   entry = planned_task(task)
+  utils.check_count("episodes", episodes)
+  utils.check_count("seed", seed, minimum=0)
   rows = []
   task_kwargs.setdefault("vocabulary", tuple(controller.templates))
   for episode in tqdm(range(episodes), desc=task, disable=not progress):
     env = entry.load(random_state=seed + episode, **task_kwargs)
     runner = ComposerRunner(env)
     planner = entry.planner(controller, runner)
-    result = planners.run_episode(env, controller, planner)
-    rows.append(result["metrics"])
+    try:
+      rows.append(planners.run_episode(env, controller, planner)["metrics"])
+    except PhysicsError as error:
+      failed = {"success": False, "fallen": False, "time_s": env.task.time_s}
+      rows.append({**failed, "transitions": list(env.task.transitions), "diverged": str(error)})
     env.close()
   times = [row["time_s"] for row in rows if row["success"]]
   return {
@@ -46,6 +54,7 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
     "episodes": episodes,
     "seed": seed,
     "success_rate": float(np.mean([row["success"] for row in rows])),
+    "diverged": sum("diverged" in row for row in rows),
     "mean_time_s": float(np.mean(times)) if times else None,
     **planner.evaluation_summary(),
     "episodes_detail": rows,

@@ -17,6 +17,7 @@ from absl import app, flags
 
 from tmt_dmc import tasks, utils
 from tmt_dmc.tasks.episodes import evaluate_task, planned_task
+from tmt_dmc.tensor import storage
 from tmt_dmc.unified import make_controller
 
 FLAGS = flags.FLAGS
@@ -34,13 +35,36 @@ flags.DEFINE_string("json_out", None, "Where to write the results.")
 tasks.define_flags()
 
 
+def check_flags():
+  """The flags checked before any work, naming each and what it takes: (the task's registry
+  entry, the vocabulary, the task's options)."""
+  usage = {"error": app.UsageError}
+  utils.check_count("--episodes", FLAGS.episodes, **usage)
+  utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
+  try:
+    entry = planned_task(FLAGS.task)
+  except ValueError as error:
+    raise app.UsageError(f"--task: {error}") from error
+  options = tasks.options_from_flags(entry)
+  vocabulary = entry.vocabulary if FLAGS.vocab is None else FLAGS.vocab
+  vocabulary = storage.check_vocabulary(vocabulary, "--vocab", **usage)
+  try:  # the task's own checks of its options, before any episode runs
+    entry.load(random_state=0, vocabulary=vocabulary, **options).close()
+  except (ValueError, TypeError) as error:
+    raise app.UsageError(f"--task={FLAGS.task}: {error}") from error
+  if FLAGS.json_out:
+    utils.check_writable(FLAGS.json_out, "--json_out", **usage)
+  return entry, vocabulary, options
+
+
 def main(argv):
   del argv
+  entry, vocabulary, options = check_flags()
   torch.set_num_threads(1)
-  entry = planned_task(FLAGS.task)
-  vocabulary = tuple(FLAGS.vocab or entry.vocabulary)
-  controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
-  options = tasks.options_from_flags(entry)
+  try:
+    controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
+  except (FileNotFoundError, ValueError) as error:
+    raise app.UsageError(str(error)) from error
   result = evaluate_task(controller, entry.name, FLAGS.episodes, FLAGS.seed, **options)
   # The per-episode and per-plan lists go to --json_out only.
   summary = {k: v for k, v in result.items() if not isinstance(v, list)}

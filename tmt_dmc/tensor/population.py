@@ -6,6 +6,11 @@ generator seeded by (seed, chunk), and the tensor is saved atomically after ever
 A run killed at any moment resumes from its last finished chunk, and since every chunk
 is simulated exactly as it would have been, the result is the same as an uninterrupted
 run, bit for bit.
+
+A sample's draws come from its chunk's generator, so the result depends on the templates,
+the grid, the seed and `num_worlds` (which cuts the chunks), and on the protocol
+(`warmup_s`, `horizon_s`, `source_jitter`, `steady_speed_bins`): the tensor's metadata
+records them, and a resume with any of them changed is refused, naming it.
 """
 
 import concurrent.futures
@@ -20,7 +25,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from tmt_dmc import utils
+from tmt_dmc import motions, utils
+from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import storage, transitions
 from tmt_dmc.tensor.transition_tensor import TransitionTensor
@@ -98,6 +104,7 @@ def populate(templates, vocabulary, config=None, path=None, _fail_once=None):
   missing = [name for name in vocabulary if name not in templates]
   if missing:
     raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
+  utils.check_count("num_worlds", config.num_worlds)
   hashes = storage.template_hashes(templates, vocabulary)
   started = time.time()
   if path and config.resume and os.path.exists(path):
@@ -108,18 +115,22 @@ def populate(templates, vocabulary, config=None, path=None, _fail_once=None):
 
 
 def _resumed(path, hashes, config):
-  """The partly built tensor at `path`, checked to be of `config`'s grid, seed and jitter."""
-  tensor = storage.load(path, expected_templates=hashes)
-  grid = (tensor.source_cells, tensor.destination_cells, tensor.repetitions)
-  asked = (config.source_cells, config.destination_cells, config.repetitions)
-  jitter = bool(tensor.metadata.get("source_jitter", False))
-  if (
-    grid != asked or tensor.metadata["seed"] != config.seed or jitter != bool(config.source_jitter)
-  ):
-    raise ValueError(
-      f"{path} holds a tensor of grid {grid}, seed {tensor.metadata['seed']} and source "
-      f"jitter {jitter}; asked for {asked}, seed {config.seed} and source jitter "
-      f"{bool(config.source_jitter)}: delete the file or pass the same settings"
+  """The partly built tensor at `path`, checked to be of `config`'s settings (grid, seed,
+  jitter, worlds, warm-up, horizon, speed bins): `ResumeRefused` names any that differs."""
+  try:
+    tensor = storage.load(path, expected_templates=hashes)
+  except ValueError as error:
+    raise ResumeRefused(str(error)) from error
+  check_resume(
+    tensor,
+    path,
+    grid=(config.source_cells, config.destination_cells, config.repetitions),
+    seed=config.seed,
+    source_jitter=bool(config.source_jitter),
+    num_worlds=config.num_worlds,
+    warmup_s=config.warmup_s,
+    horizon_s=config.horizon_s,
+    steady_speed_bins=config.steady_speed_bins,
     )
   return tensor
 
@@ -149,6 +160,7 @@ def _empty(templates, vocabulary, hashes, config):
       "warmup_s": config.warmup_s,
       "horizon_s": config.horizon_s,
       "num_worlds": config.num_worlds,
+      "steady_speed_bins": config.steady_speed_bins,
     },
   )
 
@@ -226,6 +238,79 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once):
   finally:
     bar.close()
   return tensor
+
+
+# What a tensor file built before a setting was recorded was built with (the default of
+# its time), and the tensor.build flag that sets each setting.
+RECORDED_BEFORE = {"source_jitter": False, "num_worlds": 256}
+FLAGS_OF = {
+  "grid": "--cells/--repetitions",
+  "seed": "--seed",
+  "source_jitter": "--source_jitter",
+  "num_worlds": "--num_worlds",
+  "steady_speed_bins": "--steady_speed_bins",
+}
+
+
+class ResumeRefused(ValueError):
+  """The file to resume holds a tensor this run cannot continue (other settings, other
+  templates, unreadable): the message says which and what to do."""
+
+
+def _recorded_speed_bins(tensor):
+  """The steady_speed_bins a tensor was built with: recorded, or read from the speed bins
+  its steady state measured (none for a moving motion: 1); None where it cannot tell."""
+  if "steady_speed_bins" in tensor.metadata:
+    return tensor.metadata["steady_speed_bins"]
+  steady = tensor.metadata.get("steady_state") or {}
+  edges = [len(v["speed_edges"]) - 1 for v in steady.values() if "speed_edges" in v]
+  if edges:
+    return edges[0]
+  moving = [name for name in tensor.vocabulary if directive_range(motions.get(name))[1][0] > 0]
+  return 1 if moving else None
+
+
+def check_resume(tensor, path, **asked):
+  """Raises ValueError naming every setting (and its tensor.build flag) that differs
+  between the partly built `tensor` at `path` and this run's `asked` ones: resumed with
+  another, the remaining chunks would be cut or simulated otherwise than the finished ones,
+  a tensor matching no clean build. A file that predates a setting's record is taken to
+  have the default of its time (`RECORDED_BEFORE`), and the message says so."""
+  recorded = {
+    "grid": (tensor.source_cells, tensor.destination_cells, tensor.repetitions),
+    "seed": tensor.metadata.get("seed"),
+    "steady_speed_bins": _recorded_speed_bins(tensor),
+  }
+  guessed = set()
+  for name in asked:
+    if name in recorded:
+      continue
+    if name in tensor.metadata:
+      recorded[name] = tensor.metadata[name]
+    else:
+      recorded[name] = RECORDED_BEFORE.get(name)
+      guessed.add(name)
+  differing = []
+  for name, value in asked.items():
+    if recorded[name] is None or not _differs(recorded[name], value):
+      continue  # None: not recorded and no default known, so nothing to hold it to
+    flag = f" ({FLAGS_OF[name]})" if name in FLAGS_OF else ""
+    note = " (not recorded: the default when it was built)" if name in guessed else ""
+    differing.append(f"{name}{flag}: the file's {recorded[name]!r}{note}, asked {value!r}")
+  if differing:
+    raise ResumeRefused(
+      f"{path}: cannot resume with other settings than it was started with: "
+      f"{'; '.join(differing)}. Pass the same settings, or start over with --noresume "
+      "(or another --out)"
+    )
+
+
+def _differs(recorded, asked):
+  if isinstance(asked, tuple):
+    return tuple(recorded) != asked
+  if isinstance(asked, float) or isinstance(recorded, float):
+    return float(recorded) != float(asked)
+  return recorded != asked
 
 
 class LocalWorkers:
