@@ -18,3 +18,5 @@ __all__ = [
   "names",
   "register",
 ]
+
+from tmt_dmc.characters.biped import BIPED  # noqa: E402, F401 - the second character, after the first
