@@ -48,29 +48,36 @@ flags.DEFINE_string("camera", "walker/side", "Camera to render from.")
 
 
 class MotionPlayer:
-  """Poses the walker kinematically along a motion's reference and renders it."""
+  """Poses a motion's walker kinematically along its reference and renders it."""
 
   def __init__(self, width, height, camera):
     render.check_gl()
-    self.physics, self.walker, _ = build_model()
-    self.index = ModelIndex.from_physics(self.physics, self.walker)
     self.width, self.height, self.camera = width, height, camera
+    self._models = {}  # character name -> (physics, index): one model per character
+
+  def _model(self, character):
+    if character not in self._models:
+      physics, walker, _ = build_model(character=character)
+      self._models[character] = (physics, ModelIndex.from_physics(physics, walker, character))
+    return self._models[character]
 
   def frame(self, motion, time_s):
     """The rendered frame of `motion` at `time_s` since the start of its first cycle."""
+    physics, index = self._model(motion.character)
     cycles, phase = divmod(time_s / motion.period, 1.0)
     qpos, _ = batched_env.reference_qpos_qvel(
-      motion, phase, 0.0, self.index, self.physics.model.qpos0, self.physics.model.nv
+      motion, phase, 0.0, index, physics.model.qpos0, physics.model.nv
     )
     root = motion.root_position(np.array([phase]))[0]
-    qpos[0, self.index.root_qpos.start] = root[0] + cycles * motion.speed * motion.period
-    qpos[0, self.index.root_qpos.start + 1] = root[1]
-    self.physics.data.qpos[:] = qpos[0]
-    self.physics.forward()
-    return self.physics.render(self.height, self.width, camera_id=self.camera)
+    qpos[0, index.root_qpos.start] = root[0] + cycles * motion.speed * motion.period
+    qpos[0, index.root_qpos.start + 1] = root[1]
+    physics.data.qpos[:] = qpos[0]
+    physics.forward()
+    return physics.render(self.height, self.width, camera_id=self.camera)
 
   def close(self):
-    self.physics.free()
+    for physics, _ in self._models.values():
+      physics.free()
 
 
 def timeline_plot(path, timeline, transitions, title, spans=()):

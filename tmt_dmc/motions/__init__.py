@@ -63,6 +63,7 @@ def builtin(name):
 for _name in MOTIONS:
   register(_name, functools.partial(builtin, _name))
 
+from tmt_dmc.motions import biped_gait  # noqa: E402, F401 - registers the biped's motions
 
 __all__ = [
   "FORMAT_VERSION",

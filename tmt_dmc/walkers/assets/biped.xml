@@ -79,8 +79,8 @@
         <position kp="800" forcerange="-220 220" ctrlrange="0 2.44"/>
       </default>
       <default class="ankle_pitch">
-        <joint damping="3" axis="0 1 0" range="-0.44 0.87" armature="0.06"/>
-        <position kp="900" forcerange="-180 180" ctrlrange="-0.44 0.87"/>
+        <joint damping="3" axis="0 1 0" range="-0.70 0.87" armature="0.06"/>
+        <position kp="900" forcerange="-180 180" ctrlrange="-0.70 0.87"/>
       </default>
       <default class="ankle_roll">
         <joint damping="2" axis="1 0 0" armature="0.04"/>
