@@ -17,21 +17,30 @@ the legs' inverse kinematics (`tmt_dmc.characters.biped_legs`):
   hip at mid-stance;
 - a foot in swing goes from its lift-off pose to its next touchdown pose (one stride
   ahead) on minimum-jerk profiles, lifted by `swing_height` at `swing_peak` of the swing;
-- the arms swing against the legs (each arm forward with the other side's leg), the
-  elbows bending more as the arm comes forward, and the chest turns against the pelvis
-  with the arms (the waist's yaw), so that the upper body cancels the legs' twist.
+- the arms swing against the legs (each arm furthest back as its own side's thigh is
+  furthest forward), the elbows bending more as the arm comes forward, and the chest
+  turns against the pelvis with the arms (the waist's yaw), so that the upper body
+  cancels the legs' twist;
+- with a flight (`balance_com`), the pelvis moves against the swinging limbs so that the
+  whole body's centre of mass, rather than the pelvis, keeps its speed and follows the
+  ballistic arc in the air.
 
-Phase 0 is the left heel's touchdown; the right foot's is at phase 0.5. `motion(name)`
-tabulates one of the four registered cycles (`PARAMETERS`) into a `Motion`.
+Phase 0 is the left foot's touchdown; the right foot's is at phase 0.5. `motion(name)`
+tabulates one of the four registered cycles (`PARAMETERS`) into a `Motion`; `export()`
+rewrites the shipped clips (`clips/biped_*.npz`) from it.
 """
 
 import dataclasses
 import functools
+import os
 
+import mujoco
 import numpy as np
+from dm_control import mjcf
 
 from tmt_dmc import characters
 from tmt_dmc.characters.biped_legs import rotation_y
+from tmt_dmc.motions import clip
 from tmt_dmc.motions.motion import Motion
 from tmt_dmc.motions.registry import register
 from tmt_dmc.walkers import biped as biped_walker
@@ -84,6 +93,10 @@ class BipedGaitParameters:
     shoulder_roll: the arms' outward angle.
     elbow: the elbows' mean angle (negative is flexed).
     elbow_swing: amplitude of the elbows' extra flexion as the arm comes forward.
+    balance_com: move the pelvis against the limbs so that the whole body's centre of
+      mass (rather than the pelvis) follows the planned path: at constant speed, on the
+      ballistic arc in a flight. Gaits with a flight need it (without it, the swinging
+      legs would ask the centre of mass to accelerate at a g in the air).
   """
 
   name: str
@@ -112,6 +125,7 @@ class BipedGaitParameters:
   shoulder_roll: float = 0.12
   elbow: float = -0.25
   elbow_swing: float = 0.0
+  balance_com: bool = False
 
   def __post_init__(self):
     where = f"biped gait {self.name!r}"
@@ -154,6 +168,18 @@ def _lift(u, peak):
   return u**rise * (1.0 - u) ** fall / scale
 
 
+@functools.cache
+def _mass_model():
+  """(MjModel, MjData, joint qpos addresses, torso id) of the biped alone, its pelvis
+  fixed at the origin: for the centre of mass of a pose."""
+  walker = characters.get(CHARACTER).walker()
+  physics = mjcf.Physics.from_mjcf_model(walker.mjcf_model)
+  addresses = np.asarray(physics.bind(walker.observable_joints).qposadr)
+  torso = int(physics.bind(walker.root_body).element_id)
+  model = physics.model.ptr
+  return model, mujoco.MjData(model), addresses, torso
+
+
 class BipedGait:
   """Evaluates a `BipedGaitParameters` cycle at any real phase (vectorized)."""
 
@@ -164,10 +190,81 @@ class BipedGait:
     self.character = characters.get(CHARACTER)
     self._half_length = biped_walker.FOOT_HALF_SIZE[0]
     self._half_height = biped_walker.FOOT_HALF_SIZE[2]
+    self._balance = None  # the pelvis's centre-of-mass correction, tabulated over phase
+    self._arm_phase = 0.0
+    if params.speed > 0.0:
+      self._arm_phase = self._thigh_forward_phase()
+    if params.balance_com:
+      self._balance = self._centre_of_mass_balance()
+
+  def _thigh_forward_phase(self, samples=240):
+    """The phase at which the left thigh swings furthest forward (its hip pitch's
+    fundamental at its minimum): where the left arm is furthest back."""
+    phase = np.arange(samples) / samples
+    left_hip = self.joint_angles(phase)[:, self.character.joint_names.index("left_hip_pitch")]
+    fundamental = np.mean(left_hip * np.exp(-2j * np.pi * phase))
+    return float(np.mod(-np.angle(fundamental) / (2.0 * np.pi) + 0.5, 1.0))
+
+  def _centre_of_mass_balance(self, samples=600, harmonics=80, iterations=5, table=2048):
+    """(values, slopes), each (table, 3): the pelvis's correction on a periodic grid.
+
+    The planned trajectory (forward at constant speed, the height model, the sway) is
+    the whole body's centre of mass, less its mean offset from the pelvis: the pelvis
+    moves against the swinging limbs, so that in a flight the centre of mass, not the
+    pelvis, follows the ballistic arc. The offset depends on the pose, which depends on
+    the pelvis: a few fixed-point rounds converge to a millimetre. The offset is kept
+    as a Fourier series of `harmonics` terms, fitted to `samples` phases.
+    """
+    model, data, addresses, torso = _mass_model()
+    phase = np.arange(samples) / samples
+    order = np.arange(1, harmonics + 1)
+    grid = np.arange(table) / table
+    for _ in range(iterations):
+      poses = self.joint_angles(phase)
+      offsets = np.empty((samples, 3))
+      for k, pose in enumerate(poses):
+        data.qpos[addresses] = pose
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        offsets[k] = data.subtree_com[torso]
+      world = np.einsum("kij,kj->ki", rotation_y(self.pelvis_pitch(phase)), offsets)
+      deviation = world - world.mean(axis=0)
+      angle = 2.0 * np.pi * order[:, None] * phase[None, :]  # (H, K)
+      cosine = 2.0 / samples * np.cos(angle) @ deviation
+      sine = 2.0 / samples * np.sin(angle) @ deviation
+      at = 2.0 * np.pi * grid[:, None] * order[None, :]  # (table, H)
+      rate = 2.0 * np.pi * order[None, :]
+      values = np.cos(at) @ cosine + np.sin(at) @ sine
+      slopes = (rate * -np.sin(at)) @ cosine + (rate * np.cos(at)) @ sine
+      self._balance = (values, slopes)
+    return self._balance
+
+  def _correction(self, phase):
+    """(..., 3) the centre of mass's offset from the pelvis, less its mean, in the world."""
+    phase = np.asarray(phase, dtype=np.float64)
+    if self._balance is None:
+      return np.zeros(phase.shape + (3,))
+    values, slopes = self._balance
+    count = len(values)
+    # Cubic Hermite between the series' exact values and slopes on a fine periodic grid:
+    # the series itself costs 80 sines and cosines a phase.
+    where = np.mod(phase, 1.0) * count
+    index = np.minimum(np.floor(where).astype(np.int64), count - 1)
+    t = (where - index)[..., None]
+    after = (index + 1) % count
+    t2, t3 = t * t, t * t * t
+    width = 1.0 / count
+    return (
+      (2 * t3 - 3 * t2 + 1) * values[index]
+      + (t3 - 2 * t2 + t) * width * slopes[index]
+      + (-2 * t3 + 3 * t2) * values[after]
+      + (t3 - t2) * width * slopes[after]
+    )
 
   # ---- pelvis --------------------------------------------------------------------
 
   def pelvis_height(self, phase):
+    """(...) the planned height: the pelvis's, before the centre-of-mass correction."""
     p = self.params
     phase = np.asarray(phase, dtype=np.float64)
     if p.duty >= 0.5:
@@ -192,11 +289,12 @@ class BipedGait:
     return p.pelvis_height + np.where(in_stance, down, up)
 
   def pelvis_position(self, phase):
-    """(..., 3) pelvis (torso origin) position in the world; x is 0 at phase 0."""
+    """(..., 3) pelvis (torso origin) position in the world, about 0 in x at phase 0."""
     p = self.params
     phase = np.asarray(phase, dtype=np.float64)
     sway = p.lateral_sway * np.cos(2.0 * np.pi * (phase - 0.5 * p.duty))
-    return np.stack([p.stride_length * phase, sway, self.pelvis_height(phase)], -1)
+    planned = np.stack([p.stride_length * phase, sway, self.pelvis_height(phase)], -1)
+    return planned - self._correction(phase)
 
   def pelvis_pitch(self, phase):
     return np.full_like(np.asarray(phase, dtype=np.float64), self.params.pelvis_pitch)
@@ -326,7 +424,8 @@ class BipedGait:
     phase = np.asarray(phase, dtype=np.float64)
     names = self.character.joint_names
     out = np.broadcast_to(self.character.nominal_pose(), phase.shape + (len(names),)).copy()
-    swing = np.cos(2.0 * np.pi * phase)  # +1 at the left heel strike: the right arm forward
+    # +1 with the left thigh furthest forward: the left arm back, the right arm forward.
+    swing = np.cos(2.0 * np.pi * (phase - self._arm_phase))
     values = {
       "waist_pitch": p.waist_pitch,
       "waist_roll": 0.0,
@@ -374,7 +473,7 @@ class BipedGait:
       "phase": phase,
       "joint_angles": self.joint_angles(phase),
       "joint_velocities": self._rate(self.joint_angles, phase),
-      "root_height": self.pelvis_height(phase),
+      "root_height": self.pelvis_position(phase)[..., 2],
       "root_orientation": self.pelvis_orientation(phase),
       "root_velocity": self._rate(self.pelvis_position, phase),
       "root_angular_velocity": np.stack([zero, pitch_rate, zero], -1),
@@ -429,23 +528,24 @@ def _jog():
     period=0.75,
     speed=2.5,
     duty=0.37,
-    pelvis_height=0.89,
+    pelvis_height=0.88,
     pelvis_pitch=0.05,
     lateral_sway=0.01,
     step_width=0.16,
-    foothold_offset=-0.1,
+    foothold_offset=-0.06,
     touchdown_pitch=0.2,
     liftoff_pitch=0.8,
     flat_start=0.2,
     flat_end=0.5,
     swing_height=0.2,
     swing_peak=0.45,
-    swing_lag=0.8,
+    swing_lag=1.0,
     waist_pitch=0.08,
     waist_yaw=0.1,
     shoulder_swing=0.45,
     elbow=-1.4,
     elbow_swing=0.15,
+    balance_com=True,
   )
 
 
@@ -457,35 +557,37 @@ def _run():
     period=0.66,
     speed=3.5,
     duty=0.3,
-    pelvis_height=0.89,
+    pelvis_height=0.88,
     pelvis_pitch=0.08,
     lateral_sway=0.01,
     step_width=0.16,
-    foothold_offset=-0.1,
+    foothold_offset=-0.12,
     touchdown_pitch=0.3,
     liftoff_pitch=1.0,
     flat_start=0.2,
     flat_end=0.4,
-    swing_height=0.3,
+    swing_height=0.25,
     swing_peak=0.45,
-    swing_lag=1.0,
+    swing_lag=0.8,
     waist_pitch=0.1,
     waist_yaw=0.12,
     shoulder_swing=0.6,
     elbow=-1.5,
     elbow_swing=0.15,
+    balance_com=True,
   )
 
 
 def _stand():
-  # Quiet stance in the nominal pose, breathing: a 2 mm rise and fall every 2 s.
+  # Quiet stance in the nominal pose, breathing: a 1 mm rise and fall every 2 s (more
+  # would bend the nearly straight knees visibly: 1 mm is 0.025 rad of knee).
   biped = characters.get(CHARACTER)
   centre = biped.limbs.forward_kinematics(biped.nominal_pose())[0]
   return BipedGaitParameters(
     name="biped_stand",
     period=2.0,
     pelvis_height=biped.standing_height,
-    height_oscillation=0.002,
+    height_oscillation=0.001,
     step_width=2.0 * centre[1],
     foothold_offset=centre[0],
   )
@@ -509,3 +611,18 @@ def motion(name, num_samples=DEFAULT_SAMPLES):
 
 for _name in MOTIONS:
   register(_name, functools.partial(motion, _name))
+
+
+def export(out_dir=None):
+  """Writes the biped's clips (`<name>.npz`, `tmt_dmc.motions.clip`); returns their paths.
+
+  The default directory is the package's `clips/`, where the shipped ones live.
+  """
+  out_dir = clip.CLIPS_DIR if out_dir is None else out_dir
+  os.makedirs(out_dir, exist_ok=True)
+  paths = []
+  for name in MOTIONS:
+    path = os.path.join(out_dir, f"{name}.npz")
+    clip.save_clip(motion(name), path)
+    paths.append(path)
+  return paths

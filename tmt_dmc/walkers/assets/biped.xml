@@ -72,15 +72,15 @@
       </default>
       <default class="hip_pitch">
         <joint damping="6" axis="0 1 0" range="-2.0 0.52"/>
-        <position kp="800" forcerange="-220 220" ctrlrange="-2.0 0.52"/>
+        <position kp="800" forcerange="-220 220"/>
       </default>
       <default class="knee">
         <joint damping="5" axis="0 1 0" range="0 2.44"/>
-        <position kp="800" forcerange="-220 220" ctrlrange="0 2.44"/>
+        <position kp="800" forcerange="-220 220"/>
       </default>
       <default class="ankle_pitch">
         <joint damping="3" axis="0 1 0" range="-0.70 0.87" armature="0.06"/>
-        <position kp="900" forcerange="-180 180" ctrlrange="-0.70 0.87"/>
+        <position kp="900" forcerange="-180 180"/>
       </default>
       <default class="ankle_roll">
         <joint damping="2" axis="1 0 0" armature="0.04"/>
@@ -88,19 +88,19 @@
       </default>
       <default class="waist_pitch">
         <joint damping="6" axis="0 1 0" range="-0.52 0.96"/>
-        <position kp="700" forcerange="-150 150" ctrlrange="-0.52 0.96"/>
+        <position kp="700" forcerange="-150 150"/>
       </default>
       <default class="waist_roll">
         <joint damping="6" axis="1 0 0" range="-0.52 0.52"/>
-        <position kp="600" forcerange="-150 150" ctrlrange="-0.52 0.52"/>
+        <position kp="600" forcerange="-150 150"/>
       </default>
       <default class="waist_yaw">
         <joint damping="4" axis="0 0 1" range="-0.61 0.61"/>
-        <position kp="200" forcerange="-80 80" ctrlrange="-0.61 0.61"/>
+        <position kp="200" forcerange="-80 80"/>
       </default>
       <default class="shoulder_pitch">
         <joint damping="2" axis="0 1 0" range="-2.53 0.96"/>
-        <position kp="200" forcerange="-80 80" ctrlrange="-2.53 0.96"/>
+        <position kp="200" forcerange="-80 80"/>
       </default>
       <default class="shoulder_roll">
         <joint damping="2" axis="1 0 0"/>
@@ -108,7 +108,7 @@
       </default>
       <default class="elbow">
         <joint damping="1" axis="0 1 0" range="-2.53 0"/>
-        <position kp="150" forcerange="-60 60" ctrlrange="-2.53 0"/>
+        <position kp="150" forcerange="-60 60"/>
       </default>
       <default class="thigh">
         <geom type="capsule" size="0.07" fromto="0 0 -0.04 0 0 -0.37" mass="9.20"/>
@@ -159,6 +159,44 @@
             material="cloth"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       <site name="torso_touch" type="capsule" size="0.11" fromto="0 -0.07 0.06 0 0.07 0.06"/>
+
+      <body name="left_thigh" pos="0 0.09 0">
+        <joint name="left_hip_yaw" class="hip_yaw" range="-0.70 0.78"/>
+        <joint name="left_hip_roll" class="hip_roll" range="-0.52 0.79"/>
+        <joint name="left_hip_pitch" class="hip_pitch"/>
+        <geom name="left_thigh" class="thigh" material="cloth"/>
+        <site name="left_thigh_touch" class="thigh"/>
+        <body name="left_shin" pos="0 0 -0.42">
+          <joint name="left_knee" class="knee"/>
+          <geom name="left_shin" class="shin"/>
+          <site name="left_shin_touch" class="shin"/>
+          <body name="left_foot" pos="0 0 -0.42">
+            <joint name="left_ankle_pitch" class="ankle_pitch"/>
+            <joint name="left_ankle_roll" class="ankle_roll" range="-0.61 0.35"/>
+            <geom name="left_foot" class="foot"/>
+            <site name="left_foot" class="foot"/>
+          </body>
+        </body>
+      </body>
+
+      <body name="right_thigh" pos="0 -0.09 0">
+        <joint name="right_hip_yaw" class="hip_yaw" range="-0.78 0.70"/>
+        <joint name="right_hip_roll" class="hip_roll" range="-0.79 0.52"/>
+        <joint name="right_hip_pitch" class="hip_pitch"/>
+        <geom name="right_thigh" class="thigh" material="cloth"/>
+        <site name="right_thigh_touch" class="thigh"/>
+        <body name="right_shin" pos="0 0 -0.42">
+          <joint name="right_knee" class="knee"/>
+          <geom name="right_shin" class="shin"/>
+          <site name="right_shin_touch" class="shin"/>
+          <body name="right_foot" pos="0 0 -0.42">
+            <joint name="right_ankle_pitch" class="ankle_pitch"/>
+            <joint name="right_ankle_roll" class="ankle_roll" range="-0.35 0.61"/>
+            <geom name="right_foot" class="foot"/>
+            <site name="right_foot" class="foot"/>
+          </body>
+        </body>
+      </body>
 
       <body name="chest" pos="0 0 0.12">
         <joint name="waist_pitch" class="waist_pitch"/>
@@ -213,69 +251,31 @@
           </body>
         </body>
       </body>
-
-      <body name="left_thigh" pos="0 0.09 0">
-        <joint name="left_hip_yaw" class="hip_yaw" range="-0.70 0.78"/>
-        <joint name="left_hip_roll" class="hip_roll" range="-0.52 0.79"/>
-        <joint name="left_hip_pitch" class="hip_pitch"/>
-        <geom name="left_thigh" class="thigh" material="cloth"/>
-        <site name="left_thigh_touch" class="thigh"/>
-        <body name="left_shin" pos="0 0 -0.42">
-          <joint name="left_knee" class="knee"/>
-          <geom name="left_shin" class="shin"/>
-          <site name="left_shin_touch" class="shin"/>
-          <body name="left_foot" pos="0 0 -0.42">
-            <joint name="left_ankle_pitch" class="ankle_pitch"/>
-            <joint name="left_ankle_roll" class="ankle_roll" range="-0.61 0.35"/>
-            <geom name="left_foot" class="foot"/>
-            <site name="left_foot" class="foot"/>
-          </body>
-        </body>
-      </body>
-
-      <body name="right_thigh" pos="0 -0.09 0">
-        <joint name="right_hip_yaw" class="hip_yaw" range="-0.78 0.70"/>
-        <joint name="right_hip_roll" class="hip_roll" range="-0.79 0.52"/>
-        <joint name="right_hip_pitch" class="hip_pitch"/>
-        <geom name="right_thigh" class="thigh" material="cloth"/>
-        <site name="right_thigh_touch" class="thigh"/>
-        <body name="right_shin" pos="0 0 -0.42">
-          <joint name="right_knee" class="knee"/>
-          <geom name="right_shin" class="shin"/>
-          <site name="right_shin_touch" class="shin"/>
-          <body name="right_foot" pos="0 0 -0.42">
-            <joint name="right_ankle_pitch" class="ankle_pitch"/>
-            <joint name="right_ankle_roll" class="ankle_roll" range="-0.35 0.61"/>
-            <geom name="right_foot" class="foot"/>
-            <site name="right_foot" class="foot"/>
-          </body>
-        </body>
-      </body>
     </body>
   </worldbody>
 
   <actuator>
     <position name="left_hip_yaw" joint="left_hip_yaw" class="hip_yaw" ctrlrange="-0.70 0.78"/>
     <position name="left_hip_roll" joint="left_hip_roll" class="hip_roll" ctrlrange="-0.52 0.79"/>
-    <position name="left_hip_pitch" joint="left_hip_pitch" class="hip_pitch"/>
-    <position name="left_knee" joint="left_knee" class="knee"/>
-    <position name="left_ankle_pitch" joint="left_ankle_pitch" class="ankle_pitch"/>
+    <position name="left_hip_pitch" joint="left_hip_pitch" class="hip_pitch" ctrlrange="-2.0 0.52"/>
+    <position name="left_knee" joint="left_knee" class="knee" ctrlrange="0 2.44"/>
+    <position name="left_ankle_pitch" joint="left_ankle_pitch" class="ankle_pitch" ctrlrange="-0.70 0.87"/>
     <position name="left_ankle_roll" joint="left_ankle_roll" class="ankle_roll" ctrlrange="-0.61 0.35"/>
     <position name="right_hip_yaw" joint="right_hip_yaw" class="hip_yaw" ctrlrange="-0.78 0.70"/>
     <position name="right_hip_roll" joint="right_hip_roll" class="hip_roll" ctrlrange="-0.79 0.52"/>
-    <position name="right_hip_pitch" joint="right_hip_pitch" class="hip_pitch"/>
-    <position name="right_knee" joint="right_knee" class="knee"/>
-    <position name="right_ankle_pitch" joint="right_ankle_pitch" class="ankle_pitch"/>
+    <position name="right_hip_pitch" joint="right_hip_pitch" class="hip_pitch" ctrlrange="-2.0 0.52"/>
+    <position name="right_knee" joint="right_knee" class="knee" ctrlrange="0 2.44"/>
+    <position name="right_ankle_pitch" joint="right_ankle_pitch" class="ankle_pitch" ctrlrange="-0.70 0.87"/>
     <position name="right_ankle_roll" joint="right_ankle_roll" class="ankle_roll" ctrlrange="-0.35 0.61"/>
-    <position name="waist_pitch" joint="waist_pitch" class="waist_pitch"/>
-    <position name="waist_roll" joint="waist_roll" class="waist_roll"/>
-    <position name="waist_yaw" joint="waist_yaw" class="waist_yaw"/>
-    <position name="left_shoulder_pitch" joint="left_shoulder_pitch" class="shoulder_pitch"/>
+    <position name="waist_pitch" joint="waist_pitch" class="waist_pitch" ctrlrange="-0.52 0.96"/>
+    <position name="waist_roll" joint="waist_roll" class="waist_roll" ctrlrange="-0.52 0.52"/>
+    <position name="waist_yaw" joint="waist_yaw" class="waist_yaw" ctrlrange="-0.61 0.61"/>
+    <position name="left_shoulder_pitch" joint="left_shoulder_pitch" class="shoulder_pitch" ctrlrange="-2.53 0.96"/>
     <position name="left_shoulder_roll" joint="left_shoulder_roll" class="shoulder_roll" ctrlrange="-0.35 2.5"/>
-    <position name="left_elbow" joint="left_elbow" class="elbow"/>
-    <position name="right_shoulder_pitch" joint="right_shoulder_pitch" class="shoulder_pitch"/>
+    <position name="left_elbow" joint="left_elbow" class="elbow" ctrlrange="-2.53 0"/>
+    <position name="right_shoulder_pitch" joint="right_shoulder_pitch" class="shoulder_pitch" ctrlrange="-2.53 0.96"/>
     <position name="right_shoulder_roll" joint="right_shoulder_roll" class="shoulder_roll" ctrlrange="-2.5 0.35"/>
-    <position name="right_elbow" joint="right_elbow" class="elbow"/>
+    <position name="right_elbow" joint="right_elbow" class="elbow" ctrlrange="-2.53 0"/>
   </actuator>
 
   <sensor>
