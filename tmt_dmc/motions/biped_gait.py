@@ -15,8 +15,11 @@ the legs' inverse kinematics (`tmt_dmc.characters.biped_legs`):
   flat foot, stays flat, and rolls about the sole's front edge onto its toes
   (`liftoff_pitch`) before it lifts; its flat foothold is `foothold_offset` ahead of the
   hip at mid-stance;
-- a foot in swing goes from its lift-off pose to its next touchdown pose (one stride
-  ahead) on minimum-jerk profiles, lifted by `swing_height` at `swing_peak` of the swing;
+- a foot in swing: its ankle goes from its lift-off to its next touchdown position (one
+  stride ahead) on minimum-jerk profiles, lifted by `swing_height` at `swing_peak` of the
+  swing, while the ankle joint turns from its lift-off to its landing angle, so that the
+  foot folds with the shin (a runner's heel comes up behind); over the last 40 % of the
+  swing the foot turns to its landing pitch;
 - the arms swing against the legs (each arm furthest back as its own side's thigh is
   furthest forward), the elbows bending more as the arm comes forward, and the chest
   turns against the pelvis with the arms (the waist's yaw), so that the upper body
@@ -79,7 +82,7 @@ class BipedGaitParameters:
     flat_start, flat_end: the fractions of the stance at which the foot comes flat
       (the landing roll ends) and the heel lifts (the roll onto the toes begins).
     swing_height: the swing's added lift of the foot's centre.
-    swing_peak: where in the swing (0..1) the lift peaks.
+    swing_peak: where in the swing (0.25..0.75) the lift peaks.
     swing_lag: the timing of the foot's forward travel: minimum-jerk in u ** swing_lag,
       u the swing's fraction (it leaves and lands at rest whatever the value). Above 1
       the foot stays behind longer and reaches forward late; below 1 it follows the
@@ -143,8 +146,9 @@ class BipedGaitParameters:
       raise ValueError(f"{where}: swing_lag must be at least 0.5; got {self.swing_lag}")
     if not 0.0 < self.ankle_timing <= 1.0:
       raise ValueError(f"{where}: ankle_timing must be in (0, 1]; got {self.ankle_timing}")
-    if not 0.0 < self.swing_peak < 1.0:
-      raise ValueError(f"{where}: swing_peak must be in (0, 1); got {self.swing_peak}")
+    if not 0.25 < self.swing_peak < 0.75:
+      # Outside, the lift's profile u^(4 peak) (1 - u)^(4 (1 - peak)) is not flat at an end.
+      raise ValueError(f"{where}: swing_peak must be in (0.25, 0.75); got {self.swing_peak}")
 
   @property
   def stride_length(self):

@@ -39,12 +39,21 @@
     study's. Limits used: hip pitch 220, hip roll 150, hip yaw 80, knee 220, ankle pitch
     180, ankle roll 60, waist pitch and roll 150, waist yaw 80, shoulder 80, elbow 60 N m.
 
+  The ankle's dorsiflexion range is the weight-bearing one, 40 deg (K. L. Bennell et
+  al., "Intra-rater and inter-rater reliability of a weight-bearing lunge measure of
+  ankle dorsiflexion", Aust. J. Physiother. 44(3):175-180, 1998): a runner's shin leans
+  that far over the flat foot.
+
   Written for cheap simulation: capsule, sphere and box collision geometry, contacts only
   against the world (contype 1, conaffinity 0 on every walker geom). Each foot is one box
   (its sole), so it rolls heel to toe over the box's back and front bottom edges.
-  Position actuators (kp about the torque limit / 0.4 rad) with velocity gains kv, so
-  that damping is torque-limited as a muscle's would be; the armature keeps the light
-  distal joints (ankles, hip yaw) stable at a 5 ms physics step.
+  Position actuators, their gains set so that the reference's PD targets alone hold the
+  standing pose: a statue on PD joints stands while the joints' series compliance keeps
+  sum_j (M_j g h_j / k_j) below 1 (M_j, h_j the mass above joint j and its height over
+  it, k_j the joints' summed kp); here ankles 0.31, knees 0.18, hips 0.08, waist 0.11.
+  Damping is the joints' own (integrated implicitly, so stable at any value), not the
+  actuators' kv (explicit: it made the light pelvis between waist and hips oscillate at
+  a 5 ms step). The armature keeps the light distal joints (ankles, hip yaw) stable.
 
   Frames and signs: x forward, y to the walker's left, z up. The free body "torso" is the
   pelvis; its origin is midway between the hip joint centres. At zero angles the body
@@ -152,7 +161,7 @@
 
   <worldbody>
     <body name="torso" childclass="biped">
-      <camera name="side" mode="trackcom" pos="0 -3.4 0.1" xyaxes="1 0 0 0 0.05 1" fovy="45"/>
+      <camera name="side" mode="trackcom" pos="0 -3.0 0.05" xyaxes="1 0 0 0 0.05 1" fovy="45"/>
       <camera name="back" mode="trackcom" pos="-3.8 0 0.5" xyaxes="0 -1 0 0.15 0 1" fovy="45"/>
       <!-- The pelvis (lower trunk): hip joint centres at +-0.09 m, iliac crests 0.15 m up. -->
       <geom name="torso" type="capsule" size="0.10" fromto="0 -0.07 0.06 0 0.07 0.06" mass="7.26"
