@@ -23,10 +23,9 @@ import numpy as np
 from absl import app, flags
 from tqdm import tqdm
 
-from tmt_dmc import characters, motions, render, tasks, utils
+from tmt_dmc import motions, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
-from tmt_dmc.tasks import imitation
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string(
@@ -52,29 +51,36 @@ tasks.define_flags()
 
 
 class MotionPlayer:
-  """Poses the walker kinematically along a motion's reference and renders it."""
+  """Poses a motion's walker kinematically along its reference and renders it."""
 
-  def __init__(self, width, height, camera, character=characters.DEFAULT):
+  def __init__(self, width, height, camera):
     render.check_gl()
-    self.physics, self.walker, _ = build_model(character=character)
-    self.index = ModelIndex.from_physics(self.physics, self.walker, character)
     self.width, self.height, self.camera = width, height, camera
+    self._models = {}  # character name -> (physics, index): one model per character
+
+  def _model(self, character):
+    if character not in self._models:
+      physics, walker, _ = build_model(character=character)
+      self._models[character] = (physics, ModelIndex.from_physics(physics, walker, character))
+    return self._models[character]
 
   def frame(self, motion, time_s):
     """The rendered frame of `motion` at `time_s` since the start of its first cycle."""
+    physics, index = self._model(motion.character)
     cycles, phase = divmod(time_s / motion.period, 1.0)
     qpos, _ = batched_env.reference_qpos_qvel(
-      motion, phase, 0.0, self.index, self.physics.model.qpos0, self.physics.model.nv
+      motion, phase, 0.0, index, physics.model.qpos0, physics.model.nv
     )
     root = motion.root_position(np.array([phase]))[0]
-    qpos[0, self.index.root_qpos.start] = root[0] + cycles * motion.speed * motion.period
-    qpos[0, self.index.root_qpos.start + 1] = root[1]
-    self.physics.data.qpos[:] = qpos[0]
-    self.physics.forward()
-    return self.physics.render(self.height, self.width, camera_id=self.camera)
+    qpos[0, index.root_qpos.start] = root[0] + cycles * motion.speed * motion.period
+    qpos[0, index.root_qpos.start + 1] = root[1]
+    physics.data.qpos[:] = qpos[0]
+    physics.forward()
+    return physics.render(self.height, self.width, camera_id=self.camera)
 
   def close(self):
-    self.physics.free()
+    for physics, _ in self._models.values():
+      physics.free()
 
 
 def timeline_plot(path, timeline, transitions, title, spans=()):
@@ -188,9 +194,8 @@ def main(argv):
     run_task(FLAGS.task)
     return
   chosen = [motions.get(name) for name in motions.names_from_flag(FLAGS.play, "--play")]
-  character = imitation.character_of(chosen)
   os.makedirs(FLAGS.out, exist_ok=True)
-  player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera, character)
+  player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
   try:
     rows, labels = [], []
     for motion in tqdm(chosen, desc="key poses"):

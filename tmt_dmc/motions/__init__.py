@@ -17,6 +17,7 @@ adds a user's (a `.npz` clip or a generator), `names()` lists what is registered
 import dataclasses
 import functools
 
+from tmt_dmc import characters
 from tmt_dmc.motions import kinematics, registry
 from tmt_dmc.motions.clip import (
   FORMAT_VERSION,
@@ -68,8 +69,9 @@ def builtin(name):
 
 
 for _name in MOTIONS:
-  register(_name, functools.partial(builtin, _name))
+  register(_name, functools.partial(builtin, _name), character=characters.DEFAULT)
 
+from tmt_dmc.motions import biped_gait  # noqa: E402, F401 - registers the biped's motions
 
 __all__ = [
   "FORMAT_VERSION",

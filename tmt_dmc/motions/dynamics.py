@@ -43,12 +43,13 @@ class ReferenceDynamics:
     motion: the motion's name.
     phase: (K,) phases.
     stance: (K, F) the reference's feet on the ground, in the character's feet order.
-    ground_force: (K, 4, 3) the fitted ground forces on the feet (world frame, N).
+    ground_force: (K, F, 3) the fitted ground forces on the feet (world frame, N).
     residual_force: (K,) |force on the torso that no stance foot can supply|, N.
     residual_moment: (K,) |moment on the torso that no stance foot can supply|, N m.
-    joint_torque: (K, 12) joint torques the reference needs with those ground forces, N m.
-    torque_limit: (12,) the actuators' limits, N m.
+    joint_torque: (K, J) joint torques the reference needs with those ground forces, N m.
+    torque_limit: (J,) the actuators' limits, N m.
     weight: the walker's weight, N.
+    joint_names: (J,) the character's joints, for the summary's peaks.
   """
 
   motion: str
@@ -60,6 +61,7 @@ class ReferenceDynamics:
   joint_torque: np.ndarray
   torque_limit: np.ndarray
   weight: float
+  joint_names: tuple = ()
 
   @property
   def torque_ratio(self):
@@ -89,11 +91,14 @@ class ReferenceDynamics:
     """A dict of the figures that say whether, and where, the reference is out of reach:
     over the stance (some foot down) and the flight apart, `at_contact_change` left out."""
     keep = ~self.at_contact_change
-    ratio = self.torque_ratio.reshape(len(self.phase), 4, 3)[keep]
+    ratio = self.torque_ratio[keep]
+    # Peaks per joint with its side left out of the name: the dog's front_left_hip and
+    # front_right_hip are "front_hip", the biped's left_knee and right_knee "knee".
     peaks = {}
-    for pair, legs in (("front", [0, 1]), ("hind", [2, 3])):
-      for j, group in enumerate(JOINT_GROUPS):
-        peaks[f"{pair}_{group}"] = float(ratio[:, legs, j].max())
+    for j, joint in enumerate(self.joint_names):
+      group = joint.replace("_left", "").replace("_right", "").replace("left_", "")
+      group = group.replace("right_", "")
+      peaks[group] = max(peaks.get(group, -np.inf), float(ratio[:, j].max()))
     force = self.residual_force / self.weight
     out = {"motion": self.motion, "weight_n": float(self.weight)}
     for part, where in (
@@ -236,4 +241,5 @@ def reference_dynamics(motion, samples=200):
     joint_torque=torque,
     torque_limit=limit,
     weight=weight,
+    joint_names=character.joint_names,
   )

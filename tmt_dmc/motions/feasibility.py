@@ -31,8 +31,6 @@ flags.DEFINE_string("plot_out", None, "Folder for one <motion>_dynamics.png per 
 
 def plot(result, path):
   """A motion's `ReferenceDynamics` against its phase: stance, residuals, torque ratios."""
-  from tmt_dmc.motions import dynamics
-
   feet = characters.get(motions.get(result.motion).character).feet
   phase = result.phase
   figure, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
@@ -45,18 +43,13 @@ def plot(result, path):
   axes[1].set_ylabel("residual force / weight")
   axes[2].plot(phase, result.residual_moment, color="tab:purple")
   axes[2].set_ylabel("residual moment, N m")
-  ratio = result.torque_ratio.reshape(len(phase), len(feet), -1)
-  # Legs grouped by the first word of their names (front/hind; left/right).
+  # One line per joint with its side left out of the name (front_hip, knee, ...).
   groups = {}
-  for leg, name in enumerate(feet):
-    groups.setdefault(name.split("_")[0], []).append(leg)
-  for (pair, legs), style in zip(groups.items(), ("-", "--", ":", "-."), strict=False):
-    for index, (joint, color) in enumerate(
-      zip(dynamics.JOINT_GROUPS, ("tab:gray", "tab:blue", "tab:green"), strict=False)
-    ):
-      axes[3].plot(
-        phase, ratio[:, legs, index].max(axis=1), style, color=color, label=f"{pair} {joint}"
-      )
+  for j, joint in enumerate(result.joint_names):
+    group = joint.replace("_left", "").replace("_right", "").replace("left_", "")
+    groups.setdefault(group.replace("right_", ""), []).append(j)
+  for group, joints in groups.items():
+    axes[3].plot(phase, result.torque_ratio[:, joints].max(axis=1), label=group)
   axes[3].axhline(1.0, color="black", linewidth=0.8)
   axes[3].set_ylabel("|torque| / limit")
   axes[3].set_xlabel("phase")

@@ -21,6 +21,7 @@ from tmt_dmc.motions.motion import Motion
 
 _SOURCES = {}  # name -> callable returning the Motion
 _CACHE = {}
+_CHARACTERS = {}  # name -> character name, when told at registration (no need to build)
 
 
 def is_clip_path(value):
@@ -36,7 +37,7 @@ def _checked(name, motion, where):
   return motion
 
 
-def register(name_or_motion, source=None, overwrite=False):
+def register(name_or_motion, source=None, overwrite=False, character=None):
   """Registers a motion; returns its name.
 
   Args:
@@ -44,6 +45,8 @@ def register(name_or_motion, source=None, overwrite=False):
     source: a clip path (`.npz`), or a function of no arguments returning the `Motion`.
     overwrite: replace a motion registered under the same name. Without it a taken name
       is an error, unless the source is the same clip file again.
+    character: the motion's character, if known: `names(character)` then need not build
+      it (checked when it is built).
 
   Raises:
     ValueError: for a taken name, or a source that is neither a clip path nor callable.
@@ -75,6 +78,11 @@ def register(name_or_motion, source=None, overwrite=False):
     return name
   _SOURCES[name] = factory
   _CACHE.pop(name, None)
+  _CHARACTERS.pop(name, None)
+  if isinstance(name_or_motion, Motion):
+    _CHARACTERS[name] = name_or_motion.character
+  elif character is not None:
+    _CHARACTERS[name] = characters.get(character).name
   return name
 
 
@@ -84,6 +92,7 @@ def unregister(name):
     raise ValueError(f"no motion named {name!r} is registered")
   del _SOURCES[name]
   _CACHE.pop(name, None)
+  _CHARACTERS.pop(name, None)
 
 
 def resolve(name_or_path):
@@ -111,19 +120,27 @@ def get(name_or_path):
   """
   name = resolve(name_or_path)
   if name not in _CACHE:
-    _CACHE[name] = _checked(name, _SOURCES[name](), f"motion {name!r}'s source")
+    motion = _checked(name, _SOURCES[name](), f"motion {name!r}'s source")
+    told = _CHARACTERS.get(name, motion.character)
+    if motion.character != told:
+      raise ValueError(f"motion {name!r} was registered for {told!r}, built for {motion.character!r}")
+    _CACHE[name] = motion
   return _CACHE[name]
 
 
 def names(character=None):
   """Registered motion names in registration order (those of `character`, if given).
 
-  Filtering by character builds each motion once (they are cached).
+  Filtering by character builds the motions registered without one (once: they are cached).
   """
   if character is None:
     return tuple(_SOURCES)
   wanted = characters.get(character).name
-  return tuple(name for name in _SOURCES if get(name).character == wanted)
+
+  def of(name):
+    return _CHARACTERS[name] if name in _CHARACTERS else get(name).character
+
+  return tuple(name for name in _SOURCES if of(name) == wanted)
 
 
 def check_names(values, what="motion"):
