@@ -21,7 +21,7 @@ from dm_control.locomotion.tasks import go_to_target
 from tmt_dmc import characters, motions
 from tmt_dmc.characters import biped_legs
 from tmt_dmc.motions import biped_gait, clip
-from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 from tmt_dmc.sim.env import reference_qpos_qvel
 from tmt_dmc.sim.physics import ModelIndex, build_model
 from tmt_dmc.walkers import biped
@@ -507,7 +507,7 @@ def test_biped_steps_in_the_batched_engine():
 
 
 def test_biped_stands_two_seconds_under_the_reference_pd_targets():
-  env = BatchedQuadrupedEnv(num_worlds=4, motion="biped_stand", seed=0, max_episode_steps=200)
+  env = BatchedQuadrupedEnv(4, "biped_stand", EnvConfig(max_episode_steps=200), seed=0)
   td = env.reset()
   steps = round(2.0 / env.control_timestep)
   rewards = []

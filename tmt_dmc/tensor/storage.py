@@ -22,8 +22,6 @@ target's folder and renamed over it: a failed save leaves nothing half-written.
 
 import json
 import os
-import zipfile
-import zlib
 
 import numpy as np
 
@@ -120,22 +118,8 @@ def save(tensor, path):
 
 
 def _read(path):
-  unreadable = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, KeyError)
   expected = f"a transition tensor .npz archive (arrays {list(FIELDS)} and a JSON header)"
-  try:
-    archive = np.load(path, allow_pickle=False)
-  except unreadable as error:
-    raise ValueError(f"{path}: not readable as {expected} ({error})") from error
-  if not isinstance(archive, np.lib.npyio.NpzFile):
-    raise ValueError(f"{path}: a single .npy array, not {expected}")
-  try:
-    with archive:
-      # Read every member now: a truncated or corrupt member fails only when read.
-      return {key: archive[key] for key in archive.files}
-  except unreadable as error:
-    raise ValueError(
-      f"{path}: not readable as {expected}; truncated or corrupt? ({error})"
-    ) from error
+  return utils.read_npz(path, expected)
 
 
 def _header(arrays, path):

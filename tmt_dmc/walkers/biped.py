@@ -13,9 +13,11 @@ and yaw; per arm (left, then right) shoulder pitch and roll, and elbow.
 import os
 
 import numpy as np
-from dm_control import composer, mjcf
+from dm_control import composer
 from dm_control.composer.observation import observable
-from dm_control.locomotion.walkers import base, legacy_base
+from dm_control.locomotion.walkers import base
+
+from tmt_dmc.walkers import base as walker_base
 
 _XML_PATH = os.path.join(os.path.dirname(__file__), "assets", "biped.xml")
 
@@ -68,167 +70,37 @@ FOOT_TOUCH_SENSORS = tuple(f"{foot}_touch" for foot in FEET)
 ACTUATOR_FORCE_SENSORS = tuple(f"{name}_force" for name in JOINT_NAMES)
 
 
-class Biped(legacy_base.Walker):
-  """A 21-actuator humanoid biped with position (PD) actuators."""
+class Biped(walker_base.MJCFWalker):
+  """A 21-actuator humanoid biped with position (PD) actuators (`marker_rgba` colours the
+  chest)."""
 
-  def _build(self, name="walker", marker_rgba=None, initializer=None):
-    """Build a biped walker.
-
-    Args:
-      name: name of the walker (the MJCF model's namespace).
-      marker_rgba: optional colour for the chest, as dm_control's walkers take.
-      initializer: optional `WalkerInitializer`, or a sequence of them.
-    """
-    super()._build(initializer=initializer)
-    self._mjcf_root = mjcf.from_path(_XML_PATH)
-    if name:
-      self._mjcf_root.model = name
-    if marker_rgba is not None:
-      for geom in self.marker_geoms:
-        geom.set_attributes(rgba=marker_rgba)
-    self._prev_action = np.zeros(self.action_spec.shape, self.action_spec.dtype)
-
-  def initialize_episode(self, physics, random_state):
-    self._prev_action = np.zeros_like(self._prev_action)
-
-  def apply_action(self, physics, action, random_state):
-    super().apply_action(physics, action, random_state)
-    self._prev_action[:] = action
+  XML_PATH = _XML_PATH
+  FOOT_NAMES = FEET
+  FOOT_TOUCH_SENSORS = FOOT_TOUCH_SENSORS
+  FALL_TOUCH_SENSORS = FALL_TOUCH_SENSORS
+  ACTUATOR_FORCE_SENSORS = ACTUATOR_FORCE_SENSORS
+  MARKER_GEOMS = ("chest",)
 
   def _build_observables(self):
     return BipedObservables(self)
 
   @property
-  def mjcf_model(self):
-    return self._mjcf_root
-
-  @property
   def upright_pose(self):
     return base.WalkerPose(qpos=np.array(STAND_JOINTS), xpos=(0, 0, STAND_HEIGHT))
-
-  @property
-  def marker_geoms(self):
-    return [self._mjcf_root.find("geom", "chest")]
-
-  @composer.cached_property
-  def actuators(self):
-    return tuple(self._mjcf_root.find_all("actuator"))
-
-  @composer.cached_property
-  def root_body(self):
-    return self._mjcf_root.find("body", "torso")
 
   @composer.cached_property
   def head(self):
     return self._mjcf_root.find("body", "head")
 
   @composer.cached_property
-  def bodies(self):
-    return tuple(self._mjcf_root.find_all("body"))
-
-  @composer.cached_property
-  def mocap_tracking_bodies(self):
-    return self.bodies
-
-  @composer.cached_property
-  def observable_joints(self):
-    return tuple(actuator.joint for actuator in self.actuators)
-
-  @composer.cached_property
   def end_effectors(self):
     # Feet and hands, as dm_control's humanoids list them; the feet come first.
     return tuple(self._mjcf_root.find("body", body) for body in FEET + ("left_hand", "right_hand"))
 
-  @composer.cached_property
-  def foot_geoms(self):
-    return tuple(self._mjcf_root.find("geom", foot) for foot in FEET)
 
-  @composer.cached_property
-  def foot_sites(self):
-    return tuple(self._mjcf_root.find("site", foot) for foot in FEET)
-
-  @composer.cached_property
-  def ground_contact_geoms(self):
-    return self.foot_geoms
-
-  @composer.cached_property
-  def egocentric_camera(self):
-    return self._mjcf_root.find("camera", "egocentric")
-
-  @composer.cached_property
-  def side_camera(self):
-    return self._mjcf_root.find("camera", "side")
-
-  @composer.cached_property
-  def foot_touch_sensors(self):
-    return tuple(self._mjcf_root.find("sensor", n) for n in FOOT_TOUCH_SENSORS)
-
-  @composer.cached_property
-  def fall_touch_sensors(self):
-    return tuple(self._mjcf_root.find("sensor", n) for n in FALL_TOUCH_SENSORS)
-
-  @composer.cached_property
-  def actuator_force_sensors(self):
-    return tuple(self._mjcf_root.find("sensor", n) for n in ACTUATOR_FORCE_SENSORS)
-
-  def aliveness(self, physics):
-    """In [-1, 0]: 0 upright, -1 upside down (the torso's z axis against gravity)."""
-    return (physics.bind(self.root_body).xmat[-1] - 1.0) / 2.0
-
-  def has_fallen(self, physics):
-    """True when anything but a foot (torso, head, a thigh, shin, arm or hand) touches."""
-    return bool(np.any(physics.bind(self.fall_touch_sensors).sensordata > 0.0))
-
-  @property
-  def prev_action(self):
-    return self._prev_action
-
-
-class BipedObservables(legacy_base.WalkerObservables):
-  """Observables of the biped, beyond the legacy walker's standard set."""
-
-  @composer.observable
-  def sensors_touch(self):
-    return observable.MJCFFeature("sensordata", self._entity.foot_touch_sensors)
-
-  @composer.observable
-  def foot_contacts(self):
-    """1 where a foot touches the ground, left then right."""
-    sensors = self._entity.foot_touch_sensors
-
-    def contacts(physics):
-      return (physics.bind(sensors).sensordata > 0.0).astype(np.float64)
-
-    return observable.Generic(contacts)
-
-  @composer.observable
-  def sensors_velocimeter(self):
-    return observable.MJCFFeature("sensordata", self._entity.mjcf_model.sensor.velocimeter)
+class BipedObservables(walker_base.MJCFWalkerObservables):
+  """Observables of the biped, beyond the shared set: the head's height."""
 
   @composer.observable
   def head_height(self):
     return observable.MJCFFeature("xpos", self._entity.head)[2]
-
-  @composer.observable
-  def prev_action(self):
-    return observable.Generic(lambda physics: self._entity.prev_action)
-
-  @property
-  def proprioception(self):
-    return [
-      self.joints_pos,
-      self.joints_vel,
-      self.body_height,
-      self.end_effectors_pos,
-      self.world_zaxis,
-      self.foot_contacts,
-    ] + self._collect_from_attachments("proprioception")
-
-  @property
-  def kinematic_sensors(self):
-    return [
-      self.sensors_gyro,
-      self.sensors_accelerometer,
-      self.sensors_velocimeter,
-      self.sensors_framequat,
-    ] + self._collect_from_attachments("kinematic_sensors")
