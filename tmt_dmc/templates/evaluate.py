@@ -2,6 +2,9 @@
 
     python -m tmt_dmc.templates.evaluate --motion=trot --episodes=100 --seed=0 \\
         --push_dv=0.5 --json_out=out/eval_trot.json
+
+The JSON's "fidelity" holds the unpushed fidelity metrics and their bars
+(`tmt_dmc.templates.fidelity`); --nofidelity leaves them out.
 """
 
 import json
@@ -12,6 +15,7 @@ from absl import app, flags
 
 from tmt_dmc import utils
 from tmt_dmc.templates import controller as template_controller
+from tmt_dmc.templates import fidelity
 from tmt_dmc.templates.robustness import check_protocol, evaluate
 
 FLAGS = flags.FLAGS
@@ -31,6 +35,11 @@ flags.DEFINE_string(
   "video_out", None, "Optional mp4 of one pushed episode, with a gait diagram beside it as .png."
 )
 flags.DEFINE_float("video_seconds", 6.0, "Length of the video episode.")
+flags.DEFINE_bool(
+  "fidelity", True, "Also measure motion fidelity unpushed (see tmt_dmc.templates.fidelity)."
+)
+flags.DEFINE_integer("fidelity_worlds", 16, "Unpushed worlds per directive for fidelity.")
+flags.DEFINE_float("fidelity_seconds", 4.0, "Measured seconds of fidelity, after a 1 s warm-up.")
 
 
 def check_flags():
@@ -48,6 +57,8 @@ def check_flags():
   )
   utils.check_count("--seed", FLAGS.seed, minimum=0, error=app.UsageError)
   utils.check_finite("--video_seconds", FLAGS.video_seconds, 0.025, error=app.UsageError)
+  utils.check_count("--fidelity_worlds", FLAGS.fidelity_worlds, error=app.UsageError)
+  utils.check_finite("--fidelity_seconds", FLAGS.fidelity_seconds, 0.025, error=app.UsageError)
   for flag in ("json_out", "video_out"):
     if FLAGS[flag].value:
       utils.check_writable(FLAGS[flag].value, f"--{flag}", error=app.UsageError)
@@ -90,6 +101,11 @@ def main(argv):
       by_phase = os.path.splitext(FLAGS.video_out)[0] + "_contacts_by_phase.png"
       video.contacts_by_phase_plot(by_phase, result["contacts_by_phase"], template.motion)
       result["video"]["contacts_by_phase"] = by_phase
+  if FLAGS.fidelity:
+    # Its own unpushed worlds, after the pushed figures: those stay as they were.
+    result["fidelity"] = fidelity.measure(
+      template, FLAGS.fidelity_worlds, FLAGS.fidelity_seconds, seed=FLAGS.seed
+    )
   text = json.dumps(result, indent=2)
   print(text)
   if FLAGS.json_out:
