@@ -164,3 +164,35 @@ def test_bars_and_directives():
     "high",
   ]
   assert fidelity.directives(motions.get("stand")) == (("nominal", 0.0),)
+
+
+def test_the_summary_marks_missed_bars():
+  good = dict.fromkeys(fidelity.BARS, 0.0) | {"contact_iou": 1.0}
+  bad = dict(good, slip_cm=2.0)
+  result = {
+    "directives": [{"name": "nominal", "speed": 1.0, "worst": good}],
+    "worst_over_range": {"worst": good},
+  }
+  ranged = {
+    "directives": [
+      {"name": "low", "speed": 0.75, "worst": bad},
+      {"name": "nominal", "speed": 1.0, "worst": good},
+    ],
+    "worst_over_range": {"worst": bad},
+  }
+  table = fidelity.summary_markdown({"stand": result, "trot": ranged}).splitlines()
+  assert len(table) == 5 and "✗" not in table[2] and "✗" not in table[3]
+  assert "| 2 ✗ |" in table[4] and "worst of 0.75, 1 m/s" in table[4]
+
+
+def test_measure_runs_the_batched_engine():
+  from tmt_dmc.templates import controller
+
+  result = fidelity.measure(controller.load("trot"), worlds=2, seconds=0.5, warmup=0.25)
+  assert [row["name"] for row in result["directives"]] == ["low", "nominal", "high"]
+  nominal = result["directives"][1]
+  assert nominal["alive_rate"] == 1.0 and len(nominal["metrics"]["contact_iou"]) == 4
+  assert 0.0 < min(nominal["metrics"]["duty"]) and max(nominal["metrics"]["slip_cm"]) < 5.0
+  assert set(result["worst_over_range"]["passes"]) == set(fidelity.BARS)
+  with pytest.raises(ValueError, match="worlds >= 1"):
+    fidelity.measure(controller.load("trot"), worlds=0)

@@ -327,3 +327,37 @@ def measure(template, worlds=16, seconds=4.0, warmup=1.0, seed=0):
     "worst_over_range": {"worst": over, "passes": passes(over) if over else None},
     "bars": dict(BARS),
   }
+
+
+COLUMNS = (
+  ("contact_iou", "contact IoU (lowest foot)"),
+  ("duty_error", "duty error (largest)"),
+  ("flight_error", "flight error"),
+  ("stance_breaks", "stance breaks / foot / cycle"),
+  ("slip_cm", "slip cm / stance"),
+  ("asymmetry", "asymmetry"),
+)
+
+
+def summary_markdown(by_motion):
+  """A markdown table of {motion: `measure` result}: per motion its nominal directive's
+  figures and the worst over the range, ✗ where a figure misses its bar."""
+
+  def cells(figures):
+    marks = passes(figures)
+    return [f"{figures[name]:.4g}{'' if marks[name] else ' ✗'}" for name, _ in COLUMNS]
+
+  lines = [
+    "| motion | directive | " + " | ".join(title for _, title in COLUMNS) + " |",
+    "|---|---|" + "---|" * len(COLUMNS),
+  ]
+  for motion, result in by_motion.items():
+    nominal = next(row for row in result["directives"] if row["name"] == "nominal")
+    speeds = ", ".join(f"{row['speed']:g}" for row in result["directives"])
+    rows = [("nominal", nominal.get("worst"))]
+    if len(result["directives"]) > 1:
+      rows.append((f"worst of {speeds} m/s", result["worst_over_range"]["worst"]))
+    for label, figures in rows:
+      shown = cells(figures) if figures else ["fell"] * len(COLUMNS)
+      lines.append(f"| {motion} | {label} | " + " | ".join(shown) + " |")
+  return "\n".join(lines) + "\n"
