@@ -142,11 +142,7 @@ def train(config, run_dir, run=None, init_from=None):
     raise TypeError(f"config must be a PPOConfig; got {type(config).__name__}")
   run = RunConfig() if run is None else run
   motion = motions.get(config.motion)
-  if config.env.init_from_states > 0.0 and config.init_state_sources is None:
-    others = tuple(m for m in motions.names(motion.character) if m != config.motion)
-    config = config.replace(init_state_sources=others)
-  # Recorded, not chosen: the observation size of the motion's character.
-  config = config.replace(observation_size=observations.layout(motion.character).size)
+  config = _completed_config(config, motion)
   torch.manual_seed(config.seed)
   np.random.seed(config.seed)
   # The motion itself travels to worker processes, which have not seen a user's registration.
@@ -155,16 +151,7 @@ def train(config, run_dir, run=None, init_from=None):
   extra = {} if config.motion in motions.MOTIONS else {"motion_clip": motions.clip_arrays(motion)}
   setup_started = time.time()
   if config.env.init_from_states > 0.0:
-    # Imported here: only runs that start from other templates' states need them.
-    from tmt_dmc.templates import entry_states
-
-    env_kwargs["init_states"], metadata["init_state_templates"] = entry_states.template_states(
-      list(config.init_state_sources),
-      per_motion=config.init_state_rows,
-      seed=config.seed,
-      num_worlds=config.num_worlds,
-      num_threads=run.threads,
-    )
+    env_kwargs["init_states"], metadata["init_state_templates"] = _entry_states(config, run)
   setup_seconds = time.time() - setup_started
   actor, critic, normalizer = networks.make_networks(config.observation_size, hidden=config.hidden)
   if run.backend not in BACKENDS:
@@ -173,6 +160,54 @@ def train(config, run_dir, run=None, init_from=None):
     raise ValueError("overlap (collection beside the update) is for the local backend")
   # Overlapped, the collector acts with its own copy, which the update does not touch.
   collect_actor = copy.deepcopy(actor) if config.overlap else actor
+  make_collector = _collector_factory(config, run, env_kwargs, actor, collect_actor)
+  update_threads = run.update_threads or run.threads or os.cpu_count()
+  return optimize(
+    config,
+    run_dir,
+    actor,
+    critic,
+    normalizer,
+    make_collector,
+    dataclasses.replace(run, update_threads=update_threads),
+    name=config.motion,
+    metadata=metadata,
+    extra_payload=extra,
+    init_from=init_from,
+    setup_seconds=setup_seconds,
+    collect_policy=collect_actor if config.overlap else None,
+  )
+
+
+def _completed_config(config, motion):
+  """`config` with what the run derives rather than chooses: the default entry-state
+  sources (every other motion of the character) and the character's observation size."""
+  if config.env.init_from_states > 0.0 and config.init_state_sources is None:
+    others = tuple(m for m in motions.names(motion.character) if m != config.motion)
+    config = config.replace(init_state_sources=others)
+  # Recorded, not chosen: the observation size of the motion's character.
+  return config.replace(observation_size=observations.layout(motion.character).size)
+
+
+def _entry_states(config, run):
+  """(states, templates used): rollouts of the shipped templates of
+  `config.init_state_sources`, for the episodes that start in another motion's states."""
+  # Imported here: only runs that start from other templates' states need them.
+  from tmt_dmc.templates import entry_states
+
+  return entry_states.template_states(
+    list(config.init_state_sources),
+    per_motion=config.init_state_rows,
+    seed=config.seed,
+    num_worlds=config.num_worlds,
+    num_threads=run.threads,
+  )
+
+
+def _collector_factory(config, run, env_kwargs, actor, collect_actor):
+  """`optimize`'s make_collector(seed, frames_per_batch, remaining) for `run.backend`.
+  Workers of the ray and multiprocess backends get `actor` (their own copies, refreshed by
+  the update); the local collector acts with `collect_actor`."""
 
   def make_collector(seed, frames_per_batch, remaining):
     worlds = config.num_worlds
@@ -196,22 +231,7 @@ def train(config, run_dir, run=None, init_from=None):
     )
     return local_collector(env, collect_actor, frames_per_batch, remaining)
 
-  update_threads = run.update_threads or run.threads or os.cpu_count()
-  return optimize(
-    config,
-    run_dir,
-    actor,
-    critic,
-    normalizer,
-    make_collector,
-    dataclasses.replace(run, update_threads=update_threads),
-    name=config.motion,
-    metadata=metadata,
-    extra_payload=extra,
-    init_from=init_from,
-    setup_seconds=setup_seconds,
-    collect_policy=collect_actor if config.overlap else None,
-  )
+  return make_collector
 
 
 def local_collector(env, actor, frames_per_batch, total_frames):
@@ -381,9 +401,59 @@ def optimize(
   missing = [key for key in PPO_KEYS if key not in config]
   if missing:
     raise ValueError(f"optimize: the config lacks the PPO settings {missing}")
-  total_frames, max_hours, resume = run.total_frames, run.max_hours, run.resume
-  checkpoint_every, update_threads = run.checkpoint_every, run.update_threads
-  overlap = collect_policy is not None
+  learner = _make_learner(config, actor, critic, normalizer, overlap=collect_policy is not None)
+  state = _RunState(
+    checkpoint_path=os.path.join(run_dir, "checkpoint.pt"),
+    metadata=dict(metadata or {}),
+    extra_payload=extra_payload or {},
+  )
+  if init_from is not None and not run.resume:
+    _warm_start(learner, state, given, init_from)
+  if run.resume:
+    _restore(learner, state, given)
+  state.wall_seconds += float(setup_seconds)
+  collector, buffer = _start_collection(learner, state, run, make_collector, collect_policy)
+  os.makedirs(run_dir, exist_ok=True)
+  loggers = [
+    CSVLogger(exp_name=name, log_dir=run_dir),
+    TensorboardLogger(exp_name=name, log_dir=run_dir),
+  ]
+  _iterate(learner, state, run, collector, buffer, loggers, collect_policy)
+  final = _payload(learner, state)
+  checkpoint.save(state.checkpoint_path, final)
+  logging.info("trained %s: %d samples in %.2f h", name, state.frames, state.wall_seconds / 3600)
+  return final
+
+
+@dataclasses.dataclass
+class _Learner:
+  """What a PPO update changes and how: the networks, the loss, the advantage estimator
+  and the optimizer, with the checkpoint's dict `config`."""
+
+  config: dict
+  actor: torch.nn.Module
+  critic: torch.nn.Module
+  normalizer: torch.nn.Module
+  loss_module: ClipPPOLoss
+  advantage: GAE
+  optimizer: torch.optim.Optimizer
+  overlap: bool  # collection runs beside the update (`OverlappedCollection`)
+
+
+@dataclasses.dataclass
+class _RunState:
+  """Where a run stands, and what its checkpoints carry besides the weights."""
+
+  checkpoint_path: str
+  metadata: dict
+  extra_payload: dict
+  frames: int = 0
+  iteration: int = 0
+  wall_seconds: float = 0.0
+
+
+def _make_learner(config, actor, critic, normalizer, overlap):
+  """The clipped PPO loss, GAE and Adam of `config` (a dict with the `PPO_KEYS`)."""
   if overlap and config["entropy_coef"] > 0.0:
     # TanhNormal's entropy is estimated by sampling torch's global generator, which the
     # collection thread draws its actions from: the run would not replay under a seed.
@@ -404,91 +474,108 @@ def optimize(
     gamma=config["gamma"], lmbda=config["lmbda"], value_network=critic, average_gae=False
   )
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config["learning_rate"], eps=1e-5)
+  return _Learner(config, actor, critic, normalizer, loss_module, advantage, optimizer, overlap)
 
-  frames, iteration, wall_seconds = 0, 0, 0.0
-  checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
-  metadata = dict(metadata or {})
-  if init_from is not None and not resume:
-    start = _stored_config(given, init_from["config"], "init_from")
-    for key in ("observation_size", "hidden", "action_scale"):
-      if start.get(key) != config.get(key):
-        raise ValueError(
-          f"init_from: the checkpoint has {key}={start.get(key)!r}, this run {config.get(key)!r}"
-        )
-    actor.load_state_dict(init_from["actor"])
-    critic.load_state_dict(init_from["critic"])
-    frames = int(init_from["metadata"]["samples"])
-    wall_seconds = float(init_from["metadata"]["wall_hours"]) * 3600.0
-    metadata["warm_start"] = {
-      key: init_from["metadata"].get(key) for key in ("samples", "wall_hours", "code_version")
-    }
-  if resume:
-    if not os.path.exists(checkpoint_path):
-      raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint_path}")
-    state = checkpoint.load(checkpoint_path)
-    stored = _stored_config(given, state["config"], checkpoint_path)
-    if stored != config:
-      differing = sorted(k for k in config.keys() | stored.keys() if stored.get(k) != config.get(k))
-      raise ValueError(f"--resume: {checkpoint_path} was trained with other settings: {differing}")
-    actor.load_state_dict(state["actor"])
-    critic.load_state_dict(state["critic"])
-    optimizer.load_state_dict(state["optimizer"])
-    frames, iteration = state["metadata"]["samples"], state["iteration"]
-    wall_seconds = state["metadata"]["wall_hours"] * 3600.0
-    torch.set_rng_state(state["torch_rng"])
 
-  wall_seconds += float(setup_seconds)
+def _warm_start(learner, state, given, init_from):
+  """Starts from the weights of the checkpoint payload `init_from`, whose samples and
+  hours count as this run's; its networks must have this run's shapes."""
+  config = learner.config
+  start = _stored_config(given, init_from["config"], "init_from")
+  for key in ("observation_size", "hidden", "action_scale"):
+    if start.get(key) != config.get(key):
+      raise ValueError(
+        f"init_from: the checkpoint has {key}={start.get(key)!r}, this run {config.get(key)!r}"
+      )
+  learner.actor.load_state_dict(init_from["actor"])
+  learner.critic.load_state_dict(init_from["critic"])
+  state.frames = int(init_from["metadata"]["samples"])
+  state.wall_seconds = float(init_from["metadata"]["wall_hours"]) * 3600.0
+  state.metadata["warm_start"] = {
+    key: init_from["metadata"].get(key) for key in ("samples", "wall_hours", "code_version")
+  }
+
+
+def _restore(learner, state, given):
+  """Continues the run of the checkpoint at `state.checkpoint_path`: its weights, its
+  optimizer, its count of frames, iterations and hours, and torch's generator. A
+  checkpoint trained with other settings is refused, naming them."""
+  path = state.checkpoint_path
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"--resume: no checkpoint at {path}")
+  saved = checkpoint.load(path)
+  config = learner.config
+  stored = _stored_config(given, saved["config"], path)
+  if stored != config:
+    differing = sorted(k for k in config.keys() | stored.keys() if stored.get(k) != config.get(k))
+    raise ValueError(f"--resume: {path} was trained with other settings: {differing}")
+  learner.actor.load_state_dict(saved["actor"])
+  learner.critic.load_state_dict(saved["critic"])
+  learner.optimizer.load_state_dict(saved["optimizer"])
+  state.frames, state.iteration = saved["metadata"]["samples"], saved["iteration"]
+  state.wall_seconds = saved["metadata"]["wall_hours"] * 3600.0
+  torch.set_rng_state(saved["torch_rng"])
+
+
+def _start_collection(learner, state, run, make_collector, collect_policy):
+  """(collector, replay buffer) of one batch, for the frames the run has left."""
+  config = learner.config
   frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
-  remaining = max(frames_per_batch, total_frames - frames)
-  seed = config["seed"] + iteration  # a resumed run does not replay the same episodes
-  if overlap:
-    collect_policy.load_state_dict(actor.state_dict())
+  remaining = max(frames_per_batch, run.total_frames - state.frames)
+  seed = config["seed"] + state.iteration  # a resumed run does not replay the same episodes
+  if learner.overlap:
+    collect_policy.load_state_dict(learner.actor.state_dict())
   collector = make_collector(seed, frames_per_batch, remaining)
   buffer = ReplayBuffer(
     storage=LazyTensorStorage(frames_per_batch),
     sampler=SamplerWithoutReplacement(),
     batch_size=config["minibatch"],
     # Overlapped, the collection thread draws actions from torch's global generator.
-    generator=torch.Generator().manual_seed(seed) if overlap else None,
+    generator=torch.Generator().manual_seed(seed) if learner.overlap else None,
   )
-  os.makedirs(run_dir, exist_ok=True)
-  loggers = [
-    CSVLogger(exp_name=name, log_dir=run_dir),
-    TensorboardLogger(exp_name=name, log_dir=run_dir),
-  ]
+  return collector, buffer
 
-  def payload(with_optimizer):
-    out_metadata = {
-      "samples": frames,
-      "wall_hours": wall_seconds / 3600.0,
-      "samples_per_hour": frames / max(wall_seconds, 1e-9) * 3600.0,
-      "code_version": utils.code_version(),
-      "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-      **(metadata or {}),
-    }
-    out = {
-      "config": config,
-      "actor": actor.state_dict(),
-      "critic": critic.state_dict(),
-      "metadata": out_metadata,
-      "iteration": iteration,
-      **(extra_payload or {}),
-    }
-    if with_optimizer:
-      out.update(optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state())
-    return out
 
-  bar = tqdm(total=total_frames, initial=frames, unit="frame", disable=not run.progress)
-  started = time.time() - wall_seconds
+def _payload(learner, state):
+  """The checkpoint of the run as it stands (with the optimizer and torch's generator,
+  to resume from)."""
+  frames, wall_seconds = state.frames, state.wall_seconds
+  out_metadata = {
+    "samples": frames,
+    "wall_hours": wall_seconds / 3600.0,
+    "samples_per_hour": frames / max(wall_seconds, 1e-9) * 3600.0,
+    "code_version": utils.code_version(),
+    "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    **state.metadata,
+  }
+  out = {
+    "config": learner.config,
+    "actor": learner.actor.state_dict(),
+    "critic": learner.critic.state_dict(),
+    "metadata": out_metadata,
+    "iteration": state.iteration,
+    **state.extra_payload,
+  }
+  out.update(optimizer=learner.optimizer.state_dict(), torch_rng=torch.get_rng_state())
+  return out
+
+
+def _iterate(learner, state, run, collector, buffer, loggers, collect_policy):
+  """Collects and updates, batch by batch, logging each iteration and checkpointing every
+  `run.checkpoint_every`, until the frames or the hours are spent."""
+  overlap = learner.overlap
+  bar = tqdm(total=run.total_frames, initial=state.frames, unit="frame", disable=not run.progress)
+  started = time.time() - state.wall_seconds
   timings = {}
   # Whole iterations (logging and checkpoints included) of late, to keep within the budget.
   recent_iterations = collections.deque(maxlen=10)
   iteration_end = time.time()
   tick = time.time()
   collect_threads = torch.get_num_threads()
+  update_threads = run.update_threads or collect_threads
   batches = collector
   if overlap:  # one torch thread pool serves both threads: set it once, before either runs
-    torch.set_num_threads(update_threads or collect_threads)
+    torch.set_num_threads(update_threads)
     batches = OverlappedCollection(collector, collect_policy)
   for batch in batches:
     timings["collect"] = time.time() - tick
@@ -497,68 +584,76 @@ def optimize(
     # The collection keeps its own count, so that its policy calls stay off the cores
     # the physics threads use.
     if not overlap:
-      torch.set_num_threads(update_threads or collect_threads)
-    normalizer.update(batch["observation"])
-    with torch.no_grad():
-      batch = advantage(batch)
-      if overlap:
-        batch = _decouple(actor, batch)
-    buffer.extend(batch.reshape(-1))
-    fraction = min(1.0, frames / max(total_frames, 1))
-    for group in optimizer.param_groups:
-      group["lr"] = config["learning_rate"] * (1.0 - 0.9 * fraction)
-    losses = []
-    for _ in range(config["epochs"]):
-      for minibatch in buffer:
-        loss = loss_module(minibatch)
-        total = loss["loss_objective"] + loss["loss_critic"] + loss.get("loss_entropy", 0.0)
-        optimizer.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(loss_module.parameters(), 1.0)
-        optimizer.step()
-        losses.append(loss.detach().select("loss_objective", "loss_critic"))
+      torch.set_num_threads(update_threads)
+    batch, losses = _update(learner, buffer, batch, state.frames / max(run.total_frames, 1))
     if overlap:
-      batches.send_weights(actor)
+      batches.send_weights(learner.actor)
     else:
       collector.update_policy_weights_()
       torch.set_num_threads(collect_threads)
     timings["update"] = time.time() - tick
 
-    frames += batch.numel()
-    iteration += 1
-    wall_seconds = time.time() - started
-    episode_reward = batch["next", "reward"].mean().item()
-    done = batch["next", "done"]
-    metrics = {
-      "reward_per_step": episode_reward,
-      "fall_rate": batch["next", "terminated"].float().mean().item(),
-      "episode_end_rate": done.float().mean().item(),
-      "loss_objective": torch.stack([x["loss_objective"] for x in losses]).mean().item(),
-      "loss_critic": torch.stack([x["loss_critic"] for x in losses]).mean().item(),
-      "action_scale": _policy_scale(actor),
-      "samples_per_hour": frames / wall_seconds * 3600.0,
-      "time_collect_s": timings["collect"],
-      "time_update_s": timings["update"],
-    }
+    state.frames += batch.numel()
+    state.iteration += 1
+    state.wall_seconds = time.time() - started
+    metrics = _metrics(learner.actor, batch, losses, state, timings)
     for logger in loggers:
       for key, value in metrics.items():
-        logger.log_scalar(key, value, step=frames)
+        logger.log_scalar(key, value, step=state.frames)
     bar.update(batch.numel())
-    bar.set_postfix(reward=f"{episode_reward:.3f}", falls=f"{metrics['fall_rate']:.4f}")
-    if iteration % checkpoint_every == 0:
-      checkpoint.save(checkpoint_path, payload(with_optimizer=True))
+    bar.set_postfix(reward=f"{metrics['reward_per_step']:.3f}", falls=f"{metrics['fall_rate']:.4f}")
+    if state.iteration % run.checkpoint_every == 0:
+      checkpoint.save(state.checkpoint_path, _payload(learner, state))
     # Stop before an iteration that would end past the budget, so a run never overruns it:
     # the slowest of the last ten, since one iteration can run longer than the one before.
     recent_iterations.append(time.time() - iteration_end)
     iteration_end = time.time()
-    elapsed = iteration_end - started
-    if frames >= total_frames or elapsed + max(recent_iterations) > max_hours * 3600.0:
+    out_of_time = iteration_end - started + max(recent_iterations) > run.max_hours * 3600.0
+    if state.frames >= run.total_frames or out_of_time:
       break
     tick = time.time()
   bar.close()
   batches.shutdown()
   torch.set_num_threads(collect_threads)
-  final = payload(with_optimizer=True)
-  checkpoint.save(checkpoint_path, final)
-  logging.info("trained %s: %d samples in %.2f h", name, frames, wall_seconds / 3600)
-  return final
+
+
+def _update(learner, buffer, batch, fraction):
+  """One PPO update on a collected batch: its advantages, then `epochs` passes over its
+  minibatches at a learning rate annealed to 0.1x as `fraction` of the frames is spent.
+  Returns the batch (with its advantages) and the minibatches' losses."""
+  config, optimizer = learner.config, learner.optimizer
+  learner.normalizer.update(batch["observation"])
+  with torch.no_grad():
+    batch = learner.advantage(batch)
+    if learner.overlap:
+      batch = _decouple(learner.actor, batch)
+  buffer.extend(batch.reshape(-1))
+  fraction = min(1.0, fraction)
+  for group in optimizer.param_groups:
+    group["lr"] = config["learning_rate"] * (1.0 - 0.9 * fraction)
+  losses = []
+  for _ in range(config["epochs"]):
+    for minibatch in buffer:
+      loss = learner.loss_module(minibatch)
+      total = loss["loss_objective"] + loss["loss_critic"] + loss.get("loss_entropy", 0.0)
+      optimizer.zero_grad()
+      total.backward()
+      torch.nn.utils.clip_grad_norm_(learner.loss_module.parameters(), 1.0)
+      optimizer.step()
+      losses.append(loss.detach().select("loss_objective", "loss_critic"))
+  return batch, losses
+
+
+def _metrics(actor, batch, losses, state, timings):
+  """The scalars logged after an iteration."""
+  return {
+    "reward_per_step": batch["next", "reward"].mean().item(),
+    "fall_rate": batch["next", "terminated"].float().mean().item(),
+    "episode_end_rate": batch["next", "done"].float().mean().item(),
+    "loss_objective": torch.stack([x["loss_objective"] for x in losses]).mean().item(),
+    "loss_critic": torch.stack([x["loss_critic"] for x in losses]).mean().item(),
+    "action_scale": _policy_scale(actor),
+    "samples_per_hour": state.frames / state.wall_seconds * 3600.0,
+    "time_collect_s": timings["collect"],
+    "time_update_s": timings["update"],
+  }
