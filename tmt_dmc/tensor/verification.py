@@ -28,6 +28,8 @@ before they are simulated, and its chunks are seeded by their global index, as i
 population.
 """
 
+import dataclasses
+import functools
 import os
 import time
 
@@ -139,21 +141,7 @@ def verify(
       `path` made with other settings or for another tensor.
   """
   beta = BETA if beta is None else beta
-  for name, value in (
-    ("repetitions", repetitions),
-    ("max_cells", max_cells),
-    ("cells_per_round", cells_per_round),
-  ):
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-      raise ValueError(f"{name} must be a positive integer; got {value!r}")
-  vocabulary = tensor.vocabulary
-  missing = [name for name in vocabulary if name not in templates]
-  if missing:
-    raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
-  hashes = storage.template_hashes(templates, vocabulary)
-  storage.check_templates(tensor, hashes)
-  if not tensor.filled.any():
-    raise ValueError("the tensor is empty: build it first")
+  hashes = _checked_templates(templates, tensor, repetitions, max_cells, cells_per_round)
   settings = {
     "verifies": tensor.fingerprint(),
     "seed": int(seed),
@@ -164,7 +152,81 @@ def verify(
     "beta": float(beta),
     "source_jitter": bool(source_jitter),
   }
-  started = time.time()
+  run = _Run(templates, tensor, path, time.time(), progress, repetitions, num_worlds)
+  run.make_workers = functools.partial(
+    population.LocalWorkers, tensor.vocabulary, num_worlds, seed, num_threads, workers
+  )
+  run.verification = _opened(tensor, path, resume, settings, repetitions, hashes)
+  meta = run.verification.metadata
+  run.spent_before = float(meta.get("population_wall_s", 0.0))
+  run.simulation = _simulation(tensor, meta, num_worlds, seed, source_jitter)
+  budget = np.inf if max_chunks is None else max_chunks
+  try:
+    while True:
+      if meta["pending"] is None:
+        tables = quality(tensor, preferences, beta, delta, verification=run.verification)
+        cells = candidates(tables, max_cells, cells_per_round)
+        if not cells:
+          break
+        meta["pending"] = cells
+        run.save()
+      complete, simulated = _verify_round(run, budget)
+      if not complete:
+        break  # out of max_chunks: the round stays pending, for a resumed run
+      budget -= simulated
+  finally:
+    if run.workers is not None:
+      run.workers.close()
+  return run.verification
+
+
+@dataclasses.dataclass
+class _Run:
+  """A verification under way: what its rounds simulate, and where it is saved."""
+
+  templates: dict
+  tensor: TransitionTensor
+  path: str | None
+  started: float  # time.time() when this call began
+  progress: bool
+  repetitions: int
+  num_worlds: int  # samples a chunk
+  make_workers: object = None  # () -> `population.LocalWorkers`
+  verification: TransitionTensor = None
+  spent_before: float = 0.0  # seconds spent by the runs this one resumes
+  simulation: dict = None  # `population.LocalWorkers.run`'s settings
+  workers: population.LocalWorkers = None  # started once there is a chunk to simulate
+
+  def save(self):
+    meta = self.verification.metadata
+    meta["population_wall_s"] = self.spent_before + time.time() - self.started
+    if self.path:
+      storage.save(self.verification, self.path)
+
+
+def _checked_templates(templates, tensor, repetitions, max_cells, cells_per_round):
+  """The hashes of the tensor's templates in `templates`, after checking the counts, that
+  `templates` are the tensor's, and that the tensor has samples to verify."""
+  for name, value in (
+    ("repetitions", repetitions),
+    ("max_cells", max_cells),
+    ("cells_per_round", cells_per_round),
+  ):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+      raise ValueError(f"{name} must be a positive integer; got {value!r}")
+  missing = [name for name in tensor.vocabulary if name not in templates]
+  if missing:
+    raise ValueError(f"no template for {missing}; templates given: {sorted(templates)}")
+  hashes = storage.template_hashes(templates, tensor.vocabulary)
+  storage.check_templates(tensor, hashes)
+  if not tensor.filled.any():
+    raise ValueError("the tensor is empty: build it first")
+  return hashes
+
+
+def _opened(tensor, path, resume, settings, repetitions, hashes):
+  """The verification at `path` to resume (made with these `settings`, else a ValueError),
+  or a new, empty one of `tensor`'s grid."""
   if path and resume and os.path.exists(path):
     verification = storage.load(path, expected_templates=hashes)
     recorded = {key: verification.metadata.get(key) for key in settings}
@@ -174,104 +236,101 @@ def verify(
         f"repetitions; asked for {settings} and {repetitions}: delete the file, pass "
         "--noresume, or pass the same settings"
       )
-  else:
-    verification = TransitionTensor.empty(
-      vocabulary,
-      tensor.source_cells,
-      tensor.destination_cells,
-      repetitions,
-      metadata={
-        **settings,
-        "templates": hashes,
-        "code_version": utils.code_version(),
-        "steady_state": tensor.metadata["steady_state"],
-        "warmup_s": tensor.metadata.get("warmup_s", 1.0),
-        "horizon_s": tensor.metadata.get("horizon_s", 5.0),
-        "rounds": 0,
-        "next_chunk": 0,
-        "pending": None,
-      },
-    )
-  meta = verification.metadata
-  spent_before = float(meta.get("population_wall_s", 0.0))
-  simulation = {
+    return verification
+  return TransitionTensor.empty(
+    tensor.vocabulary,
+    tensor.source_cells,
+    tensor.destination_cells,
+    repetitions,
+    metadata={
+      **settings,
+      "templates": hashes,
+      "code_version": utils.code_version(),
+      "steady_state": tensor.metadata["steady_state"],
+      "warmup_s": tensor.metadata.get("warmup_s", 1.0),
+      "horizon_s": tensor.metadata.get("horizon_s", 5.0),
+      "rounds": 0,
+      "next_chunk": 0,
+      "pending": None,
+    },
+  )
+
+
+def _simulation(tensor, meta, num_worlds, seed, source_jitter):
+  """The settings `population.LocalWorkers.run` simulates the fresh samples with: the
+  tensor's grid, and the warm-up, horizon and "stable" thresholds the verification
+  recorded from it."""
+  return {
     "num_worlds": num_worlds,
     "seed": int(seed),
     "warmup_s": meta["warmup_s"],
     "horizon_s": meta["horizon_s"],
     "steady": meta["steady_state"],
-    "vocabulary": vocabulary,
+    "vocabulary": tensor.vocabulary,
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
     "source_jitter": bool(source_jitter),
   }
 
-  def save():
-    meta["population_wall_s"] = spent_before + time.time() - started
-    if path:
-      storage.save(verification, path)
 
-  local = None
-  budget = np.inf if max_chunks is None else max_chunks
+def _verify_round(run, budget):
+  """Simulates the pending round's chunks not yet filled (at most `budget` of them),
+  saving after each. Returns (whether the whole round is in, and then recorded as done;
+  the chunks simulated)."""
+  verification, repetitions, num_worlds = run.verification, run.repetitions, run.num_worlds
+  meta = verification.metadata
+  cells = np.asarray(meta["pending"], dtype=np.int64)
+  samples = np.array(
+    [(m, i, n, j, r) for m, i, n, j in cells for r in range(repetitions)], dtype=np.int64
+  )
+  # Chunks are numbered across rounds, and each seeded by its number, as in population.
+  first = int(meta["next_chunk"])
+  chunks = {
+    first + c: samples[start : start + num_worlds]
+    for c, start in enumerate(range(0, len(samples), num_worlds))
+  }
+  todo = [k for k, chunk in chunks.items() if not verification.filled[tuple(chunk.T)].all()]
+  if len(todo) > budget:
+    todo = todo[: int(budget)]
+  if run.workers is None:
+    run.workers = run.make_workers()
+  bar = tqdm(
+    total=len(chunks),
+    initial=len(chunks) - len(todo),
+    unit="chunk",
+    desc=f"verifying, round {meta['rounds'] + 1}: {len(cells)} cells",
+    disable=not run.progress,
+  )
   try:
-    while True:
-      if meta["pending"] is None:
-        tables = quality(tensor, preferences, beta, delta, verification=verification)
-        cells = candidates(tables, max_cells, cells_per_round)
-        if not cells:
-          break
-        meta["pending"] = cells
-        save()
-      cells = np.asarray(meta["pending"], dtype=np.int64)
-      samples = np.array(
-        [(m, i, n, j, r) for m, i, n, j in cells for r in range(repetitions)], dtype=np.int64
-      )
-      first = int(meta["next_chunk"])
-      chunks = {
-        first + c: samples[start : start + num_worlds]
-        for c, start in enumerate(range(0, len(samples), num_worlds))
-      }
-      todo = [k for k, chunk in chunks.items() if not verification.filled[tuple(chunk.T)].all()]
-      if len(todo) > budget:
-        todo = todo[: int(budget)]
-      budget -= len(todo)
-      if local is None:
-        local = population.LocalWorkers(vocabulary, num_worlds, seed, num_threads, workers)
-      bar = tqdm(
-        total=len(chunks),
-        initial=len(chunks) - len(todo),
-        unit="chunk",
-        desc=f"verifying, round {meta['rounds'] + 1}: {len(cells)} cells",
-        disable=not progress,
-      )
-      try:
-        for k, outcome in local.run(templates, chunks, todo, simulation):
-          count = len(chunks[k])
-          m, i, n, j, r = chunks[k].T
-          verification.set_samples(
-            m,
-            n,
-            i,
-            j,
-            r,
-            alive=outcome["alive"][:count],
-            diverged=outcome["diverged"][:count],
-            duration=outcome["duration"][:count],
-            effort=outcome["effort"][:count],
-            accuracy=outcome["accuracy"][:count],
-            speed=None if outcome.get("speed") is None else outcome["speed"][:count],
-          )
-          save()
-          bar.update(1)
-      finally:
-        bar.close()
-      if not all(verification.filled[tuple(chunk.T)].all() for chunk in chunks.values()):
-        break  # out of max_chunks: the round stays pending, for a resumed run
-      meta["next_chunk"] = first + len(chunks)
-      meta["rounds"] += 1
-      meta["pending"] = None
-      save()
+    for k, outcome in run.workers.run(run.templates, chunks, todo, run.simulation):
+      _record(verification, chunks[k], outcome)
+      run.save()
+      bar.update(1)
   finally:
-    if local is not None:
-      local.close()
-  return verification
+    bar.close()
+  if not all(verification.filled[tuple(chunk.T)].all() for chunk in chunks.values()):
+    return False, len(todo)
+  meta["next_chunk"] = first + len(chunks)
+  meta["rounds"] += 1
+  meta["pending"] = None
+  run.save()
+  return True, len(todo)
+
+
+def _record(verification, chunk, outcome):
+  """Stores one simulated chunk's outcomes (its worlds beyond the chunk are padding)."""
+  count = len(chunk)
+  m, i, n, j, r = chunk.T
+  verification.set_samples(
+    m,
+    n,
+    i,
+    j,
+    r,
+    alive=outcome["alive"][:count],
+    diverged=outcome["diverged"][:count],
+    duration=outcome["duration"][:count],
+    effort=outcome["effort"][:count],
+    accuracy=outcome["accuracy"][:count],
+    speed=None if outcome.get("speed") is None else outcome["speed"][:count],
+  )
