@@ -10,6 +10,7 @@ n is requested. A trial succeeds when the character is alive and stable in n (se
 invalid: counted apart, not as failures.
 """
 
+import dataclasses
 import itertools
 import json
 
@@ -119,108 +120,186 @@ def evaluate_pairs(
     speed_bins=steady_speed_bins,
   )
   worlds = SwitchingWorlds(vocabulary, num_worlds, num_threads=num_threads, seed=seed)
-  dt = worlds.control_timestep
-  success = np.zeros(len(jobs), dtype=bool)
-  invalid = np.zeros(len(jobs), dtype=bool)
-  settle_time = np.full(len(jobs), np.nan)
-  fell = np.zeros(len(jobs), dtype=bool)
-  destination_speed = np.zeros(len(jobs))
+  timing = _Timing(warmup_s, settle_s, hold_s)
+  outcomes = _TrialOutcomes.empty(len(jobs))
   try:
     batches = range(0, len(jobs), num_worlds)
     for batch, start in enumerate(tqdm(batches, desc="transitions", disable=not progress)):
       chunk = jobs[start : start + num_worlds]
-      count = len(chunk)
       padded = np.resize(chunk, (num_worlds, 2))
-      source, destination = padded[:, 0], padded[:, 1]
       worlds.rng = np.random.default_rng([seed, batch])
       controller.rng = np.random.default_rng([seed, batch, 1])
       # A request, or a route, left from the last batch must not carry over to fresh worlds.
       getattr(controller, "clear_requests", controller.pending.clear)()
-      all_worlds = np.arange(num_worlds)
-      worlds.reset_to_reference(all_worlds, source, worlds.rng.random(num_worlds), noise=0.02)
-      warmup = int(np.ceil(max(warmup_s, 2.0 * worlds.periods[source].max()) / dt))
-      bad = np.zeros(num_worlds, dtype=bool)
-      for _ in range(warmup):
-        result = worlds.step(controller.act(worlds))
-        bad |= result["fell"] | result["diverged"]
-      for k, name in enumerate(vocabulary):
-        chosen = all_worlds[destination == k]
-        if len(chosen):
-          controller.request(worlds, chosen, name)
-      steps = int(round((settle_s + hold_s) / dt))
-      alive = np.ones(num_worlds, dtype=bool)
-      pose_error = np.full((steps, num_worlds), np.inf)
-      contacts = np.zeros((steps, num_worlds, 4), dtype=bool)
-      reference = np.zeros((steps, num_worlds, 4), dtype=bool)
-      # The speed directive at each step once in the destination (NaN before).
-      speed_by_step = np.full((steps, num_worlds), np.nan)
-      for step in range(steps):
-        result = worlds.step(controller.act(worlds))
-        alive &= ~(result["fell"] | result["diverged"])
-        arrived = (worlds.active == destination) & alive
-        pose_error[step, arrived] = result["pose_error"][arrived]
-        speed_by_step[step, arrived] = worlds.directive[arrived, 0]
-        contacts[step] = result["contacts"]
-        for _, motion, group in worlds.groups():
-          reference[step, group] = motion.foot_contacts(worlds.phase[group])
-      # The destination's speed directive: taken at the switch, or still pending.
-      speed = worlds.directive[:, 0].copy()
-      for world, pending in controller.pending.items():
-        speed[world] = pending.directive[0]
-      destination_speed[start : start + count] = speed[:count]
-      cycle_steps = transitions.stable_window_steps(worlds.periods[destination], dt)
-      pose_threshold, agreement_threshold = transitions.thresholds_of(
-        steady, worlds.names, destination, speed=speed
+      source, destination = padded[:, 0], padded[:, 1]
+      batch_outcomes = _run_trials(
+        worlds, controller, vocabulary, source, destination, steady, timing
       )
-      # A controller that raises the speed after the switch (`speed_ramp`): each step is
-      # held to the thresholds of the speed asked at that step, not of the final one.
-      changed = np.isfinite(speed_by_step) & (speed_by_step != speed[None, :])
-      if changed.any():
-        pose_threshold = np.repeat(pose_threshold[None, :], steps, axis=0)
-        agreement_threshold = np.repeat(agreement_threshold[None, :], steps, axis=0)
-        pose_threshold[changed], agreement_threshold[changed] = transitions.thresholds_of(
-          steady,
-          worlds.names,
-          np.broadcast_to(destination, changed.shape)[changed],
-          speed=speed_by_step[changed],
-        )
-      first = transitions.first_stable_step(
-        pose_error, contacts, reference, cycle_steps, pose_threshold, agreement_threshold
-      )
-      settled = (first >= 0) & (first * dt <= settle_s)
-      ok = settled & alive & ~bad
-      success[start : start + count] = ok[:count]
-      fell[start : start + count] = ~alive[:count]
-      invalid[start : start + count] = bad[:count]
-      settle_time[start : start + count] = np.where(first >= 0, first * dt, np.nan)[:count]
+      outcomes.store(slice(start, start + len(chunk)), batch_outcomes)
   finally:
     worlds.close()
+  return {
+    f"{m}:{n}": _pair_result(outcomes, slice(p * trials, (p + 1) * trials), motions.get(n))
+    for p, (m, n) in enumerate(pairs)
+  }
 
-  results = {}
-  for p, (m, n) in enumerate(pairs):
-    rows = slice(p * trials, (p + 1) * trials)
-    valid = ~invalid[rows]
-    failed = valid & ~success[rows]
-    late = failed & ~fell[rows] & np.isfinite(settle_time[rows])
-    results[f"{m}:{n}"] = {
-      "success_rate": float(success[rows][valid].mean()) if valid.any() else None,
-      "trials": int(valid.sum()),
-      "invalid": int((~valid).sum()),
-      "mean_settle_s": float(np.nanmean(settle_time[rows][valid & success[rows]]))
-      if (valid & success[rows]).any()
-      else None,
-      # Why the failed trials failed: a fall, a stable cycle only after `settle_s`, or
-      # none while alive (a destination that runs, but looser than in its own cycle).
-      "failures": {
-        "fell": int((failed & fell[rows]).sum()),
-        "late": int(late.sum()),
-        "never_stable": int((failed & ~fell[rows] & ~late).sum()),
-      },
-      "success_by_speed": success_by_speed(
-        success[rows][valid], destination_speed[rows][valid], motions.get(n)
-      ),
-    }
-  return results
+
+@dataclasses.dataclass(frozen=True)
+class _Timing:
+  """A trial's schedule, s: the source's warm-up (at least two of its cycles), then the
+  time allowed to settle in the destination, then the time it must stay alive."""
+
+  warmup_s: float
+  settle_s: float
+  hold_s: float
+
+
+@dataclasses.dataclass
+class _TrialOutcomes:
+  """Per trial (all (trials,) arrays): what `_pair_result` tallies."""
+
+  success: np.ndarray
+  invalid: np.ndarray  # the source fell before the request: not counted
+  settle_time: np.ndarray  # s from the request to the first stable cycle (NaN if none)
+  fell: np.ndarray
+  destination_speed: np.ndarray  # the destination's speed directive
+
+  @classmethod
+  def empty(cls, count):
+    return cls(
+      success=np.zeros(count, dtype=bool),
+      invalid=np.zeros(count, dtype=bool),
+      settle_time=np.full(count, np.nan),
+      fell=np.zeros(count, dtype=bool),
+      destination_speed=np.zeros(count),
+    )
+
+  def store(self, rows, batch):
+    """Writes a batch's outcomes (of its first worlds; the rest are padding) into rows."""
+    count = rows.stop - rows.start
+    for field in dataclasses.fields(self):
+      getattr(self, field.name)[rows] = getattr(batch, field.name)[:count]
+
+
+def _run_trials(worlds, controller, vocabulary, source, destination, steady, timing):
+  """One batch of trials, a world each: warm up in `source` (ids of `vocabulary`, (K,)),
+  request `destination`, and watch it settle and hold. Returns the worlds' `_TrialOutcomes`."""
+  dt = worlds.control_timestep
+  num_worlds = len(source)
+  all_worlds = np.arange(num_worlds)
+  worlds.reset_to_reference(all_worlds, source, worlds.rng.random(num_worlds), noise=0.02)
+  warmup = int(np.ceil(max(timing.warmup_s, 2.0 * worlds.periods[source].max()) / dt))
+  bad = np.zeros(num_worlds, dtype=bool)
+  for _ in range(warmup):
+    result = worlds.step(controller.act(worlds))
+    bad |= result["fell"] | result["diverged"]
+  for k, name in enumerate(vocabulary):
+    chosen = all_worlds[destination == k]
+    if len(chosen):
+      controller.request(worlds, chosen, name)
+  steps = int(round((timing.settle_s + timing.hold_s) / dt))
+  watched = _watch(worlds, controller, destination, steps)
+  # The destination's speed directive: taken at the switch, or still pending.
+  speed = worlds.directive[:, 0].copy()
+  for world, pending in controller.pending.items():
+    speed[world] = pending.directive[0]
+  pose_threshold, agreement_threshold = _step_thresholds(
+    steady, worlds.names, destination, speed, watched["speed_by_step"]
+  )
+  first = transitions.first_stable_step(
+    watched["pose_error"],
+    watched["contacts"],
+    watched["reference"],
+    transitions.stable_window_steps(worlds.periods[destination], dt),
+    pose_threshold,
+    agreement_threshold,
+  )
+  alive = watched["alive"]
+  settled = (first >= 0) & (first * dt <= timing.settle_s)
+  return _TrialOutcomes(
+    success=settled & alive & ~bad,
+    invalid=bad,
+    settle_time=np.where(first >= 0, first * dt, np.nan),
+    fell=~alive,
+    destination_speed=speed,
+  )
+
+
+def _watch(worlds, controller, destination, steps):
+  """Steps the worlds `steps` times after the request, recording what "stable" is judged
+  on: alive, and per step the pose error once in the destination (inf before), the feet's
+  contacts and the reference's, and the speed directive once there (NaN before)."""
+  num_worlds = worlds.num_worlds
+  alive = np.ones(num_worlds, dtype=bool)
+  pose_error = np.full((steps, num_worlds), np.inf)
+  contacts = np.zeros((steps, num_worlds, 4), dtype=bool)
+  reference = np.zeros((steps, num_worlds, 4), dtype=bool)
+  speed_by_step = np.full((steps, num_worlds), np.nan)
+  for step in range(steps):
+    result = worlds.step(controller.act(worlds))
+    alive &= ~(result["fell"] | result["diverged"])
+    arrived = (worlds.active == destination) & alive
+    pose_error[step, arrived] = result["pose_error"][arrived]
+    speed_by_step[step, arrived] = worlds.directive[arrived, 0]
+    contacts[step] = result["contacts"]
+    for _, motion, group in worlds.groups():
+      reference[step, group] = motion.foot_contacts(worlds.phase[group])
+  return {
+    "alive": alive,
+    "pose_error": pose_error,
+    "contacts": contacts,
+    "reference": reference,
+    "speed_by_step": speed_by_step,
+  }
+
+
+def _step_thresholds(steady, names, destination, speed, speed_by_step):
+  """The destinations' (pose error, contact agreement) thresholds at their final speeds
+  `speed` (K,), or per step (T, K) where the speed asked changed after the switch."""
+  pose_threshold, agreement_threshold = transitions.thresholds_of(
+    steady, names, destination, speed=speed
+  )
+  # A controller that raises the speed after the switch (`speed_ramp`): each step is
+  # held to the thresholds of the speed asked at that step, not of the final one.
+  changed = np.isfinite(speed_by_step) & (speed_by_step != speed[None, :])
+  if changed.any():
+    steps = len(speed_by_step)
+    pose_threshold = np.repeat(pose_threshold[None, :], steps, axis=0)
+    agreement_threshold = np.repeat(agreement_threshold[None, :], steps, axis=0)
+    pose_threshold[changed], agreement_threshold[changed] = transitions.thresholds_of(
+      steady,
+      names,
+      np.broadcast_to(destination, changed.shape)[changed],
+      speed=speed_by_step[changed],
+    )
+  return pose_threshold, agreement_threshold
+
+
+def _pair_result(outcomes, rows, destination):
+  """One pair's row of `evaluate_pairs` from its trials' outcomes (`rows` of them)."""
+  success, fell = outcomes.success[rows], outcomes.fell[rows]
+  settle_time = outcomes.settle_time[rows]
+  valid = ~outcomes.invalid[rows]
+  failed = valid & ~success
+  late = failed & ~fell & np.isfinite(settle_time)
+  return {
+    "success_rate": float(success[valid].mean()) if valid.any() else None,
+    "trials": int(valid.sum()),
+    "invalid": int((~valid).sum()),
+    "mean_settle_s": float(np.nanmean(settle_time[valid & success]))
+    if (valid & success).any()
+    else None,
+    # Why the failed trials failed: a fall, a stable cycle only after `settle_s`, or
+    # none while alive (a destination that runs, but looser than in its own cycle).
+    "failures": {
+      "fell": int((failed & fell).sum()),
+      "late": int(late.sum()),
+      "never_stable": int((failed & ~fell & ~late).sum()),
+    },
+    "success_by_speed": success_by_speed(
+      success[valid], outcomes.destination_speed[rows][valid], destination
+    ),
+  }
 
 
 def success_by_speed(success, speed, destination, bins=4):
