@@ -150,56 +150,73 @@ def steady_state(
     steps = round(seconds / worlds.control_timestep)
     settle = steps - round(2.0 / worlds.control_timestep)
     for k, name in enumerate(worlds.names):
-      all_worlds = np.arange(num_worlds)
-      motion = worlds.motions[k]
-      low, high = directive_range(motion)
-      binned = speed_bins > 1 and high[0] > low[0]
-      directive, bin_of = None, None
-      if binned:
-        # Worlds spread evenly over the bins, each at a random speed inside its own.
-        bin_of = all_worlds % speed_bins
-        directive = worlds.random_directive(np.full(num_worlds, k))
-        width = (high[0] - low[0]) / speed_bins
-        directive[:, 0] = low[0] + width * (bin_of + worlds.rng.random(num_worlds))
-      worlds.reset_to_reference(all_worlds, k, worlds.rng.random(num_worlds), directive)
-      total = np.zeros(num_worlds)
-      alive = np.ones(num_worlds, dtype=bool)
-      errors, agreements = [], []
-      for step in range(steps):
-        result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="transition")
-        alive &= ~(result["fell"] | result["diverged"])
-        if step >= settle:
-          total += result["effort"]
-          errors.append(result["pose_error"])
-          reference = motion.foot_contacts(worlds.phase)
-          agreements.append((result["contacts"] == reference).mean(axis=-1))
-      per_cycle = total / (steps - settle) * (worlds.periods[k] / worlds.control_timestep)
-      keep = alive if alive.any() else np.ones(num_worlds, dtype=bool)
-      window = int(stable_window_steps(worlds.periods[k], worlds.control_timestep))
-      worst_windows = _window_reduce(np.stack(errors, axis=1), window, "max")
-      typical_windows = _window_reduce(np.stack(agreements, axis=1), window, "mean")
-      pose, agreement = _thresholds(worst_windows[keep], typical_windows[keep])
-      out[name] = {
-        "effort_per_cycle": float(per_cycle[keep].mean()),
-        "pose_error": pose,
-        "contact_agreement": agreement,
-      }
-      if binned:
-        by_bin = []
-        for b in range(speed_bins):
-          chosen = keep & (bin_of == b)
-          # A bin where every world fell keeps the whole range's pair.
-          by_bin.append(
-            _thresholds(worst_windows[chosen], typical_windows[chosen])
-            if chosen.any()
-            else (pose, agreement)
-          )
-        out[name]["speed_edges"] = np.linspace(low[0], high[0], speed_bins + 1).tolist()
-        out[name]["pose_error_by_speed"] = [b[0] for b in by_bin]
-        out[name]["contact_agreement_by_speed"] = [b[1] for b in by_bin]
+      out[name] = _steady_state_of(worlds, templates, k, steps, settle, speed_bins)
   finally:
     worlds.close()
   return out
+
+
+def _steady_state_of(worlds, templates, k, steps, settle, speed_bins):
+  """`steady_state`'s entry of the k-th motion of `worlds`, run for `steps` steps and
+  measured from step `settle` on."""
+  num_worlds = worlds.num_worlds
+  all_worlds = np.arange(num_worlds)
+  motion = worlds.motions[k]
+  low, high = directive_range(motion)
+  binned = speed_bins > 1 and high[0] > low[0]
+  directive, bin_of = None, None
+  if binned:
+    # Worlds spread evenly over the bins, each at a random speed inside its own.
+    bin_of = all_worlds % speed_bins
+    directive = worlds.random_directive(np.full(num_worlds, k))
+    width = (high[0] - low[0]) / speed_bins
+    directive[:, 0] = low[0] + width * (bin_of + worlds.rng.random(num_worlds))
+  worlds.reset_to_reference(all_worlds, k, worlds.rng.random(num_worlds), directive)
+  total, alive, errors, agreements = _own_cycle(worlds, templates, motion, steps, settle)
+  per_cycle = total / (steps - settle) * (worlds.periods[k] / worlds.control_timestep)
+  keep = alive if alive.any() else np.ones(num_worlds, dtype=bool)
+  window = int(stable_window_steps(worlds.periods[k], worlds.control_timestep))
+  worst_windows = _window_reduce(errors, window, "max")
+  typical_windows = _window_reduce(agreements, window, "mean")
+  pose, agreement = _thresholds(worst_windows[keep], typical_windows[keep])
+  entry = {
+    "effort_per_cycle": float(per_cycle[keep].mean()),
+    "pose_error": pose,
+    "contact_agreement": agreement,
+  }
+  if binned:
+    by_bin = []
+    for b in range(speed_bins):
+      chosen = keep & (bin_of == b)
+      # A bin where every world fell keeps the whole range's pair.
+      by_bin.append(
+        _thresholds(worst_windows[chosen], typical_windows[chosen])
+        if chosen.any()
+        else (pose, agreement)
+      )
+    entry["speed_edges"] = np.linspace(low[0], high[0], speed_bins + 1).tolist()
+    entry["pose_error_by_speed"] = [b[0] for b in by_bin]
+    entry["contact_agreement_by_speed"] = [b[1] for b in by_bin]
+  return entry
+
+
+def _own_cycle(worlds, templates, motion, steps, settle):
+  """Runs every world in `motion` under its own template for `steps` steps. Returns,
+  over the steps from `settle` on: the effort summed (N,), whether each world stayed
+  alive throughout (N,), and per step the pose error and the agreement of the feet's
+  contacts with the reference's (N, steps - settle)."""
+  total = np.zeros(worlds.num_worlds)
+  alive = np.ones(worlds.num_worlds, dtype=bool)
+  errors, agreements = [], []
+  for step in range(steps):
+    result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="transition")
+    alive &= ~(result["fell"] | result["diverged"])
+    if step >= settle:
+      total += result["effort"]
+      errors.append(result["pose_error"])
+      reference = motion.foot_contacts(worlds.phase)
+      agreements.append((result["contacts"] == reference).mean(axis=-1))
+  return total, alive, np.stack(errors, axis=1), np.stack(agreements, axis=1)
 
 
 def _thresholds(worst_windows, typical_windows):
@@ -254,27 +271,42 @@ def simulate(
   its cycles), so the switch falls exactly on the grid's phase. destination_directive:
   (K, 2) directives for the destination (default: drawn at random within its range).
   """
+  count = worlds.num_worlds
+  invalid = _warm_up(worlds, templates, source, source_phase, warmup_s, noise)
+  if destination_directive is None:
+    destination_directive = worlds.random_directive(destination)
+  else:
+    destination_directive = np.asarray(destination_directive, dtype=np.float64)
+  worlds.switch(np.arange(count), destination, destination_phase, destination_directive)
+  horizon = int(round(horizon_s / worlds.control_timestep))
+  watched = _watch_destination(worlds, templates, horizon, diverged=invalid.copy())
+  return _outcomes(worlds, steady, destination, destination_directive, watched)
+
+
+def _warm_up(worlds, templates, source, source_phase, warmup_s, noise):
+  """Runs the source templates from their references up to the switch, timed so that it
+  falls on `source_phase`. Returns which samples are invalid: a source that falls or
+  blows up before the switch says nothing about the transition, so such samples are
+  marked `diverged` and left out of statistics."""
   dt = worlds.control_timestep
   count = worlds.num_worlds
   periods = worlds.periods
   warmup_steps = int(np.ceil(max(warmup_s, 2.0 * periods[source].max()) / dt))
   start_phase = (source_phase - warmup_steps * dt / periods[source]) % 1.0
   worlds.reset_to_reference(np.arange(count), source, start_phase, noise=noise)
-  # A source that falls or blows up before the switch says nothing about the
-  # transition: such samples are marked invalid (`diverged`) and left out of statistics.
   invalid = np.zeros(count, dtype=bool)
   for _ in range(warmup_steps):
     result = worlds.step(act_all(worlds, templates, worlds.observe()), measure="none")
     invalid |= result["diverged"] | result["fell"]
-  alive = np.ones(count, dtype=bool)
-  diverged = invalid.copy()
-  if destination_directive is None:
-    destination_directive = worlds.random_directive(destination)
-  else:
-    destination_directive = np.asarray(destination_directive, dtype=np.float64)
-  worlds.switch(np.arange(count), destination, destination_phase, destination_directive)
+  return invalid
 
-  horizon = int(round(horizon_s / dt))
+
+def _watch_destination(worlds, templates, horizon, diverged):
+  """Steps the switched worlds `horizon` times. Returns alive and `diverged` (given: the
+  invalid samples) over the horizon and per step (horizon, K): the pose error (inf once
+  fallen), the feet's contacts and the reference's, the effort and the control reward."""
+  count = worlds.num_worlds
+  alive = np.ones(count, dtype=bool)
   pose_error = np.zeros((horizon, count))
   contacts = np.zeros((horizon, count, 4), dtype=bool)
   reference_contacts = np.zeros((horizon, count, 4), dtype=bool)
@@ -290,16 +322,37 @@ def simulate(
       reference_contacts[step, chosen] = motion.foot_contacts(worlds.phase[chosen])
     effort[step] = result["effort"]
     control_reward[step] = result["control_reward"]
+  return {
+    "alive": alive,
+    "diverged": diverged,
+    "pose_error": pose_error,
+    "contacts": contacts,
+    "reference_contacts": reference_contacts,
+    "effort": effort,
+    "control_reward": control_reward,
+  }
 
-  cycle_steps = stable_window_steps(periods[destination], dt)
+
+def _outcomes(worlds, steady, destination, destination_directive, watched):
+  """The `Outcomes` of a watched horizon: stable from the first whole stable cycle, held
+  to each destination's thresholds at its speed directive."""
+  dt = worlds.control_timestep
+  alive, diverged = watched["alive"], watched["diverged"]
+  cycle_steps = stable_window_steps(worlds.periods[destination], dt)
   pose_threshold, agreement_threshold = thresholds_of(
     steady, worlds.names, destination, speed=destination_directive[:, 0]
   )
   first = first_stable_step(
-    pose_error, contacts, reference_contacts, cycle_steps, pose_threshold, agreement_threshold
+    watched["pose_error"],
+    watched["contacts"],
+    watched["reference_contacts"],
+    cycle_steps,
+    pose_threshold,
+    agreement_threshold,
   )
   stable = (first >= 0) & alive & ~diverged
   duration = np.where(stable, first * dt, np.nan)
+  effort, control_reward = watched["effort"], watched["control_reward"]
   raw_effort = np.array([effort[: max(f, 1), i].sum() for i, f in enumerate(first)])
   normalizer = np.array([steady[worlds.names[n]]["effort_per_cycle"] for n in destination])
   accuracy = np.array(
