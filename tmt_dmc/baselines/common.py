@@ -13,11 +13,10 @@ import os
 import numpy as np
 import torch
 from tensordict import TensorDict
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from tmt_dmc import motions
-from tmt_dmc.sim.env import directive_range
+from tmt_dmc.sim.env import batched_specs, directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import checkpoint, ppo
 from tmt_dmc.templates.config import PPO_KEYS, PPOConfig, RunConfig
@@ -176,16 +175,8 @@ class RequestEnv(EnvBase):
     )
     self.episode_steps = np.zeros(num_worlds, dtype=np.int64)
     self.next_request = np.zeros(num_worlds, dtype=np.int64)
-    specs = {
-      key: Unbounded(shape=(num_worlds, *shape), dtype=torch.float32)
-      for key, shape in core.observation_shapes().items()
-    }
-    self.observation_spec = Composite(**specs, shape=(num_worlds,))
-    self.action_spec = Bounded(low=-1.0, high=1.0, shape=(num_worlds, 12), dtype=torch.float32)
-    self.reward_spec = Unbounded(shape=(num_worlds, 1), dtype=torch.float32)
-    flag = Categorical(2, shape=(num_worlds, 1), dtype=torch.bool)
-    self.done_spec = Composite(
-      done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=(num_worlds,)
+    self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = batched_specs(
+      num_worlds, core.observation_shapes(), self.worlds.character.num_joints
     )
     self._set_seed(seed)
 

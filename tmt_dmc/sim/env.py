@@ -27,6 +27,26 @@ CONTROL_TIMESTEP = 0.025
 MIN_TORSO_HEIGHT = characters.get(characters.DEFAULT).min_torso_height
 
 
+def batched_specs(num_worlds, observation_shapes, num_actions):
+  """(observation, action, reward, done) specs of a batched env of `num_worlds` worlds:
+  float observations of the given shapes, actions in [-1, 1]^num_actions, one reward and
+  done, terminated and truncated flags per world."""
+  observation = Composite(
+    **{
+      key: Unbounded(shape=(num_worlds, *shape), dtype=torch.float32)
+      for key, shape in observation_shapes.items()
+    },
+    shape=(num_worlds,),
+  )
+  action = Bounded(low=-1.0, high=1.0, shape=(num_worlds, num_actions), dtype=torch.float32)
+  reward = Unbounded(shape=(num_worlds, 1), dtype=torch.float32)
+  flag = Categorical(2, shape=(num_worlds, 1), dtype=torch.bool)
+  done = Composite(
+    done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=(num_worlds,)
+  )
+  return observation, action, reward, done
+
+
 def directive_range(motion):
   """(low, high) of (forward speed m/s, turning rate rad/s) for a motion."""
   if motion.speed <= 0.0:
@@ -70,6 +90,37 @@ class EnvConfig:
   directive_edges: float = 0.0
   """Fraction of episodes whose speed directive is drawn from the outer tenths of the range."""
 
+  def check(self, has_init_states=False):
+    """ValueError naming the first setting out of its range (NaN included: it passes
+    every `<` test and poisons a run); `has_init_states`: the env was given start rows."""
+    utils.check_count("max_episode_steps", self.max_episode_steps)
+    utils.check_finite("action_scale", self.action_scale, 0.0, low_open=True)
+    utils.check_finite("push_dv", self.push_dv, low=0.0)
+    utils.check_finite("push_interval", self.push_interval, low=0.0, low_open=True)
+    utils.check_finite("push_duration", self.push_duration, low=0.0, low_open=True)
+    utils.check_finite("init_noise", self.init_noise, low=0.0)
+    if not self.cycle_speed_grace >= 0.0:
+      raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {self.cycle_speed_grace}")
+    for name in (
+      "init_other_motions",
+      "contact_weight",
+      "cycle_speed_weight",
+      "init_from_states",
+      "directive_edges",
+    ):
+      value = getattr(self, name)
+      if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} is a fraction in [0, 1], got {value}")
+    if self.init_from_states > 0.0 and not has_init_states:
+      raise ValueError(
+        "init_from_states > 0 needs init_states, the (K, nq + nv) rows to start from"
+      )
+    if self.init_other_motions + self.init_from_states > 1.0:
+      raise ValueError(
+        f"init_other_motions + init_from_states is at most 1, got "
+        f"{self.init_other_motions} + {self.init_from_states}"
+      )
+
 
 class BatchedQuadrupedEnv(EnvBase):
   """N worlds of the quadruped imitating `motion`, as one batched TorchRL env.
@@ -99,82 +150,63 @@ class BatchedQuadrupedEnv(EnvBase):
     if num_worlds < 1:
       raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
     super().__init__(device=device, batch_size=torch.Size([num_worlds]))
+    config.check(has_init_states=init_states is not None)
     self.config = config
     self.motion = motions.get(motion) if isinstance(motion, str) else motion
     self.character = characters.get(self.motion.character)
-    num_joints = self.character.num_joints
     self.num_worlds = num_worlds
-    self.max_episode_steps = utils.check_count("max_episode_steps", config.max_episode_steps)
-    # Finite numbers only: a NaN push or noise passes every `<` test and poisons a run.
-    self.action_scale = utils.check_finite(
-      "action_scale", config.action_scale, 0.0, low_open=True
+    self._take_task(config)
+    self._other_motions = [
+      motions.get(n) for n in motions.names(self.character) if n != self.motion.name
+    ]
+    self._init_states = None if init_states is None else np.asarray(init_states, np.float64)
+    self._build_physics(num_threads)
+    self._make_state(num_worlds)
+    self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = batched_specs(
+      num_worlds,
+      {"observation": (observations.layout(self.character).size,), "phase": (1,)},
+      self.character.num_joints,
     )
-    utils.check_finite("push_dv", config.push_dv, low=0.0)
-    utils.check_finite("push_interval", config.push_interval, low=0.0, low_open=True)
-    utils.check_finite("push_duration", config.push_duration, low=0.0, low_open=True)
-    utils.check_finite("init_noise", config.init_noise, low=0.0)
-    utils.check_finite("cycle_speed_grace", config.cycle_speed_grace, low=0.0)
-    init_other_motions, init_from_states = config.init_other_motions, config.init_from_states
-    if not 0.0 <= init_other_motions <= 1.0:
-      raise ValueError(f"init_other_motions is a fraction in [0, 1], got {init_other_motions}")
+    self._set_seed(seed)
+
+  def _take_task(self, config):
+    """The task's settings as attributes (checked by `EnvConfig.check`)."""
+    self.max_episode_steps = int(config.max_episode_steps)
+    self.action_scale = float(config.action_scale)
     # Starting some episodes from other motions' cycles teaches the template to pull
     # into its own cycle from states it would meet after a switch.
-    self.init_other_motions = float(init_other_motions)
+    self.init_other_motions = float(config.init_other_motions)
     self.init_noise = float(config.init_noise)
     # Other motions' starts at a random speed of their directive range (their stride-scaled
     # cycles at that speed) rather than at their nominal speed: a switch hands over a
     # canter running anywhere from 1.35 to 2.25 m/s.
     self.init_other_speeds = bool(config.init_other_speeds)
-    contact_weight, cycle_speed_weight = config.contact_weight, config.cycle_speed_weight
-    if not 0.0 <= contact_weight <= 1.0:
-      raise ValueError(f"contact_weight is a fraction in [0, 1], got {contact_weight}")
     # A share of the reward for feet down exactly when the reference's are: the imitation
     # terms see a foot touching 5 cm early as almost nothing, a gait's timing as all.
-    self.contact_weight = float(contact_weight)
-    if not 0.0 <= cycle_speed_weight <= 1.0:
-      raise ValueError(f"cycle_speed_weight is a fraction in [0, 1], got {cycle_speed_weight}")
+    self.contact_weight = float(config.contact_weight)
     # A share of the reward for the forward speed averaged over the last cycle: the
     # per-step directive term is dominated by the in-cycle swing of a bounding gait and
     # barely sees a steady 0.1 m/s shortfall, which is what a speed directive is about.
-    self.cycle_speed_weight = float(cycle_speed_weight)
+    self.cycle_speed_weight = float(config.cycle_speed_weight)
     self._cycle_steps = max(1, round(self.motion.period / CONTROL_TIMESTEP))
-    self._speed_offsets = np.zeros((num_worlds, self._cycle_steps))
+    self._speed_offsets = np.zeros((self.num_worlds, self._cycle_steps))
     # Cycles after a reset that the term leaves unscored: entering from another motion's
     # state, a template pressed to be at speed at once falls more often than one given a
     # cycle to come up to it.
-    cycle_speed_grace = config.cycle_speed_grace
-    if cycle_speed_grace < 0.0:
-      raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {cycle_speed_grace}")
-    self._cycle_speed_grace_steps = round(float(cycle_speed_grace) * self._cycle_steps)
-    self._other_motions = [
-      motions.get(n) for n in motions.names(self.character) if n != self.motion.name
-    ]
-    if not 0.0 <= init_from_states <= 1.0:
-      raise ValueError(f"init_from_states is a fraction in [0, 1], got {init_from_states}")
-    if init_from_states > 0.0 and init_states is None:
-      raise ValueError(
-        "init_from_states > 0 needs init_states, the (K, nq + nv) rows to start from"
-      )
-    if init_other_motions + init_from_states > 1.0:
-      raise ValueError(
-        f"init_other_motions + init_from_states is at most 1, got "
-        f"{init_other_motions} + {init_from_states}"
-      )
+    self._cycle_speed_grace_steps = round(float(config.cycle_speed_grace) * self._cycle_steps)
     # Starts from given states (qpos|qvel rows, e.g. `templates.entry_states`, what other
     # templates' own rollouts pass through): the entries a switch will hand this template.
-    self.init_from_states = float(init_from_states)
-    directive_edges = config.directive_edges
-    if not 0.0 <= directive_edges <= 1.0:
-      raise ValueError(f"directive_edges is a fraction in [0, 1], got {directive_edges}")
+    self.init_from_states = float(config.init_from_states)
     # Episodes whose speed is drawn from the outer tenths of the range: a stride-scaled
     # motion's end strides are the hardest to track, and a uniform draw gives them little.
-    self.directive_edges = float(directive_edges)
-    self._init_states = None if init_states is None else np.asarray(init_states, np.float64)
+    self.directive_edges = float(config.directive_edges)
     self.push_dv, self.push_interval = config.push_dv, config.push_interval
     self.push_duration = config.push_duration
     self.physics_steps_per_frame = round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP)
     self.control_timestep = CONTROL_TIMESTEP
 
+  def _build_physics(self, num_threads):
+    """The character's model on a Floor, and its N worlds on the batched engine."""
     self._mjcf_physics, self._walker, self._arena = build_model(character=self.character)
     self._mjcf_physics.model.opt.timestep = PHYSICS_TIMESTEP
     self.model = self._mjcf_physics.model.ptr
@@ -192,12 +224,14 @@ class BatchedQuadrupedEnv(EnvBase):
           f"got shape {self._init_states.shape}"
         )
     self.physics = BatchedPhysics(
-      self.model, num_worlds, self.physics_steps_per_frame, num_threads=num_threads
+      self.model, self.num_worlds, self.physics_steps_per_frame, num_threads=num_threads
     )
 
+  def _make_state(self, num_worlds):
+    """Each world's phase, directive, previous action, episode clock, pushes and counts."""
     self.phase = np.zeros(num_worlds)
     self.directive = np.zeros((num_worlds, 2))
-    self.previous_action = np.zeros((num_worlds, num_joints))
+    self.previous_action = np.zeros((num_worlds, self.character.num_joints))
     self.episode_steps = np.zeros(num_worlds, dtype=np.int64)
     self._push_force = np.zeros((num_worlds, 3))
     self._push_steps_left = np.zeros(num_worlds, dtype=np.int64)
@@ -209,23 +243,6 @@ class BatchedQuadrupedEnv(EnvBase):
     self.fall_count = 0
     # The character's fall_touch_sensors order (the dog's: torso, head, thigh, calf per leg).
     self.fall_touches = np.zeros((num_worlds, len(self.index.fall_touch)), dtype=bool)
-
-    self.observation_spec = Composite(
-      observation=Unbounded(
-        shape=(num_worlds, observations.layout(self.character).size), dtype=torch.float32
-      ),
-      phase=Unbounded(shape=(num_worlds, 1), dtype=torch.float32),
-      shape=(num_worlds,),
-    )
-    self.action_spec = Bounded(
-      low=-1.0, high=1.0, shape=(num_worlds, num_joints), dtype=torch.float32
-    )
-    self.reward_spec = Unbounded(shape=(num_worlds, 1), dtype=torch.float32)
-    flag = Categorical(2, shape=(num_worlds, 1), dtype=torch.bool)
-    self.done_spec = Composite(
-      done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=(num_worlds,)
-    )
-    self._set_seed(seed)
 
   # ---- state capture, for switching controllers mid-motion --------------------------
 
