@@ -165,17 +165,15 @@ def check_flags():
     utils.check_count(f"--{name}", FLAGS[name].value, **usage)
   utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
   if FLAGS.task == "motions":
-    unknown = [name for name in FLAGS.play if name not in motions.MOTIONS]
-    if not FLAGS.play or unknown:
-      raise app.UsageError(
-        f"--play takes one or more motions of {', '.join(motions.MOTIONS)}; got {FLAGS.play}"
-      )
-  if FLAGS.task == "hole_jump":
-    from tmt_dmc.tasks.hole_jump import MAX_HOLE_WIDTH
+    motions.names_from_flag(FLAGS.play, "--play")  # registered names or .npz clips
+  else:
+    from tmt_dmc.tasks import episodes  # noqa: PLC0415 - the gallery needs no templates
 
-    utils.check_finite(
-      "--hole_width", FLAGS.hole_width, 0.0, MAX_HOLE_WIDTH, low_open=True, **usage
-    )
+    try:  # the task and its options (`--hole_width`, ...), before the minutes of an episode
+      entry = episodes.planned_task(FLAGS.task)
+      tasks.check_options(entry, tasks.options_from_flags(entry), entry.vocabulary)
+    except ValueError as error:
+      raise app.UsageError(str(error)) from error
   utils.check_writable(FLAGS.out, "--out", folder=True, **usage)
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)

@@ -13,6 +13,7 @@ from tmt_dmc.tasks import goal_reach, hole_jump, imitation  # noqa: F401
 from tmt_dmc.tasks.registry import (
   Option,
   TaskEntry,
+  check_options,
   define_flags,
   get,
   load,
@@ -25,6 +26,7 @@ __all__ = [
   "ALL_TASKS",
   "Option",
   "TaskEntry",
+  "check_options",
   "define_flags",
   "get",
   "load",

@@ -49,9 +49,9 @@ def check_flags():
   vocabulary = entry.vocabulary if FLAGS.vocab is None else FLAGS.vocab
   vocabulary = storage.check_vocabulary(vocabulary, "--vocab", **usage)
   try:  # the task's own checks of its options, before any episode runs
-    entry.load(random_state=0, vocabulary=vocabulary, **options).close()
-  except (ValueError, TypeError) as error:
-    raise app.UsageError(f"--task={FLAGS.task}: {error}") from error
+    tasks.check_options(entry, options, vocabulary)
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)
   return entry, vocabulary, options

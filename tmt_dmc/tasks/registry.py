@@ -166,6 +166,20 @@ def options_from_flags(entry, flag_values=flags.FLAGS):
   return values
 
 
+def check_options(entry, options, vocabulary=None):
+  """Builds `entry`'s task once with `options` (and `vocabulary`) and closes it, so that
+  the task's own checks of its options run before any work. Raises ValueError naming the
+  task and each option as its flag (`--hole_width`), for a command line to report."""
+  given = dict(options) if vocabulary is None else {**options, "vocabulary": vocabulary}
+  try:
+    entry.load(random_state=0, **given).close()
+  except (ValueError, TypeError) as error:
+    message = str(error)
+    for option in entry.options:  # the task names its arguments; the user typed flags
+      message = re.sub(rf"(?<![\w-]){re.escape(option.name)}(?!\w)", f"--{option.name}", message)
+    raise ValueError(f"--task={entry.name}: {message}") from error
+
+
 def _accepts(function, keyword):
   parameters = inspect.signature(function).parameters
   return keyword in parameters or any(p.kind is p.VAR_KEYWORD for p in parameters.values())

@@ -86,7 +86,7 @@ class TemplateController:
     except (RuntimeError, KeyError, TypeError) as error:
       raise ValueError(
         f"{where}: its weights do not fit the networks its config describes (hidden "
-        f"{config['hidden']}, observations {config['observation_size']}): {error}"
+        f"{config.hidden}, observations {config.observation_size}): {error}"
       ) from error
     self.actor.eval()
     self.critic.eval()
