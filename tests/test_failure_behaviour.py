@@ -20,25 +20,27 @@ import numpy as np
 import pytest
 import torch
 from absl import app, flags
-from tmt_dmc.templates.robustness import evaluate as evaluate_template
-from tmt_dmc.tensor.outcomes import TransitionTensor
 
-from tmt_dmc import tasks, templates, utils
-from tmt_dmc.sim import BatchedQuadrupedEnv
+from tmt_dmc import motions, tasks, templates, utils
+from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.tasks import episodes as task_evaluation
+from tmt_dmc.tasks import episodes
 from tmt_dmc.templates import checkpoint
-from tmt_dmc.tensor import success as transition_evaluation
-from tmt_dmc.tensor import population, storage
-from tmt_dmc.unified import UnifiedController
+from tmt_dmc.templates.robustness import evaluate as evaluate_template
+from tmt_dmc.tensor import population, storage, success
+from tmt_dmc.tensor.population import PopulationConfig
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
+from tmt_dmc.unified import UnifiedController, UnifiedOptions, make_controller
 
 FLAGS = flags.FLAGS
 PAIR = ("trot", "canter")
 
 # ---- the command lines, in this process ------------------------------------------------
 #
-# Each program defines its flags on absl's global FLAGS when imported, and several share
-# names (--seed, --out, --json_out): only one program's flags are registered at a time.
+# Each program defines its flags on absl's global FLAGS when imported, several share names
+# (--seed, --out, --json_out), and those derived from typed settings belong to
+# `tmt_dmc.config`, whichever program defined them: a program's flags are those its import
+# added, and only one program's flags are registered at a time.
 
 DEFINE_LATER = {"benchmarks.compare": "define_flags"}  # flags defined when run as a program
 _PROGRAMS = {}  # module name -> {flag name: Flag}
@@ -61,21 +63,24 @@ def _clear_program_flags():
 
 
 def program(module_name):
-  """The program's module with its flags (and absl's own) alone registered."""
-  registered = _registered_programs()
+  """The program's module with its flags (and absl's own) alone registered. A program
+  imported before (by another test module) is reloaded, so that its import's flags are
+  known."""
   if not _PROGRAMS and not _BEFORE:
-    _BEFORE.update(registered)
-  for name, flags_of in registered.items():
-    _PROGRAMS.setdefault(name, flags_of)
+    _BEFORE.update(_registered_programs())
   _clear_program_flags()
   if module_name in _PROGRAMS:
     for name, flag in _PROGRAMS[module_name].items():
       FLAGS[name] = flag
     return sys.modules[module_name]
-  module = importlib.import_module(module_name)
+  before = set(FLAGS)
+  if module_name in sys.modules and module_name not in DEFINE_LATER:
+    module = importlib.reload(sys.modules[module_name])
+  else:
+    module = importlib.import_module(module_name)
   if module_name in DEFINE_LATER:
     getattr(module, DEFINE_LATER[module_name])()
-  _PROGRAMS[module_name] = _registered_programs().get(module_name, {})
+  _PROGRAMS[module_name] = {name: FLAGS[name] for name in set(FLAGS) - before}
   return module
 
 
@@ -271,7 +276,7 @@ USAGE = [
   (TB, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (TB, ["--vocab=trot"], r"--vocab takes two or more distinct motions"),
   (TB, ["--vocab=trot,trot"], r"--vocab takes two or more distinct motions"),
-  (TB, ["--vocab=trot,gallop"], r"--vocab: unknown motions \['gallop'\]"),
+  (TB, ["--vocab=trot,gallop"], r"--vocab: unknown template 'gallop': give a built-in motion"),
   (TB, ["--ship"], r"--ship writes the shipped tensor, --out another file: give one"),
   (TB, ["--out={file}/t.npz"], r"--out=.*: cannot write there"),
   # tensor.evaluate (defects 6, 7, 8, 14)
@@ -283,7 +288,7 @@ USAGE = [
   (TV, ["--num_worlds=0"], r"--num_worlds must be an integer >= 1"),
   (TV, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (TV, ["--vocab=trot"], r"--vocab takes two or more distinct motions"),
-  (TV, ["--vocab=trot,gallop"], r"--vocab: unknown motions \['gallop'\]"),
+  (TV, ["--vocab=trot,gallop"], r"--vocab: unknown template 'gallop': give a built-in motion"),
   (TV, ["--speed_ramp=nan"], r"--speed_ramp must be a finite number"),
   (TV, ["--speed_ramp=0"], r"--speed_ramp must be > 0"),
   (TV, ["--route_max_s=nan"], r"--route_max_s must be a finite number"),
@@ -301,26 +306,30 @@ USAGE = [
   (KE, ["--episodes=-1"], r"--episodes must be an integer >= 1"),
   (KE, ["--task=goal_reach", "--episodes=0"], r"--episodes must be an integer >= 1"),
   (KE, ["--seed=-1"], r"--seed must be an integer >= 0"),
-  (KE, ["--platform_length=-1"], r"--platform_length must be > 0"),
+  (KE, ["--platform_length=-1"], r"--task=hole_jump: --platform_length must be > 0"),
   (KE, ["--platform_length=nan"], r"--platform_length must be a finite number"),
-  (KE, ["--hole_width=0"], r"--hole_width must be \(0, 1\.\d+\]"),
-  (KE, ["--hole_width=nan"], r"--hole_width must be a finite number"),
-  (KE, ["--hole_width=5"], r"--hole_width must be \(0, 1\.\d+\]"),
+  (KE, ["--hole_width=0"], r"--hole_width must be in \(0, 1\.\d+\] m"),
+  (KE, ["--hole_width=nan"], r"--hole_width must be in \(0, 1\.\d+\] m .*got nan"),
+  (KE, ["--hole_width=5"], r"--hole_width must be in \(0, 1\.\d+\] m .*got 5\.0"),
   (KE, ["--holes=0"], r"--holes must be an integer >= 1"),
-  (KE, ["--task=goal_reach", "--distance_max=inf"], r"--distance_max must be a finite number"),
-  (KE, ["--task=goal_reach", "--distance_min=0"], r"--distance_min must be > 0"),
+  (
+    KE,
+    ["--task=goal_reach", "--distance_max=inf"],
+    r"--distance_max, finite metres; got 3\.0, inf",
+  ),
+  (KE, ["--task=goal_reach", "--distance_min=0"], r"need 0 < --distance_min .*got 0\.0, 10"),
   (
     KE,
     ["--task=goal_reach", "--distance_min=5", "--distance_max=3"],
-    r"--distance_max must be >= 5",
+    r"--distance_min <= --distance_max, finite metres; got 5\.0, 3\.0",
   ),
   (KE, ["--vocab="], r"--vocab takes two or more distinct motions .*got \(\)"),
   (KE, ["--vocab=trot,gallop"], r"--vocab: unknown motions \['gallop'\]"),
   (KE, ["--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
   (KE, ["--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz; build it with"),
   # demo (defects 7, 13)
-  (DM, ["--play="], r"--play takes one or more motions"),
-  (DM, ["--play=trot,gallop"], r"--play takes one or more motions"),
+  (DM, ["--play="], r"--play needs at least one motion \(a registered name or a \.npz clip\)"),
+  (DM, ["--play=trot,gallop"], r"--play: unknown motions \['gallop'\]; registered: trot"),
   (DM, ["--key_poses=0"], r"--key_poses must be an integer >= 1"),
   (DM, ["--fps=0"], r"--fps must be an integer >= 1"),
   (DM, ["--width=0"], r"--width must be an integer >= 1"),
@@ -329,7 +338,7 @@ USAGE = [
   (DM, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (DM, ["--out={file}/demo"], r"--out=.*: cannot write there"),
   (DM, ["--task=hole_jump", "--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
-  (DM, ["--task=hole_jump", "--hole_width=nan"], r"--hole_width must be a finite number"),
+  (DM, ["--task=hole_jump", "--hole_width=nan"], r"--task=hole_jump: --hole_width must be in"),
   # benchmarks.compare (defects 7, 8, 13)
   (CP, ["--trials=-1"], r"--trials must be an integer >= 1"),
   (CP, ["--trials=0"], r"--trials must be an integer >= 1"),
@@ -365,11 +374,30 @@ def test_tensor_build_writes_under_out_unless_shipped(monkeypatch, tmp_path):
   # Defect 3: the default --out was the package's shipped tensor, resumed into.
   monkeypatch.chdir(tmp_path)
   build = parse_program(TB, "--vocab=trot,canter")
-  assert build.check_flags() == (PAIR, os.path.join("out", "tensors", "trot_canter.npz"))
+  vocabulary, loaded, path = build.check_flags()
+  assert vocabulary == PAIR and tuple(loaded) == PAIR
+  assert path == os.path.join("out", "tensors", "trot_canter.npz")
   build = parse_program(TB, "--vocab=trot,canter", "--ship")
-  assert build.check_flags()[1] == storage.default_path(PAIR)
+  assert build.check_flags()[2] == storage.default_path(PAIR)
   shipped_files = os.listdir(os.path.dirname(storage.default_path(PAIR)))
   assert all(name.endswith(".npz") for name in shipped_files)  # the write probe left nothing
+
+
+def test_demo_play_takes_a_clip_path(files, tmp_path):
+  # The open registry: --play takes a registered name or a .npz clip, as --motion and
+  # --vocab do; the check before the work once took only the built-in names.
+  arrays = motions.clip_arrays(motions.get("trot"))
+  arrays["name"] = np.array("trot_clip")
+  np.savez(tmp_path / "trot_clip.npz", **arrays)
+  demo = parse_program(
+    DM, *fill(BASE[DM], files, tmp_path), f"--play=trot,{tmp_path}/trot_clip.npz"
+  )
+  try:
+    demo.check_flags()
+    assert "trot_clip" in motions.names()
+  finally:  # registered in the whole session: the batched env starts episodes in its motions
+    if "trot_clip" in motions.names():
+      motions.unregister("trot_clip")
 
 
 def test_compare_writes_under_out_unless_named(monkeypatch, tmp_path):
@@ -493,37 +521,39 @@ def refuse(name, message, call, error=ValueError):
 refuse(
   "unified max_wait_s=nan",
   r"max_wait_s must be a finite number",
-  lambda c: UnifiedController(c.shipped, c.tensor, max_wait_s=NAN),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(max_wait_s=NAN)),
 )
 refuse(
   "unified max_wait_s=-5",
   r"max_wait_s must be >= 0",
-  lambda c: UnifiedController(c.shipped, c.tensor, max_wait_s=-5),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(max_wait_s=-5)),
 )
 refuse(
   "unified max_wait_s=inf",
   r"max_wait_s must be a finite number",
-  lambda c: UnifiedController(c.shipped, c.tensor, max_wait_s=float("inf")),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(max_wait_s=float("inf"))),
 )
 refuse(
   "unified value_threshold=nan",
   r"value_threshold must be a finite number",
-  lambda c: UnifiedController(c.shipped, selection="value", value_threshold=NAN),
+  lambda c: UnifiedController(
+    c.shipped, options=UnifiedOptions(selection="value", value_threshold=NAN)
+  ),
 )
 refuse(
   "unified speed_outside=nan",
   r"speed_outside must be a finite number",
-  lambda c: UnifiedController(c.shipped, c.tensor, speed_outside=NAN),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(speed_outside=NAN)),
 )
 refuse(
   "unified speed_reach=-1",
   r"speed_reach must be an integer >= 0",
-  lambda c: UnifiedController(c.shipped, c.tensor, speed_reach=-1),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(speed_reach=-1)),
 )
 refuse(
   "unified speed_ramp=nan",
   r"speed_ramp is in m/s per second",
-  lambda c: UnifiedController(c.shipped, c.tensor, speed_ramp=NAN),
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(speed_ramp=NAN)),
 )
 refuse(
   "unified templates under each other's names",
@@ -564,7 +594,7 @@ refuse("unified request unknown motion", r"unknown motion 'sit'", lambda c: _req
 
 @api_row("unified runner motion without a template", r"the runner's motion 'jump' has no template")
 def _runner_without_template(c):
-  controller = UnifiedController(c.shipped, selection="random")
+  controller = UnifiedController(c.shipped, options=UnifiedOptions(selection="random"))
   worlds = SwitchingWorlds(("trot", "canter", "jump"), 1, seed=0)
   try:
     worlds.reset_to_reference([0], [2], 0.0)
@@ -576,7 +606,7 @@ def _runner_without_template(c):
 @api_row("unified switch to a motion without a template", r"'jump' has no template")
 def _switch_without_template(c):
   # Planning needs no template (a request may be only planned); acting for one does.
-  controller = UnifiedController(c.shipped, selection="random")
+  controller = UnifiedController(c.shipped, options=UnifiedOptions(selection="random"))
   worlds = SwitchingWorlds(("trot", "canter", "jump"), 1, seed=0)
   try:
     worlds.reset_to_reference([0], [0], 0.0)
@@ -665,32 +695,32 @@ def _worlds_ids(c):
 refuse(
   "env push_dv=nan",
   r"push_dv must be a finite number",
-  lambda c: BatchedQuadrupedEnv(2, push_dv=NAN),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(push_dv=NAN)),
 )
 refuse(
   "env push_interval=0",
   r"push_interval must be > 0",
-  lambda c: BatchedQuadrupedEnv(2, push_dv=0.5, push_interval=0),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(push_dv=0.5, push_interval=0)),
 )
 refuse(
   "env init_noise=nan",
   r"init_noise must be a finite number",
-  lambda c: BatchedQuadrupedEnv(2, init_noise=NAN),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(init_noise=NAN)),
 )
 refuse(
   "env max_episode_steps=0",
   r"max_episode_steps must be an integer >= 1",
-  lambda c: BatchedQuadrupedEnv(2, max_episode_steps=0),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(max_episode_steps=0)),
 )
 refuse(
   "env action_scale=0",
   r"action_scale must be > 0",
-  lambda c: BatchedQuadrupedEnv(2, action_scale=0.0),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(action_scale=0.0)),
 )
 refuse(
   "env cycle_speed_grace=nan",
   r"cycle_speed_grace must be a finite number",
-  lambda c: BatchedQuadrupedEnv(2, cycle_speed_grace=NAN),
+  lambda c: BatchedQuadrupedEnv(2, config=EnvConfig(cycle_speed_grace=NAN)),
 )
 
 # The tasks (defects 13, 14)
@@ -738,12 +768,12 @@ refuse(
 refuse(
   "evaluate_task episodes=0",
   r"episodes must be an integer >= 1",
-  lambda c: task_evaluation.evaluate_task(None, "goal_reach", 0, 0),
+  lambda c: episodes.evaluate_task(None, "goal_reach", 0, 0),
 )
 refuse(
   "evaluate_task seed=-1",
   r"seed must be an integer >= 0",
-  lambda c: task_evaluation.evaluate_task(None, "hole_jump", 1, -1),
+  lambda c: episodes.evaluate_task(None, "hole_jump", 1, -1),
 )
 
 
@@ -839,8 +869,10 @@ class DivergingController:
 
 @api_row("transition success counts a diverged world as failed")
 def _transition_divergence(c):
-  controller = DivergingController(UnifiedController(c.shipped, selection="random", seed=0))
-  pairs = transition_evaluation.evaluate_pairs(
+  controller = DivergingController(
+    UnifiedController(c.shipped, options=UnifiedOptions(selection="random", seed=0))
+  )
+  pairs = success.evaluate_pairs(
     controller,
     PAIR,
     trials=1,
@@ -1080,7 +1112,8 @@ def _populate_refuses(c):
   storage.save(
     TransitionTensor.empty(PAIR, 2, 2, 1, metadata=dict(c.tensor.metadata, num_worlds=8)), path
   )
-  population.populate(c.shipped, PAIR, 2, 2, 1, num_worlds=4, path=path, progress=False)
+  grid = dict(source_cells=2, destination_cells=2, repetitions=1)
+  population.populate(c.shipped, PAIR, PopulationConfig(**grid, num_worlds=4, progress=False), path)
 
 
 # Small helpers every boundary uses
@@ -1187,22 +1220,19 @@ def test_a_kill_during_a_write_keeps_the_old_file(tmp_path, monkeypatch):
   assert os.listdir(tmp_path) == ["result.json"]
 
 
-def _populate(shipped, path=None, **kwargs):
-  return population.populate(
-    shipped,
-    PAIR,
-    2,
-    2,
-    1,
+def _populate(shipped, path=None):
+  config = PopulationConfig(
+    source_cells=2,
+    destination_cells=2,
+    repetitions=1,
     seed=0,
     num_worlds=4,
-    path=path,
     warmup_s=0.25,
     horizon_s=0.5,
     progress=False,
     workers=1,
-    **kwargs,
   )
+  return population.populate(shipped, PAIR, config, path)
 
 
 def test_a_kill_during_population_loses_nothing_and_resumes_bit_exact(
@@ -1253,7 +1283,7 @@ def test_a_diverging_task_episode_is_a_failure_and_the_evaluation_goes_on(monkey
   # Defect 1 for the tasks: a PhysicsError ended the whole evaluation.
   from dm_control.rl.control import PhysicsError
 
-  from tmt_dmc import planners
+  from tmt_dmc.tasks import planners
 
   played = []
 
@@ -1264,7 +1294,7 @@ def test_a_diverging_task_episode_is_a_failure_and_the_evaluation_goes_on(monkey
     return {"metrics": {"success": True, "fallen": False, "time_s": 1.0, "transitions": []}}
 
   monkeypatch.setattr(planners, "run_episode", episode)
-  controller = task_evaluation.make_controller(task_evaluation.VOCABULARIES["goal_reach"])
-  result = task_evaluation.evaluate_task(controller, "goal_reach", 2, 0, progress=False)
+  controller = make_controller(tasks.get("goal_reach").vocabulary)
+  result = episodes.evaluate_task(controller, "goal_reach", 2, 0, progress=False)
   assert len(played) == 2 and result["success_rate"] == 0.5 and result["diverged"] == 1
   assert "mjWARN_BADQACC" in result["episodes_detail"][0]["diverged"]
