@@ -154,6 +154,7 @@ class UnifiedController:
           f"motion ({storage.rebuild_command(tuple(templates))})"
         )
     self.speed_tables = _speed_tables(tensor, options)
+    self.tensor = tensor  # kept for `save`
     self.templates = templates
     self.tables = tables
     self.selection = selection
@@ -328,6 +329,26 @@ class UnifiedController:
     """Drops the pending requests of `worlds`."""
     for world in np.atleast_1d(worlds):
       self.pending.pop(int(world), None)
+
+  def forget_worlds(self, worlds):
+    """Drops the pending requests, routes and speed ramps of `worlds` (reset worlds)."""
+    for world in np.atleast_1d(worlds):
+      for held in (self.pending, self.routes, self.ramps, self._arrived):
+        held.pop(int(world), None)
+
+  def policy_module(self, env, schedule=()):
+    """This controller as a TorchRL `TensorDictModule` over a `SwitchingWorldsEnv`
+    (`tmt_dmc.policies.torchrl_policy`)."""
+    from tmt_dmc import policies
+
+    return policies.torchrl_policy(self, env, schedule)
+
+  def composer_policy(self, env):
+    """This controller as `policy(time_step) -> action` for one Composer world, e.g.
+    `dm_control.viewer.launch(env, policy)` (`tmt_dmc.policies.ComposerPolicy`)."""
+    from tmt_dmc import policies
+
+    return policies.ComposerPolicy(self, env)
 
   def _value_choices(self, runner, observation):
     """Switches value-strategy requests whose best V_n(s, omega) is good enough now."""
