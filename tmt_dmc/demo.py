@@ -48,6 +48,9 @@ flags.DEFINE_integer("width", 320, "Frame width.")
 flags.DEFINE_integer("height", 240, "Frame height.")
 flags.DEFINE_integer("fps", 30, "Video frames per second.")
 flags.DEFINE_string("camera", "walker/side", "Camera to render from.")
+flags.DEFINE_string(
+  "controller", None, "A saved unified controller (UnifiedController.save) to drive the task."
+)
 tasks.define_flags()
 
 
@@ -114,7 +117,12 @@ def run_task(task):
 
   render.check_gl()
   entry = episodes.planned_task(task)
-  controller = make_controller(entry.vocabulary)
+  if FLAGS.controller:
+    from tmt_dmc import artifact
+
+    controller = artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
+  else:
+    controller = make_controller(entry.vocabulary)
   options = tasks.options_from_flags(entry)
   env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)
   runner = ComposerRunner(env)

@@ -336,6 +336,20 @@ class UnifiedController:
       for held in (self.pending, self.routes, self.ramps, self._arrived):
         held.pop(int(world), None)
 
+  def save(self, path):
+    """Writes the templates, the tensor and the options to `path`, one zip of numpy arrays
+    and a JSON header, hash-checked (`tmt_dmc.artifact`)."""
+    from tmt_dmc import artifact
+
+    artifact.save(self, path)
+
+  @staticmethod
+  def load(path):
+    """The controller saved at `path` by `save`, its hashes checked (`tmt_dmc.artifact`)."""
+    from tmt_dmc import artifact
+
+    return artifact.load(path)
+
   def policy_module(self, env, schedule=()):
     """This controller as a TorchRL `TensorDictModule` over a `SwitchingWorldsEnv`
     (`tmt_dmc.policies.torchrl_policy`)."""

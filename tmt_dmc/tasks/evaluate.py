@@ -32,6 +32,12 @@ flags.DEFINE_integer("seed", 0, "First seed.")
 flags.DEFINE_list("vocab", None, "Motions (default: the task's, e.g. trot,canter,jump).")
 flags.DEFINE_string("tensor", None, "Tensor file (default: the shipped one for the vocabulary).")
 flags.DEFINE_string("json_out", None, "Where to write the results.")
+flags.DEFINE_string(
+  "controller",
+  None,
+  "A saved unified controller (UnifiedController.save) to evaluate instead of the shipped "
+  "templates and --tensor; it needs a template of every --vocab motion.",
+)
 tasks.define_flags()
 
 
@@ -61,11 +67,18 @@ def main(argv):
   del argv
   entry, vocabulary, options = check_flags()
   torch.set_num_threads(1)
-  try:
-    controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
-  except (FileNotFoundError, ValueError) as error:
-    raise app.UsageError(str(error)) from error
-  result = evaluate_task(controller, entry.name, FLAGS.episodes, FLAGS.seed, **options)
+  if FLAGS.controller:
+    from tmt_dmc import artifact
+
+    controller = artifact.load_from_flag(FLAGS.controller, vocabulary)
+  else:
+    try:
+      controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
+    except (FileNotFoundError, ValueError) as error:
+      raise app.UsageError(str(error)) from error
+  result = evaluate_task(
+    controller, entry.name, FLAGS.episodes, FLAGS.seed, vocabulary=vocabulary, **options
+  )
   # The per-episode and per-plan lists go to --json_out only.
   summary = {k: v for k, v in result.items() if not isinstance(v, list)}
   print(json.dumps(summary, indent=2))
