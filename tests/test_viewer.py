@@ -126,3 +126,12 @@ def test_the_viewer_opens_under_xvfb(tmp_path):
   image = np.asarray(Image.open(screenshot))
   assert image.shape[:2] == (480, 640)
   assert image.std() > 10  # a scene, not a blank frame
+
+
+def test_an_imitation_task_needs_no_tensor():
+  session = Session("imitation_canter")
+  assert session.planner is None and rows(session)["Planner"] == "none"
+  keys_of(session)["P"]()
+  assert rows(session)[""] == "imitation_canter has no planner"
+  action = session(session.env.reset())
+  assert action.shape == (12,) and rows(session)["Motion"].startswith("canter")

@@ -49,7 +49,8 @@ class Session:
   viewer's keys: `policy(time_step)` for `dm_control.viewer`, and the overlay's text.
 
   task: a registered task name. vocabulary: the controller's motions (default: the task's).
-  controller: a `UnifiedController` (default: `make_controller(vocabulary)`).
+  controller: a `UnifiedController` (default: `make_controller(vocabulary)`; for a single
+  motion, e.g. an imitation task, one of its template alone).
   """
 
   def __init__(self, task, controller=None, vocabulary=None, seed=0, planner=True, **options):
@@ -57,8 +58,12 @@ class Session:
 
     self.entry = tasks.get(task)
     vocabulary = tuple(vocabulary or self.entry.vocabulary)
-    self.controller = make_controller(vocabulary) if controller is None else controller
-    self.env = self.entry.load(random_state=seed, vocabulary=vocabulary, **options)
+    if controller is None:
+      controller = make_controller(vocabulary) if len(vocabulary) > 1 else _single(vocabulary)
+    self.controller = controller
+    if vocabulary != tuple(self.entry.vocabulary):  # the imitation tasks take none
+      options["vocabulary"] = vocabulary
+    self.env = self.entry.load(random_state=seed, **options)
     self.runner = ComposerRunner(self.env)
     self.names = self.runner.names
     missing = [name for name in self.names if name not in self.controller.templates]
@@ -179,6 +184,15 @@ class Session:
     seconds = (self.controller.steps - step) * self.runner.control_timestep
     outcome = "fell" if self.env.task.fallen else f"upright {seconds:.1f} s on"
     return f"{self.names[source]}->{self.names[destination]}  {phi:.2f}->{omega:.2f}  {outcome}"
+
+
+def _single(vocabulary):
+  """A controller of one motion (an imitation task): nothing to switch to, so no tensor."""
+  from tmt_dmc import templates
+  from tmt_dmc.unified import UnifiedController, UnifiedOptions
+
+  loaded = {name: templates.load(name) for name in vocabulary}
+  return UnifiedController(loaded, None, UnifiedOptions(selection="random"))
 
 
 class Overlay:
