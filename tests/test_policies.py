@@ -93,3 +93,17 @@ def test_composer_policy_switches_and_forgets_on_a_new_episode(controller):
   action = policy(env.reset())
   assert action.shape == (12,)
   assert policy.status()["pending"] is None
+
+
+def test_a_collector_runs_the_scheduled_policy():
+  from torchrl.collectors import Collector
+
+  controller = make_controller(("trot", "canter"))
+  env = SwitchingWorldsEnv(("trot", "canter"), num_worlds=4, seed=0)
+  policy = controller.policy_module(env, schedule=[(1, [0, 1], "canter")])
+  collector = Collector(env, policy, frames_per_batch=40, total_frames=80)
+  batches = [batch for batch in collector]
+  collector.shutdown()
+  assert [batch.shape for batch in batches] == [(4, 10), (4, 10)]
+  assert sorted(switch[1] for switch in controller.switches) == [0, 1]
+  assert batches[-1]["next", "motion"][:, -1].flatten().tolist() == [1, 1, 0, 0]
