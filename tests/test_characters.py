@@ -38,7 +38,10 @@ def _long_legged():
   stand = dog.nominal_pose()[:3]
   height = dog.foot_radius - limbs.leg_fk("front_left", stand)[2]
   return dataclasses.replace(
-    dog, name="long_legged_test", walker_factory=LongLeggedQuadruped, limbs=limbs,
+    dog,
+    name="long_legged_test",
+    walker_factory=LongLeggedQuadruped,
+    limbs=limbs,
     standing_height=float(height),
   )
 

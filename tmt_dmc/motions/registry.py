@@ -123,7 +123,9 @@ def get(name_or_path):
     motion = _checked(name, _SOURCES[name](), f"motion {name!r}'s source")
     told = _CHARACTERS.get(name, motion.character)
     if motion.character != told:
-      raise ValueError(f"motion {name!r} was registered for {told!r}, built for {motion.character!r}")
+      raise ValueError(
+        f"motion {name!r} was registered for {told!r}, built for {motion.character!r}"
+      )
     _CACHE[name] = motion
   return _CACHE[name]
 

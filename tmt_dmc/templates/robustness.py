@@ -47,6 +47,7 @@ from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 
 SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
 
+
 def foot_pairs(feet):
   """Named pairs of feet (indices) whose contacts a gait keeps together or apart: for
   four feet named front/hind + left/right the diagonal, lateral, front and hind pairs; for
@@ -282,9 +283,7 @@ def evaluate(
     # saturated, and of joint actions saturated in each tenth of the cycle.
     "action_saturation": {
       "per_joint": dict(
-        zip(
-          character.joint_names, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True
-        )
+        zip(character.joint_names, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True)
       ),
       "per_phase": (saturated_by_phase / np.maximum(steps_by_phase, 1)).round(4).tolist(),
     },

@@ -131,7 +131,7 @@ def _resumed(path, hashes, config):
     warmup_s=config.warmup_s,
     horizon_s=config.horizon_s,
     steady_speed_bins=config.steady_speed_bins,
-    )
+  )
   return tensor
 
 
