@@ -171,132 +171,188 @@ def evaluate(
     push_interval=push_interval,
   )
   env = BatchedQuadrupedEnv(episodes, motion, task, seed=seed)
-  td = env.reset()
-  directives = env.directive.copy()  # each episode's, for the whole episode
-  alive = np.ones(episodes, dtype=bool)
-  pose_errors, contacts, contact_phases = [], [], []
-  # Per step forward-speed and turn-rate errors (NaN once fallen), cycle-averaged below.
-  speed_offsets = np.full((steps, episodes), np.nan)
-  turn_offsets = np.full((steps, episodes), np.nan)
   push_steps = max(1, round(push_interval / env.control_timestep))
   push_length = max(1, round(0.1 / env.control_timestep))
   # Recovery must happen within two cycles, and before the next push; the calm stretch
   # that proves it lasts a cycle, or half the window where the cycle is long (stand, sit).
   window = min(2 * round(motion.period / env.control_timestep), push_steps - push_length)
   cycle_steps = max(1, min(round(motion.period / env.control_timestep), window // 2))
-  per_step_error = np.zeros((steps, episodes))
-  fall_causes = collections.Counter()
-  fall_phases = []
-  # Saturated actions (|a| > 0.98 of the residual range), per joint and per tenth of the cycle.
+  period_steps = max(1, round(motion.period / env.control_timestep))
+  try:
+    trace = _run(template, env, steps, progress)
+  finally:
+    env.close()
+  # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s; with no
+  # push given (push_dv 0) there is no recovery to count, rather than 1.0 over none.
+  starts = range(push_steps - 1, steps, push_steps) if push_dv > 0.0 else ()
+  recovery = _recoveries(
+    trace["per_step_error"], starts, push_length, window, cycle_steps, recovered_pose_error
+  )
+  result = {
+    "motion": motion.name,
+    "episodes": episodes,
+    "seconds": seconds,
+    "push_dv": push_dv,
+    **_summary(template, trace, recovery, period_steps),
+  }
+  return result
+
+
+def _run(template, env, steps, progress):
+  """Runs the template in every world for `steps` control steps; returns what was seen."""
+  motion, episodes = template.motion, env.num_worlds
   character = characters.get(motion.character)
-  saturated = np.zeros(character.num_joints)
-  saturated_by_phase, steps_by_phase, alive_steps = np.zeros(10), np.zeros(10), 0
-  diverged_episodes = 0
+  trace = {
+    "directives": None,
+    "alive": np.ones(episodes, dtype=bool),
+    "pose_errors": [],
+    "contacts": [],
+    "contact_phases": [],
+    # Per step forward-speed and turn-rate errors (NaN once fallen), cycle-averaged later.
+    "speed_offsets": np.full((steps, episodes), np.nan),
+    "turn_offsets": np.full((steps, episodes), np.nan),
+    "per_step_error": np.zeros((steps, episodes)),
+    "fall_causes": collections.Counter(),
+    "fall_phases": [],
+    # Saturated actions (|a| > 0.98 of the residual range), per joint and per tenth of the
+    # cycle.
+    "saturated": np.zeros(character.num_joints),
+    "saturated_by_phase": np.zeros(10),
+    "steps_by_phase": np.zeros(10),
+    "alive_steps": 0,
+    "diverged": 0,
+  }
+  td = env.reset()
+  trace["directives"] = env.directive.copy()  # each episode's, for the whole episode
   for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
-    obs = td["observation"].numpy()
-    action = template.act(obs)
-    tenth = np.minimum((env.phase[alive] * 10).astype(int), 9)
-    hits = np.abs(action[alive]) > SATURATED
-    saturated += hits.sum(0)
-    np.add.at(saturated_by_phase, tenth, hits.mean(1))
-    np.add.at(steps_by_phase, tenth, 1)
-    alive_steps += int(alive.sum())
+    action = template.act(td["observation"].numpy())
+    _count_saturation(trace, env, action)
     td["action"] = torch.from_numpy(action)
     td = env.step(td)["next"]
-    # A diverged world was reset by the env (only `truncated` says so): a failure too.
-    diverged = env.diverged & alive
-    fell = td["terminated"].numpy().reshape(-1) & alive
-    for world in np.flatnonzero(fell):
-      touched = np.flatnonzero(env.fall_touches[world])
-      names = [character.fall_touch_sensors[k].removesuffix("_touch") for k in touched]
-      fall_causes.update(names or ["torso_low"])
-      fall_phases.append(float(env.phase[world]))
-    fall_causes.update(["diverged"] * int(diverged.sum()))
-    diverged_episodes += int(diverged.sum())
-    alive &= ~(fell | diverged)
-    joints = env.physics.qpos[:, env.index.joint_qpos]
-    reference = motion.joint_angles(env.phase, env.directive[:, 0])
-    rms = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
-    rms[~alive] = np.inf
-    per_step_error[step] = rms
-    if np.any(alive):
-      pose_errors.append(rms[alive])
-      contacts.append(td["observation"].numpy()[alive][:, observations.SLICES["foot_contacts"]])
-      contact_phases.append(env.phase[alive].copy())
-      if motion.speed > 0:
-        root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
-        root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
-        forward = observations.forward_speed(root_qpos[:, 3:7], root_qvel)
-        speed_offsets[step, alive] = forward - env.directive[alive, 0]
-        yaw_rate = observations.quat_rotate(root_qpos[:, 3:7], root_qvel[:, 3:6])[:, 2]
-        turn_offsets[step, alive] = yaw_rate - env.directive[alive, 1]
-  env.close()
+    _count_falls(trace, env, td, character)
+    _record_tracking(trace, env, td, step, motion, character)
+  return trace
 
-  # Pushes begin at steps push_steps - 1, 2 * push_steps - 1, ... and last 0.1 s.
+
+def _count_saturation(trace, env, action):
+  alive = trace["alive"]
+  tenth = np.minimum((env.phase[alive] * 10).astype(int), 9)
+  hits = np.abs(action[alive]) > SATURATED
+  trace["saturated"] += hits.sum(0)
+  np.add.at(trace["saturated_by_phase"], tenth, hits.mean(1))
+  np.add.at(trace["steps_by_phase"], tenth, 1)
+  trace["alive_steps"] += int(alive.sum())
+
+
+def _count_falls(trace, env, td, character):
+  """Worlds that fell or diverged this step: their causes and phases; they stop counting."""
+  alive = trace["alive"]
+  # A diverged world was reset by the env (only `truncated` says so): a failure too.
+  diverged = env.diverged & alive
+  fell = td["terminated"].numpy().reshape(-1) & alive
+  for world in np.flatnonzero(fell):
+    touched = np.flatnonzero(env.fall_touches[world])
+    names = [character.fall_touch_sensors[k].removesuffix("_touch") for k in touched]
+    trace["fall_causes"].update(names or ["torso_low"])
+    trace["fall_phases"].append(float(env.phase[world]))
+  trace["fall_causes"].update(["diverged"] * int(diverged.sum()))
+  trace["diverged"] += int(diverged.sum())
+  alive &= ~(fell | diverged)
+
+
+def _record_tracking(trace, env, td, step, motion, character):
+  """This step's pose error, foot contacts and speed and turn errors of the alive worlds."""
+  alive = trace["alive"]
+  joints = env.physics.qpos[:, env.index.joint_qpos]
+  reference = motion.joint_angles(env.phase, env.directive[:, 0])
+  rms = np.sqrt(np.mean((joints - reference) ** 2, axis=-1))
+  rms[~alive] = np.inf
+  trace["per_step_error"][step] = rms
+  if not np.any(alive):
+    return
+  trace["pose_errors"].append(rms[alive])
+  feet = observations.layout(character).slices["foot_contacts"]
+  trace["contacts"].append(td["observation"].numpy()[alive][:, feet])
+  trace["contact_phases"].append(env.phase[alive].copy())
+  if motion.speed > 0:
+    root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
+    root_qvel = env.physics.qvel[alive][:, env.index.root_qvel]
+    forward = observations.forward_speed(root_qpos[:, 3:7], root_qvel)
+    trace["speed_offsets"][step, alive] = forward - env.directive[alive, 0]
+    yaw_rate = observations.quat_rotate(root_qpos[:, 3:7], root_qvel[:, 3:6])[:, 2]
+    trace["turn_offsets"][step, alive] = yaw_rate - env.directive[alive, 1]
+
+
+def _recoveries(per_step_error, starts, push_length, window, cycle_steps, threshold):
+  """(recovered, recovered at every step, pushes) over the pushes starting at `starts`."""
+  steps, episodes = per_step_error.shape
   recovered, recovered_every_step, pushes = 0, 0, 0
-  # No push given (push_dv 0): no recovery to count, rather than 1.0 over none.
-  starts = range(push_steps - 1, steps, push_steps) if push_dv > 0.0 else ()
   for start in starts:
     begin, end = start + push_length, start + push_length + window
     if end > steps:
       break
     errors = per_step_error[begin:end]  # (window, episodes)
     survived = np.isfinite(per_step_error[end - 1])
-    recovered += int(
-      (recovered_in_window(errors, cycle_steps, recovered_pose_error) & survived).sum()
-    )
+    recovered += int((recovered_in_window(errors, cycle_steps, threshold) & survived).sum())
     recovered_every_step += int(
-      (
-        recovered_in_window(errors, cycle_steps, recovered_pose_error, every_step=True) & survived
-      ).sum()
+      (recovered_in_window(errors, cycle_steps, threshold, every_step=True) & survived).sum()
     )
     pushes += episodes
-  period_steps = max(1, round(motion.period / env.control_timestep))
-  speed_error = _cycle_mean_error(speed_offsets[period_steps:], period_steps)
-  turn_error = _cycle_mean_error(turn_offsets[period_steps:], period_steps)
-  result = {
-    "motion": motion.name,
-    "episodes": episodes,
-    "seconds": seconds,
-    "push_dv": push_dv,
+  return recovered, recovered_every_step, pushes
+
+
+def _summary(template, trace, recovery, period_steps):
+  """The protocol's figures from a run's trace and its recoveries."""
+  motion = template.motion
+  character = characters.get(motion.character)
+  recovered, recovered_every_step, pushes = recovery
+  alive, contacts = trace["alive"], trace["contacts"]
+  speed_offsets = trace["speed_offsets"][period_steps:]
+  alive_steps = max(trace["alive_steps"], 1)
+  return {
     "alive_rate": float(alive.mean()),
-    "diverged": diverged_episodes,
+    "diverged": trace["diverged"],
     "recovery_rate": recovered / pushes if pushes else None,
     "recovery_rate_every_step": recovered_every_step / pushes if pushes else None,
     "pushes": pushes,
-    "pose_error": float(np.mean(np.concatenate(pose_errors))) if pose_errors else None,
-    "speed_error": speed_error,
-    "turn_error": turn_error,
+    "pose_error": (
+      float(np.mean(np.concatenate(trace["pose_errors"]))) if trace["pose_errors"] else None
+    ),
+    "speed_error": _cycle_mean_error(speed_offsets, period_steps),
+    "turn_error": _cycle_mean_error(trace["turn_offsets"][period_steps:], period_steps),
     "speed_error_by_directive": (
-      speed_error_by_directive(
-        speed_offsets[period_steps:], directives[:, 0], period_steps, alive=alive
-      )
+      speed_error_by_directive(speed_offsets, trace["directives"][:, 0], period_steps, alive=alive)
       if motion.speed > 0
       else None
     ),
     # Per body, the falls it touched the ground in (one fall may count several bodies;
     # torso_low: the torso sank below its minimum height without touching), and the
     # phases of the clock the falls happened at, in tenths of the cycle.
-    "fall_causes": dict(fall_causes.most_common()),
-    "fall_phases": np.histogram(fall_phases, bins=10, range=(0.0, 1.0))[0].tolist(),
+    "fall_causes": dict(trace["fall_causes"].most_common()),
+    "fall_phases": np.histogram(trace["fall_phases"], bins=10, range=(0.0, 1.0))[0].tolist(),
     # Where the residual range binds: the fraction of alive steps each joint's action is
     # saturated, and of joint actions saturated in each tenth of the cycle.
     "action_saturation": {
       "per_joint": dict(
-        zip(character.joint_names, (saturated / max(alive_steps, 1)).round(4).tolist(), strict=True)
+        zip(
+          character.joint_names,
+          (trace["saturated"] / alive_steps).round(4).tolist(),
+          strict=True,
+        )
       ),
-      "per_phase": (saturated_by_phase / np.maximum(steps_by_phase, 1)).round(4).tolist(),
+      "per_phase": (trace["saturated_by_phase"] / np.maximum(trace["steps_by_phase"], 1))
+      .round(4)
+      .tolist(),
     },
     "footfalls": footfall_summary(np.concatenate(contacts), character.feet) if contacts else None,
     "reference_footfalls": reference_footfalls(motion),
     "contacts_by_phase": (
-      contacts_by_phase(motion, np.concatenate(contacts), np.concatenate(contact_phases))
+      contacts_by_phase(motion, np.concatenate(contacts), np.concatenate(trace["contact_phases"]))
       if contacts
       else None
     ),
     "checkpoint": template.metadata,
   }
-  return result
 
 
 # The shortest push interval: the 0.1 s push, then at least a control step of recovery window.
