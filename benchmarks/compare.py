@@ -263,7 +263,6 @@ def run(settings):
   check_settings(settings)
   _check_inputs(settings)
   torch.set_num_threads(1)
-  commit = utils.code_version()
   union = tuple(dict.fromkeys(m for vocabulary in settings.schedule for m in vocabulary))
   loaded = {name: templates.load(name) for name in union}
   threads = settings.threads or os.cpu_count()
@@ -271,14 +270,52 @@ def run(settings):
   steady = transitions.steady_state(
     loaded, union, num_worlds=settings.steady_worlds, seed=settings.seed, num_threads=threads
   )
-  trained_so_far = {s: {"hours": 0.0, "samples": 0} for s in settings.strategies}
-  population_so_far = 0.0
-  population_known = True
-  result = {
+  result = _header(settings, loaded, steady)
+  # What each strategy has spent so far (the trained ones re-train at every step), and
+  # TMT's population hours (None once a tensor's are unknown).
+  tally = {
+    "trained": {s: {"hours": 0.0, "samples": 0} for s in settings.strategies},
+    "population_hours": 0.0,
+  }
+  for vocabulary in settings.schedule:
+    key = step_key(vocabulary)
+    tmt_step = None
+    if "tmt" in settings.strategies:
+      tmt_step = tmt.controller(loaded, vocabulary, seed=settings.seed)
+      spent = tmt_step[1]["population_hours"]
+      known = spent is not None and tally["population_hours"] is not None
+      tally["population_hours"] = tally["population_hours"] + spent if known else None
+    for strategy in settings.strategies:
+      started = time.time()
+      controller, breakdown, trained, run_dir = _strategy_step(
+        strategy, vocabulary, loaded, settings, tally, tmt_step
+      )
+      setup_s = time.time() - started
+      started = time.time()
+      cells = _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, run_dir)
+      result["results"][strategy][key] = {
+        **_cost(strategy, breakdown, tally),
+        "paper_hours": PAPER.get(strategy, {}).get(key, {}).get("hours"),
+        "cost": breakdown,
+        "trained": trained,
+        "pairs": cells,
+        "setup_s": setup_s,
+        "evaluation_s": time.time() - started,
+      }
+      utils.write_json(os.path.join(settings.out, "compare.json"), result)
+  result["forgetting"] = forgetting(result, settings)
+  result["complete"] = True
+  write_outputs(result, settings)
+  return result
+
+
+def _header(settings, loaded, steady):
+  """The result before any strategy ran: settings, steady state, templates, the paper's."""
+  return {
     "settings": {
       **{k: v for k, v in dataclasses.asdict(settings).items() if k != "schedule"},
       "schedule": [step_key(v) for v in settings.schedule],
-      "commit": commit,
+      "commit": utils.code_version(),
       "date": time.strftime("%Y-%m-%d %H:%M:%S"),
       "machine": machine(),
     },
@@ -291,94 +328,85 @@ def run(settings):
     "results": {s: {} for s in settings.strategies},
     "complete": False,
   }
-  for vocabulary in settings.schedule:
-    key = step_key(vocabulary)
+
+
+def _strategy_step(strategy, vocabulary, loaded, settings, tally, tmt_step):
+  """(controller, cost breakdown, what was trained, run folder) of one strategy at one
+  vocabulary step; a trained strategy's spending goes into `tally`."""
+  run_dir, trained = None, None
+  breakdown = {"templates_hours": 0.0, "templates_samples": 0}
+  if strategy in TRAINED:
+    controller, payload, run_dir = _train(strategy, vocabulary, loaded, settings)
+    spent = payload["metadata"]
+    so_far = tally["trained"][strategy]
+    so_far["hours"] += spent["wall_hours"]
+    so_far["samples"] += spent["samples"]
+    trained = {"wall_hours": spent["wall_hours"], "samples": spent["samples"]}
+    breakdown.update(
+      training_hours_this_step=spent["wall_hours"],
+      training_samples_this_step=spent["samples"],
+      training_hours_cumulative=so_far["hours"],
+      training_samples_cumulative=so_far["samples"],
+      retrained="from scratch",
+    )
+  elif strategy == "value_function":
+    controller, _ = value_function.controller(loaded, vocabulary, seed=settings.seed)
+  else:
+    controller, tmt_cost = tmt_step
+    breakdown.update(
+      population_hours_this_step=tmt_cost["population_hours"],
+      population_hours_cumulative=tally["population_hours"],
+      population_source=tmt_cost["breakdown"]["population_source"],
+      tensor=tmt_cost["breakdown"]["tensor"],
+    )
+  if strategy != "imitation":
     template_cost = common.templates_cost(loaded, vocabulary)
-    if "tmt" in settings.strategies:
-      tmt_controller, tmt_cost = tmt.controller(loaded, vocabulary, seed=settings.seed)
-      if tmt_cost["population_hours"] is None:
-        population_known = False
-      else:
-        population_so_far += tmt_cost["population_hours"]
-    for strategy in settings.strategies:
-      started = time.time()
-      run_dir, trained = None, None
-      breakdown = {"templates_hours": 0.0, "templates_samples": 0}
-      if strategy in TRAINED:
-        controller, payload, run_dir = _train(strategy, vocabulary, loaded, settings)
-        spent = payload["metadata"]
-        trained_so_far[strategy]["hours"] += spent["wall_hours"]
-        trained_so_far[strategy]["samples"] += spent["samples"]
-        trained = {"wall_hours": spent["wall_hours"], "samples": spent["samples"]}
-        breakdown.update(
-          training_hours_this_step=spent["wall_hours"],
-          training_samples_this_step=spent["samples"],
-          training_hours_cumulative=trained_so_far[strategy]["hours"],
-          training_samples_cumulative=trained_so_far[strategy]["samples"],
-          retrained="from scratch",
-        )
-      elif strategy == "value_function":
-        controller, _ = value_function.controller(loaded, vocabulary, seed=settings.seed)
-      else:
-        controller = tmt_controller
-        breakdown.update(
-          population_hours_this_step=tmt_cost["population_hours"],
-          population_hours_cumulative=population_so_far if population_known else None,
-          population_source=tmt_cost["breakdown"]["population_source"],
-          tensor=tmt_cost["breakdown"]["tensor"],
-        )
-      if strategy != "imitation":
-        breakdown.update(
-          templates_hours=template_cost["hours"], templates_samples=template_cost["samples"]
-        )
-      training_s = time.time() - started
-      hours = breakdown["templates_hours"] + trained_so_far[strategy]["hours"]
-      if strategy == "tmt":
-        hours = hours + population_so_far if population_known else None
-      samples = breakdown["templates_samples"] + trained_so_far[strategy]["samples"]
-      started = time.time()
-      pairs = success.evaluate_pairs(
-        controller,
-        vocabulary,
-        trials=settings.trials,
-        seed=settings.seed,
-        num_worlds=settings.num_worlds,
-        warmup_s=settings.warmup_s,
-        settle_s=settings.settle_s,
-        hold_s=settings.hold_s,
-        num_threads=threads,
-        progress=settings.progress,
-        steady=steady,
-      )
-      evaluation_s = time.time() - started
-      paper = PAPER.get(strategy, {}).get(key, {})
-      cells = {}
-      for pair, row in pairs.items():
-        cells[pair] = {
-          **row,
-          "paper": paper.get("success", {}).get(pair),
-          "seed": settings.seed,
-          "commit": commit,
-          "budget_hours": settings.budget_hours if strategy in TRAINED else None,
-          "budget_frames": settings.budget_frames if strategy in TRAINED else None,
-          "trials_requested": settings.trials,
-          "run": run_dir,
-        }
-      result["results"][strategy][key] = {
-        "hours": hours,
-        "samples": samples,
-        "paper_hours": paper.get("hours"),
-        "cost": breakdown,
-        "trained": trained,
-        "pairs": cells,
-        "setup_s": training_s,
-        "evaluation_s": evaluation_s,
-      }
-      utils.write_json(os.path.join(settings.out, "compare.json"), result)
-  result["forgetting"] = forgetting(result, settings)
-  result["complete"] = True
-  write_outputs(result, settings)
-  return result
+    breakdown.update(
+      templates_hours=template_cost["hours"], templates_samples=template_cost["samples"]
+    )
+  return controller, breakdown, trained, run_dir
+
+
+def _cost(strategy, breakdown, tally):
+  """Cumulative hours and samples of a strategy: templates, training, TMT's population."""
+  so_far = tally["trained"][strategy]
+  hours = breakdown["templates_hours"] + so_far["hours"]
+  if strategy == "tmt":
+    population = tally["population_hours"]
+    hours = hours + population if population is not None else None
+  return {"hours": hours, "samples": breakdown["templates_samples"] + so_far["samples"]}
+
+
+def _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, run_dir):
+  """The success of every ordered pair of `vocabulary`, with the cell's provenance."""
+  pairs = success.evaluate_pairs(
+    controller,
+    vocabulary,
+    trials=settings.trials,
+    seed=settings.seed,
+    num_worlds=settings.num_worlds,
+    warmup_s=settings.warmup_s,
+    settle_s=settings.settle_s,
+    hold_s=settings.hold_s,
+    num_threads=threads,
+    progress=settings.progress,
+    steady=steady,
+  )
+  paper = PAPER.get(strategy, {}).get(step_key(vocabulary), {})
+  commit = utils.code_version()
+  return {
+    pair: {
+      **row,
+      "paper": paper.get("success", {}).get(pair),
+      "seed": settings.seed,
+      "commit": commit,
+      "budget_hours": settings.budget_hours if strategy in TRAINED else None,
+      "budget_frames": settings.budget_frames if strategy in TRAINED else None,
+      "trials_requested": settings.trials,
+      "run": run_dir,
+    }
+    for pair, row in pairs.items()
+  }
 
 
 def forgetting(result, settings):
