@@ -253,12 +253,12 @@ def test_success_by_speed_splits_trials_over_the_destination_speed_range():
   # The jump's range is 0.75-1.25 x its speed; trials fail only in the top quarter.
   jump = motions.get("jump")
   speed = np.linspace(0.75, 1.25, 40) * jump.speed
-  success = speed < 1.125 * jump.speed
-  rows = success.success_by_speed(success, speed, jump)
+  succeeded = speed < 1.125 * jump.speed
+  rows = success.success_by_speed(succeeded, speed, jump)
   assert [row["trials"] for row in rows] == [10, 10, 10, 10]
   assert [row["success_rate"] for row in rows] == [1.0, 1.0, 1.0, 0.0]
   assert rows[0]["speed"][0] == round(0.75 * jump.speed, 3)
-  assert success.success_by_speed(success[:0], speed[:0], jump)[0]["success_rate"] is None
+  assert success.success_by_speed(succeeded[:0], speed[:0], jump)[0]["success_rate"] is None
 
 
 def test_value_strategy_switches_at_the_best_value(templates):

@@ -39,7 +39,8 @@ def test_builtin_tasks_are_entries_with_planners_vocabularies_and_options():
   assert [o.name for o in reach.options] == ["distance_min", "distance_max"]
   assert jump.planner is planners.HoleJumpPlanner
   assert tasks.get("imitation_trot").planner is None
-  assert set(tasks.names(with_planner=True)) == {"hole_jump", "goal_reach"}
+  # Other tests (the docs' example) may have registered tasks of their own.
+  assert {"hole_jump", "goal_reach"} <= set(tasks.names(with_planner=True))
   assert tasks.ALL_TASKS == tasks.names() and "imitation_sit" in tasks.ALL_TASKS
   with pytest.raises(ValueError, match="no planner to drive it; tasks with one: goal_reach"):
     episodes.planned_task("imitation_trot")

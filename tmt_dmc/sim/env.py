@@ -99,8 +99,7 @@ class EnvConfig:
     utils.check_finite("push_interval", self.push_interval, low=0.0, low_open=True)
     utils.check_finite("push_duration", self.push_duration, low=0.0, low_open=True)
     utils.check_finite("init_noise", self.init_noise, low=0.0)
-    if not self.cycle_speed_grace >= 0.0:
-      raise ValueError(f"cycle_speed_grace counts cycles, at least 0; got {self.cycle_speed_grace}")
+    utils.check_finite("cycle_speed_grace", self.cycle_speed_grace, low=0.0)
     for name in (
       "init_other_motions",
       "contact_weight",
