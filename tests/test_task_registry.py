@@ -42,7 +42,7 @@ def test_builtin_tasks_are_entries_with_planners_vocabularies_and_options():
   # Other tests (the docs' example) may have registered tasks of their own.
   assert {"hole_jump", "goal_reach"} <= set(tasks.names(with_planner=True))
   assert tasks.ALL_TASKS == tasks.names() and "imitation_sit" in tasks.ALL_TASKS
-  with pytest.raises(ValueError, match="no planner to drive it; tasks with one: goal_reach"):
+  with pytest.raises(ValueError, match="no planner to drive it; tasks with one: .*goal_reach"):
     episodes.planned_task("imitation_trot")
   with pytest.raises(ValueError, match="unknown task 'hole_run'; valid tasks: .*hole_jump"):
     episodes.planned_task("hole_run")
