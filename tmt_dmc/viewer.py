@@ -83,6 +83,11 @@ class Session:
     the planner, and the planner (if on) steps before the controller acts."""
     if time_step.first() and self.planner is not None:
       self.planner.reset()
+    if time_step.first() and not self.planner_on:
+      # By hand, the walker starts at its motion's nominal speed (a task may start it at
+      # rest, for its planner to set the pace): never outside the motion's range.
+      motion = self.runner.task.motion
+      self.runner.directive[0] = np.clip([motion.speed, 0.0], *directive_range(motion))
     if self.planner_on:
       self.planner.step(self.env.physics)
     return np.asarray(self.controller.act(self.runner)[0])
