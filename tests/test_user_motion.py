@@ -55,6 +55,13 @@ def write_sway_clip(path):
   )
 
 
+def run_command(command):
+  """Runs a command line of the package from the repository's root; it must succeed."""
+  env = {**os.environ, "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1"}
+  done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+  assert done.returncode == 0, done.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
 def user_templates(tmp_path_factory):
   folder = tmp_path_factory.mktemp("user")
@@ -75,9 +82,7 @@ def user_templates(tmp_path_factory):
     "--max_episode_steps=50",
     "--threads=1",
   ]
-  env = {**os.environ, "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1"}
-  done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-  assert done.returncode == 0, done.stderr[-3000:]
+  run_command(command)
   yield folder
   if "sway" in motions.names():
     motions.unregister("sway")
@@ -137,7 +142,5 @@ def test_tensor_build_takes_a_clip_path_and_the_user_folder(user_templates):
     "--warmup_s=0.25",
     "--horizon_s=1.0",
   ]
-  env = {**os.environ, "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1"}
-  done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-  assert done.returncode == 0, done.stderr[-3000:]
+  run_command(command)
   assert storage.load(out).vocabulary == ("stand", "sway")

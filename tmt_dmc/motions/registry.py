@@ -53,7 +53,10 @@ def register(name_or_motion, source=None, overwrite=False, character=None):
   """
   if isinstance(name_or_motion, Motion):
     motion, name = name_or_motion, name_or_motion.name
-    factory = functools.partial(lambda m: m, motion)
+
+    def factory():
+      return motion
+
   else:
     name = str(name_or_motion)
     if not name or is_clip_path(name):

@@ -221,6 +221,8 @@ def _run(template, env, steps, progress):
     "steps_by_phase": np.zeros(10),
     "alive_steps": 0,
     "diverged": 0,
+    # Where the foot contacts sit in the observation vector, looked up once.
+    "feet": observations.layout(character).slices["foot_contacts"],
   }
   td = env.reset()
   trace["directives"] = env.directive.copy()  # each episode's, for the whole episode
@@ -271,8 +273,7 @@ def _record_tracking(trace, env, td, step, motion, character):
   if not np.any(alive):
     return
   trace["pose_errors"].append(rms[alive])
-  feet = observations.layout(character).slices["foot_contacts"]
-  trace["contacts"].append(td["observation"].numpy()[alive][:, feet])
+  trace["contacts"].append(td["observation"].numpy()[alive][:, trace["feet"]])
   trace["contact_phases"].append(env.phase[alive].copy())
   if motion.speed > 0:
     root_qpos = env.physics.qpos[alive][:, env.index.root_qpos]
