@@ -50,6 +50,19 @@ def test_a_lift_and_retouch_inside_stance_is_one_break():
   assert not fidelity.passes(fidelity.worst(got))["stance_breaks"]
 
 
+def test_a_break_reports_how_high_the_foot_rose():
+  reference = trot_schedule(cycles=4, worlds=2)
+  contacts = reference.copy()
+  contacts[34:36, 1, 2] = False  # one break of hind left, world 1
+  heights = np.where(contacts, -0.002, 0.0)
+  heights[34, 1, 2], heights[35, 1, 2] = 0.003, 0.004  # it rose 4 mm at most
+  heights[10, 0, 2] = 0.05  # a normal swing's height is no break's
+  lifts = fidelity.stance_break_lift_mm(contacts, reference, heights)
+  assert lifts == [None, None, 4.0, None]
+  got = fidelity.metrics(contacts, reference, still(reference), 8, PAIRS, heights=heights)
+  assert got["break_lift_mm"] == lifts
+
+
 def test_a_gap_half_in_the_reference_stance_is_a_break():
   reference = trot_schedule(cycles=2, worlds=1)
   contacts = reference.copy()

@@ -80,20 +80,43 @@ def _runs(series):
   return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
-def stance_break_counts(contacts, reference):
-  """Per foot, the count over all worlds of gaps in contact (between two contacts) with
-  at least half their steps in the reference's stance."""
-  contacts = np.asarray(contacts, bool)
-  count = contacts.shape[-1]
+def _breaks(contacts, reference):
+  """(series, start, end) of every gap in contact between two contacts with at least half
+  its steps in the reference's stance; series index world * F + foot of `_flat`."""
   flat, ref = _flat(contacts), _flat(reference)
-  breaks = np.zeros(flat.shape[1], dtype=np.int64)
   for series in range(flat.shape[1]):
     starts, ends = _runs(~flat[:, series])
     for start, end in zip(starts, ends, strict=True):
       if start == 0 or end == len(flat):
         continue  # not between two contacts: the measured window cut it
-      breaks[series] += 2 * ref[start:end, series].sum() >= end - start
+      if 2 * ref[start:end, series].sum() >= end - start:
+        yield series, start, end
+
+
+def stance_break_counts(contacts, reference):
+  """Per foot, the count over all worlds of gaps in contact (between two contacts) with
+  at least half their steps in the reference's stance."""
+  count = np.asarray(contacts).shape[-1]
+  breaks = np.zeros(_flat(contacts).shape[1], dtype=np.int64)
+  for series, _, _ in _breaks(contacts, reference):
+    breaks[series] += 1
   return breaks.reshape(-1, count).sum(axis=0)
+
+
+def stance_break_lift_mm(contacts, reference, heights):
+  """Per foot, the median over its stance breaks of how high the foot's lowest point rose
+  during the break, mm above the ground (None without breaks): whether a break is a lift
+  a viewer sees or a foot unloading on the ground (a loaded foot sinks about 2 mm into
+  MuJoCo's soft contact).
+
+  heights: (T, N, F) metres of each foot's lowest point above the ground after each step.
+  """
+  count = np.asarray(contacts).shape[-1]
+  flat_heights = np.asarray(heights, float).reshape(len(heights), -1)
+  lifts = [[] for _ in range(count)]
+  for series, start, end in _breaks(contacts, reference):
+    lifts[series % count].append(flat_heights[start:end, series].max())
+  return [round(1e3 * float(np.median(x)), 2) if x else None for x in lifts]
 
 
 def stance_breaks(contacts, reference, cycles):
@@ -148,9 +171,10 @@ def asymmetry(values, pairs, reference=None, scale=None):
   return worst
 
 
-def metrics(contacts, reference, displacements, cycles, pairs):
+def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
   """Every fidelity figure of one set of (T, N, F) contacts against the reference's
-  schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles."""
+  schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles;
+  with (T, N, F) foot heights, also `break_lift_mm` (no bar: it says what a break is)."""
   reference = np.asarray(reference, bool)
   per_foot = {
     "contact_iou": contact_iou(contacts, reference),
@@ -176,6 +200,8 @@ def metrics(contacts, reference, displacements, cycles, pairs):
     )
     for name in ASYMMETRIC_METRICS
   }
+  if heights is not None:
+    result["break_lift_mm"] = stance_break_lift_mm(contacts, reference, heights)
   result["cycles"] = round(float(cycles), 2)
   return result
 
@@ -252,8 +278,8 @@ def directives(motion):
 
 def _rollout(template, speeds, worlds, seconds, warmup, seed):
   """Unpushed worlds (`worlds` per speed) from random reference phases; per measured step
-  the (T, W, F) contacts, reference contacts and contact-point displacements, and the
-  (W,) speed index and alive flags of each world."""
+  the (T, W, F) contacts, reference contacts, contact-point displacements and heights of
+  the feet's lowest points, and the (W,) speed index and alive flags of each world."""
   from tmt_dmc.sim.switching import SwitchingWorlds
 
   motion = template.motion
@@ -268,7 +294,7 @@ def _rollout(template, speeds, worlds, seconds, warmup, seed):
     )
     poses = FootPoses(sim.model, sim.character)
     skip, steps = round(warmup / sim.control_timestep), round(seconds / sim.control_timestep)
-    contacts, reference, moved = [], [], []
+    contacts, reference, moved, heights = [], [], [], []
     alive = np.ones(count, dtype=bool)
     pose = poses(sim.physics.state)
     for step in range(skip + steps):
@@ -279,10 +305,12 @@ def _rollout(template, speeds, worlds, seconds, warmup, seed):
         contacts.append(result["contacts"])
         reference.append(motion.foot_contacts(sim.phase))
         moved.append(poses.contact_point_motion(pose, new_pose))
+        heights.append(new_pose[0][..., 2] - poses.radius)
       pose = new_pose
   finally:
     sim.close()
-  return np.stack(contacts), np.stack(reference), np.stack(moved), which, alive
+  recorded = (contacts, reference, moved, heights)
+  return (*map(np.stack, recorded), which, alive)
 
 
 def measure(template, worlds=16, seconds=4.0, warmup=1.0, seed=0):
@@ -299,7 +327,7 @@ def measure(template, worlds=16, seconds=4.0, warmup=1.0, seed=0):
   motion = template.motion
   character = characters.get(motion.character)
   named = directives(motion)
-  contacts, reference, moved, which, alive = _rollout(
+  contacts, reference, moved, heights, which, alive = _rollout(
     template, [speed for _, speed in named], int(worlds), seconds, warmup, seed
   )
   rows = []
@@ -309,7 +337,12 @@ def measure(template, worlds=16, seconds=4.0, warmup=1.0, seed=0):
     if kept.any():
       cycles = kept.sum() * len(contacts) * sim_env.CONTROL_TIMESTEP / motion.period
       row["metrics"] = metrics(
-        contacts[:, kept], reference[:, kept], moved[:, kept], cycles, mirror_pairs(character)
+        contacts[:, kept],
+        reference[:, kept],
+        moved[:, kept],
+        cycles,
+        mirror_pairs(character),
+        heights=heights[:, kept],
       )
       row["worst"] = worst(row["metrics"])
       row["passes"] = passes(row["worst"])
