@@ -14,6 +14,7 @@ from dm_control.locomotion.arenas import floors
 
 from tmt_dmc import motions
 from tmt_dmc.motions import clip, export, gait, kinematics, library
+from tmt_dmc.templates import fidelity
 from tmt_dmc.walkers import quadruped
 from tmt_dmc.walkers.quadruped import FOOT_RADIUS, LEGS, Quadruped
 
@@ -83,8 +84,9 @@ def touchdowns(contacts, phases):
 # ---- the vocabulary ------------------------------------------------------------------
 
 
-def test_vocabulary_is_the_papers():
-  assert motions.MOTIONS == ("trot", "canter", "jump", "pace", "stand", "sit")
+def test_vocabulary_is_the_papers_and_the_growth_gaits():
+  assert motions.MOTIONS == ("trot", "canter", "jump", "pace", "stand", "sit", "walk", "pronk")
+  assert set(motions.MOTIONS) <= set(motions.names("quadruped"))
   for name in ALL:
     motion = motions.get(name)
     assert isinstance(motion, motions.Motion)
@@ -102,6 +104,8 @@ def test_vocabulary_is_the_papers():
     ("jump", 2.0 * 1.6 / 9.81 + 0.15, 2.4),
     ("stand", 2.0, 0.0),
     ("sit", 2.0, 0.0),
+    ("walk", 0.8, 0.5),
+    ("pronk", 0.18 + 2.0 * 0.9 / 9.81, 0.6),
   ],
 )
 def test_periods_and_speeds(name, period, speed):
@@ -300,6 +304,44 @@ def test_jump_flight_is_ballistic_and_its_apex_reachable():
     2 * step * cycle.period
   )
   np.testing.assert_allclose(forward, forward[0], rtol=1e-6)  # no horizontal force in the air
+
+
+def test_walk_is_a_four_beat_lateral_sequence_on_three_feet_or_four():
+  motion = motions.get("walk")
+  contacts = motion.foot_contacts(DENSE)
+  down = contacts.sum(axis=1)
+  assert np.all(down >= 3), "a walk never has fewer than three feet down"
+  assert (down == 3).mean() > 0.5  # most of the cycle on three, the rest on four
+  np.testing.assert_allclose(fidelity.duty(contacts[:, None]), 0.77, atol=0.01)
+  assert fidelity.flight(contacts[:, None]) == 0.0
+  downs = touchdowns(contacts, DENSE)
+  assert all(len(d) == 1 for d in downs), downs
+  # Lateral sequence: hind left, front left, hind right, front right, a quarter apart.
+  order = ("hind_left", "front_left", "hind_right", "front_right")
+  times = [float(downs[LEG[leg]][0]) for leg in order]
+  np.testing.assert_allclose(np.diff(times) % 1.0, 0.25, atol=1e-3)
+  slowest = min(motions.get(n).speed for n in ALL if motions.get(n).speed > 0.0)
+  assert motion.speed == slowest
+
+
+def test_pronk_lands_and_leaves_on_all_four_together_with_a_flight():
+  motion = motions.get("pronk")
+  contacts = motion.foot_contacts(DENSE)
+  assert np.all(contacts.all(axis=1) | ~contacts.any(axis=1)), "all four feet together"
+  assert contacts[0].all(), "phase 0 is mid-stance"
+  flight = fidelity.flight(contacts[:, None])
+  assert 0.45 < flight < 0.55
+  np.testing.assert_allclose(fidelity.duty(contacts[:, None]), 1.0 - flight, atol=1e-9)
+  downs = touchdowns(contacts, DENSE)
+  assert len({downs[LEG[leg]][0] for leg in LEG}) == 1
+  cycle = generator("pronk")
+  airborne = DENSE[~contacts.any(axis=1)][5:-5]
+  step = 1e-4
+  height = lambda p: cycle.root_position(p)[..., 2]  # noqa: E731
+  acceleration = (height(airborne + step) - 2 * height(airborne) + height(airborne - step)) / (
+    step * cycle.period
+  ) ** 2
+  np.testing.assert_allclose(acceleration, -gait.GRAVITY, atol=1e-3)  # a ballistic flight
 
 
 @pytest.mark.parametrize("name", ["stand", "sit"])

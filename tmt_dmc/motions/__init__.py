@@ -3,13 +3,14 @@
 `get(name_or_clip_path)` returns a `Motion`: one cycle indexed by phase in [0, 1),
 answering joint angles and velocities, the root's height, orientation, velocities and
 travel, foot positions and foot contacts at any phases, vectorized. The built-ins
-(`MOTIONS`: trot, canter, jump, pace, stand, sit) register themselves; `register(...)`
-adds a user's (a `.npz` clip or a generator), `names()` lists what is registered.
+(`MOTIONS`: trot, canter, jump, pace, stand, sit, and walk and pronk for growing a
+vocabulary) register themselves; `register(...)` adds a user's (a `.npz` clip or a
+generator), `names()` lists what is registered.
 
 - `registry`: `register`, `get`, `names`, `resolve` (names or clip paths).
 - `kinematics`: leg forward and inverse kinematics of a character.
 - `gait`: the generator (`GaitParameters` -> `Gait` -> `Motion`).
-- `library`: the vocabulary's parameters.
+- `library`: the built-ins' parameters.
 - `clip`: the `.npz` clip format (`save_clip`, `load_clip`), for bringing your own cycles.
 - `export`: `python -m tmt_dmc.motions.export --out_dir=DIR` regenerates `clips/`.
 """

@@ -1,4 +1,6 @@
-"""The paper's motion vocabulary as gait parameters: trot, canter, jump, pace, stand, sit.
+"""The built-in motions as gait parameters: the paper's vocabulary (trot, canter, jump, pace,
+stand, sit) and two gaits to grow it with (walk, pronk), which no default vocabulary or
+shipped tensor holds.
 
 Periods, speeds and footfall orders follow a dog's (the TMT paper's vocabulary, with the
 brief's figures); the geometry is the Go1-proportioned walker's. Phase 0 of every cycle
@@ -115,25 +117,31 @@ LEAP_FLIGHT_TIME = 2.0 * LEAP_TAKEOFF_SPEED / GRAVITY
 LEAP_PERIOD = LEAP_FLIGHT_TIME + LEAP_STANCE_TIME
 
 
+def _bounce_knots(touchdown, duty, period, stance_time, takeoff_speed, height):
+  """Height knots of a four-footed bounce: a spring-mass stance from `touchdown` (a phase)
+  lasting `duty` of the cycle, z = height - A sin(pi t / T) over stance_time T, leaving
+  the ground at `takeoff_speed` m/s upwards; the flight back to touchdown is the ballistic
+  arc the Hermite segment between the takeoff knot and the first stance knot draws."""
+  amplitude = takeoff_speed * stance_time / np.pi
+  height_knots = []
+  for k in range(8):
+    t = k / 8 * stance_time
+    angle = np.pi * t / stance_time
+    height_knots.append(
+      (
+        (touchdown + t / period) % 1.0,
+        height - amplitude * np.sin(angle),
+        -takeoff_speed * np.cos(angle),
+      )
+    )
+  takeoff = (touchdown + duty) % 1.0
+  height_knots.append((takeoff, height, takeoff_speed))
+  return sorted(height_knots)
+
+
 def _jump():
   duty = LEAP_STANCE_TIME / LEAP_PERIOD
   touchdown = 1.0 - 0.5 * duty  # stance centred on phase 0
-  amplitude = LEAP_TAKEOFF_SPEED * LEAP_STANCE_TIME / np.pi
-  height_knots = []
-  for k in range(8):
-    t = k / 8 * LEAP_STANCE_TIME
-    angle = np.pi * t / LEAP_STANCE_TIME
-    height_knots.append(
-      (
-        (touchdown + t / LEAP_PERIOD) % 1.0,
-        LEAP_HEIGHT - amplitude * np.sin(angle),
-        -LEAP_TAKEOFF_SPEED * np.cos(angle),
-      )
-    )
-  # The flight from the last stance knot's successor (takeoff) back to touchdown is the
-  # ballistic arc the Hermite segment between them draws.
-  takeoff = (touchdown + duty) % 1.0
-  height_knots.append((takeoff, LEAP_HEIGHT, LEAP_TAKEOFF_SPEED))
   return GaitParameters(
     name="jump",
     period=LEAP_PERIOD,
@@ -142,7 +150,60 @@ def _jump():
     duty=duty,
     swing_height=0.05,
     swing_follow=1.0,
-    height_knots=sorted(height_knots),
+    height_knots=_bounce_knots(
+      touchdown, duty, LEAP_PERIOD, LEAP_STANCE_TIME, LEAP_TAKEOFF_SPEED, LEAP_HEIGHT
+    ),
+  )
+
+
+# Walk: the four-beat lateral-sequence walk, the slowest gait. Each foot lands a quarter
+# cycle after the one before it, hind left, front left, hind right, front right (a hind
+# foot, then the foreleg of its side), and stays down for WALK_DUTY of the cycle: three feet
+# carry the body at any time, all four for the short overlap after each touchdown.
+WALK_DUTY = 0.77
+WALK_FOOTFALLS = {"hind_left": 0.0, "front_left": 0.25, "hind_right": 0.5, "front_right": 0.75}
+
+
+def _walk():
+  return GaitParameters(
+    name="walk",
+    period=0.8,
+    speed=0.5,
+    touchdown_phases=WALK_FOOTFALLS,
+    duty=WALK_DUTY,
+    swing_height=0.06,
+    body_height=0.28,
+    # The body dips a little as each foot lifts: four bobs a cycle.
+    height_oscillation=0.002,
+    height_oscillation_frequency=4,
+    height_oscillation_phase=0.125,
+  )
+
+
+# Pronk: all four feet land and push off together, then a flight phase; a slow, low
+# bounce (the jump is the long leap at speed). Built as the jump's stance is: a spring-mass
+# bounce centred on phase 0, the flight ballistic.
+PRONK_SPEED = 0.6
+PRONK_STANCE_TIME = 0.18
+PRONK_TAKEOFF_SPEED = 0.9  # vertical, m/s: a 0.18 s flight, 4 cm of rise
+PRONK_HEIGHT = 0.28
+PRONK_PERIOD = PRONK_STANCE_TIME + 2.0 * PRONK_TAKEOFF_SPEED / GRAVITY
+
+
+def _pronk():
+  duty = PRONK_STANCE_TIME / PRONK_PERIOD
+  touchdown = 1.0 - 0.5 * duty  # stance centred on phase 0
+  return GaitParameters(
+    name="pronk",
+    period=PRONK_PERIOD,
+    speed=PRONK_SPEED,
+    touchdown_phases=touchdown,
+    duty=duty,
+    swing_height=0.04,
+    swing_follow=1.0,
+    height_knots=_bounce_knots(
+      touchdown, duty, PRONK_PERIOD, PRONK_STANCE_TIME, PRONK_TAKEOFF_SPEED, PRONK_HEIGHT
+    ),
   )
 
 
@@ -186,6 +247,9 @@ _BUILDERS = {
   "pace": _pace,
   "stand": _stand,
   "sit": _sit,
+  # Beyond the paper's vocabulary: gaits for growing it (`tmt_dmc.tensor.build --extend`).
+  "walk": _walk,
+  "pronk": _pronk,
 }
 MOTIONS = tuple(_BUILDERS)
 

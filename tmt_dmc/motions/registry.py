@@ -1,6 +1,6 @@
 """The open motion registry: built-in motions and users' own, by name or clip path.
 
-The six built-in motions register themselves (`tmt_dmc.motions` imports them). A user
+The built-in motions (`library.MOTIONS`) register themselves (`tmt_dmc.motions` imports them). A user
 registers theirs in one call:
 
     motions.register("bound", "my_clips/bound.npz")   # a clip file (`tmt_dmc.motions.clip`)
