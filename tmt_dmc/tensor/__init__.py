@@ -6,7 +6,9 @@
 - `queries`: `best_transition`, `best_reachable`, `top_k`, the ablation's selections and
   `plan_route` (multi-hop).
 - `storage`: one self-describing `.npz` per tensor (`save`, `load`, `merge`, `update`,
-  `resume`).
+  `resume`; `select`, the sub-tensor of some motions).
+- `growth`: `extend` a tensor by new motions (only their pairs simulated, the old samples
+  kept bit for bit), `drop` a motion.
 """
 
 from tmt_dmc.tensor.quality import (

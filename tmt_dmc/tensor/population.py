@@ -165,13 +165,24 @@ def _empty(templates, vocabulary, hashes, config):
   )
 
 
-def _fill(tensor, templates, vocabulary, config, path, started, fail_once):
-  """Simulates the chunks of `tensor` not filled yet, saving after each; returns it."""
+def _fill(tensor, templates, vocabulary, config, path, started, fail_once, plan=None):
+  """Simulates the chunks of `tensor` not filled yet, saving after each; returns it.
+
+  plan (an extension's, `tensor.growth`): `chunks`, the samples to simulate, cut (default:
+  every off-diagonal sample, `sample_chunks`); `stream`, integers that follow the seed in
+  each chunk's generator keys (default none: `[seed, chunk]`); `ledger`, a dict of the
+  tensor's metadata whose `population_wall_s` counts this run's seconds too.
+  """
+  plan = plan or {}
   num_worlds, seed = config.num_worlds, config.seed
   steady = tensor.metadata["steady_state"]
   # Wall-clock seconds spent populating, summed over resumed runs: the tensor's cost.
   spent_before = float(tensor.metadata.get("population_wall_s", 0.0))
-  chunks = sample_chunks(tensor, num_worlds, seed)
+  ledger = plan.get("ledger")
+  ledger_before = float(ledger.get("population_wall_s", 0.0)) if ledger is not None else 0.0
+  chunks = plan.get("chunks")
+  if chunks is None:
+    chunks = sample_chunks(tensor, num_worlds, seed)
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
   if config.max_chunks is not None:
     todo = todo[: config.max_chunks]
@@ -200,7 +211,10 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once):
       accuracy=outcome["accuracy"][:count],
       speed=outcome["speed"][:count],
     )
-    tensor.metadata["population_wall_s"] = spent_before + time.time() - started
+    elapsed = time.time() - started
+    tensor.metadata["population_wall_s"] = spent_before + elapsed
+    if ledger is not None:
+      ledger["population_wall_s"] = ledger_before + elapsed
     if path:
       storage.save(tensor, path)
     bar.update(1)
@@ -215,6 +229,7 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once):
     "source_phases": tensor.source_phases,
     "destination_phases": tensor.destination_phases,
     "source_jitter": bool(config.source_jitter),
+    "stream": [int(v) for v in plan.get("stream", ())],
   }
   backend, num_threads = config.backend, config.num_threads
   try:
@@ -382,12 +397,14 @@ def simulate_chunk(worlds, templates, chunk, k, settings):
   # The last chunk is padded by repeating samples; the copies are discarded by `record`.
   padded = np.resize(chunk, (num_worlds, 5))
   m, i, n, j, _ = padded.T
-  worlds.rng = np.random.default_rng([settings["seed"], k])
+  # A build's chunk k draws from [seed, k]; an extension's from [seed, *stream, k].
+  key = [settings["seed"], *settings.get("stream", ()), k]
+  worlds.rng = np.random.default_rng(key)
   source_phases = settings["source_phases"][i]
   if settings.get("source_jitter"):
     # Anywhere in the source cell (the phases that round to it), as the controller's
     # switch, made at a control step, lands (`tensor.resampling`).
-    offsets = np.random.default_rng([settings["seed"], k, 1]).random(num_worlds) - 0.5
+    offsets = np.random.default_rng([*key, 1]).random(num_worlds) - 0.5
     source_phases = (source_phases + offsets / len(settings["source_phases"])) % 1.0
   outcome = transitions.simulate(
     worlds,

@@ -244,13 +244,33 @@ def load(path, expected_templates=None):
   return tensor
 
 
+def read_header(path):
+  """The JSON header of the tensor file at `path` (its vocabulary, grid and metadata),
+  read before its motions need be registered: which templates to load for it.
+
+  Raises:
+    FileNotFoundError: if there is no such file.
+    ValueError: as `load`, for an unreadable file or header.
+  """
+  path = os.fspath(path)
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"no transition tensor at {path}")
+  return _header(_read(path), path)
+
+
 def load_for(templates, path=None):
-  """The tensor of `templates`' vocabulary (a dict motion -> loaded template, in vocabulary
-  order), from `path` or the shipped file, checked against the templates' hashes.
+  """The tensor of `templates`' motions (a dict motion -> loaded template), from `path` or
+  the shipped file of their vocabulary, checked against the templates' hashes.
+
+  The file may hold its motions in another order, and more motions than the templates
+  (an extended tensor, `tensor.growth`): the result is then the file's sub-tensor of the
+  templates' motions (`select`), in the file's order, so that consumers look motions up
+  by name (`tensor.index(name)`), never by the templates' positions.
 
   Raises:
     FileNotFoundError: naming the file and the command that builds it, if it is absent.
-    ValueError: as `load`.
+    ValueError: as `load`; or naming the templates' motions the file lacks and the
+      command that adds them to it.
   """
   vocabulary = tuple(templates)
   path = os.fspath(path or default_path(vocabulary))
@@ -261,7 +281,49 @@ def load_for(templates, path=None):
   tensor = load(path, expected_templates=template_hashes(templates))
   character = next(iter(templates.values())).character.name
   characters.check_same(character, tensor.metadata.get("character"), f"the tensor {path}")
+  lacking = [name for name in vocabulary if name not in tensor.vocabulary]
+  if lacking:
+    raise ValueError(
+      f"{path} holds {list(tensor.vocabulary)}, not {lacking}: add them with "
+      f"python -m tmt_dmc.tensor.build --extend={path} --add={','.join(lacking)}"
+    )
+  if len(tensor.vocabulary) != len(vocabulary):
+    tensor = select(tensor, vocabulary)
   return tensor
+
+
+def select(tensor, motions_kept):
+  """The sub-tensor of `tensor` over `motions_kept` (names of its vocabulary, in any
+  order), in the tensor's order: a pure slice of its arrays, every sample bit for bit,
+  with the metadata's per-motion entries (template hashes, steady states) of those motions.
+  A slice that keeps no recorded speed has none (`speed` None), as a tensor built before
+  speeds were recorded.
+
+  Raises:
+    ValueError: for a motion outside the vocabulary, or fewer than two motions.
+  """
+  wanted = set(motions_kept)
+  unknown = sorted(wanted - set(tensor.vocabulary))
+  if unknown:
+    raise ValueError(f"the tensor's vocabulary {list(tensor.vocabulary)} has no {unknown}")
+  names = tuple(name for name in tensor.vocabulary if name in wanted)
+  if len(names) < 2:
+    raise ValueError(f"a tensor keeps two or more motions to transition between; got {names}")
+  index = np.array([tensor.index(name) for name in names])
+  grid = np.ix_(index, range(tensor.source_cells), index)
+
+  def sliced(array):
+    return np.ascontiguousarray(array[grid])
+
+  speed = None if tensor.speed is None else sliced(tensor.speed)
+  if speed is not None and np.all(np.isnan(speed)):
+    speed = None
+  metadata = dict(tensor.metadata)
+  for key in (TEMPLATE_HASHES, "steady_state"):
+    if isinstance(metadata.get(key), dict):
+      metadata[key] = {name: value for name, value in metadata[key].items() if name in wanted}
+  arrays = {name: sliced(getattr(tensor, name)) for name in FIELDS}
+  return TransitionTensor(names, **arrays, metadata=metadata, speed=speed)
 
 
 def template_hashes(templates, vocabulary=None):

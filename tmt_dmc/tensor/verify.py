@@ -103,10 +103,11 @@ def main(argv):
   path = FLAGS.tensor or storage.default_path(vocabulary)
   try:
     tensor = storage.load_for(loaded, path)
-  except FileNotFoundError as error:
+  except (FileNotFoundError, ValueError) as error:
     raise app.UsageError(str(error)) from error
-  if tensor.vocabulary != vocabulary:
-    raise app.UsageError(f"{path} holds {list(tensor.vocabulary)}, not --vocab={list(vocabulary)}")
+  held = storage.read_header(path)["vocabulary"]
+  if set(held) != set(vocabulary):  # in any order, but all of it: a verification is of a file
+    raise app.UsageError(f"{path} holds {held}, not --vocab={list(vocabulary)}")
   out = FLAGS.out or resampling.path_for(path)
   try:
     preferences = success.parse_preferences(FLAGS.preferences)
