@@ -166,6 +166,10 @@ def files(tmp_path_factory, shipped):
   paths["shapes"] = str(root / "shapes.pt")
   checkpoint.save(root / "run" / "checkpoint.pt", trot)  # an earlier run in a run_dir
   paths["run"] = str(root / "run")
+  # A trot and canter tensor of a 2 x 2 grid, one sample a cell, to grow (--extend).
+  metadata = dict(storage.load(storage.default_path(PAIR)).metadata, num_worlds=4)
+  paths["tiny"] = str(root / "tiny_tc.npz")
+  storage.save(TransitionTensor.empty(PAIR, 2, 2, 1, metadata=metadata), paths["tiny"])
   return paths
 
 
@@ -178,6 +182,7 @@ def fill(argv, files, tmp_path):
 TE = "tmt_dmc.templates.evaluate"
 TR = "tmt_dmc.templates.train"
 TB = "tmt_dmc.tensor.build"
+TX = "tmt_dmc.tensor.build --extend"  # the same program, growing a tensor
 TV = "tmt_dmc.tensor.evaluate"
 KE = "tmt_dmc.tasks.evaluate"
 DM = "tmt_dmc.demo"
@@ -195,6 +200,7 @@ BASE = {
     "--num_worlds=4",
     "--out={tmp}/t.npz",
   ],
+  TX: ["--extend={tiny}", "--out={tmp}/grown.npz"],  # its grid and worlds are the file's
   TV: ["--vocab=trot,canter", "--trials=1", "--num_worlds=2", "--selection=random"],
   KE: ["--episodes=1", "--hole_width=0.2"],
   DM: ["--task=motions", "--play=trot", "--key_poses=1", "--cycles=1", "--width=32"]
@@ -279,6 +285,18 @@ USAGE = [
   (TB, ["--vocab=trot,gallop"], r"--vocab: unknown template 'gallop': give a built-in motion"),
   (TB, ["--ship"], r"--ship writes the shipped tensor, --out another file: give one"),
   (TB, ["--out={file}/t.npz"], r"--out=.*: cannot write there"),
+  # tensor.build --extend: what to add or drop, the old tensor's settings, the templates
+  (TB, ["--extend={tiny}", "--add=stand"], r"--vocab builds a tensor, --extend grows one"),
+  (TX, [], r"--extend needs motions to --add or to --drop"),
+  (TX, ["--extend={root}/none.npz", "--add=stand"], r"--extend: no transition tensor at .*none"),
+  (TX, ["--drop=jump"], r"--drop: \['jump'\] are not in .*tiny_tc\.npz \(\['trot', 'canter'\]\)"),
+  (TX, ["--drop=canter"], r"the grown vocabulary takes two or more distinct motions"),
+  (TX, ["--add=trot"], r"--add: \['trot'\] are in .*tiny_tc\.npz already; --drop them too"),
+  (TX, ["--add=gallop"], r"--add: unknown template 'gallop'"),
+  (TX, ["--add=walk"], r"--add: no shipped template for 'walk'.*templates\.train --motion=walk"),
+  (TX, ["--add=stand", "--cells=3"], r"--cells=3: .*tiny_tc\.npz was built with 2, .*leave"),
+  (TX, ["--add=stand", "--seed=5"], r"--seed=5: .*tiny_tc\.npz was built with 0"),
+  (TX, ["--add=stand", "--out={tiny}"], r"--out: .*tiny_tc\.npz is the --extend file"),
   # tensor.evaluate (defects 6, 7, 8, 14)
   (TV, ["--max_wait_s=nan"], r"--max_wait_s must be a finite number \(>= 0\)"),
   (TV, ["--max_wait_s=-1"], r"--max_wait_s must be >= 0"),
@@ -301,6 +319,11 @@ USAGE = [
   (TV, ["--steady_speed_bins=0"], r"--steady_speed_bins must be an integer >= 1"),
   (TV, ["--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
   (TV, ["--selection=quality", "--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz"),
+  (
+    TV,
+    ["--selection=quality", "--vocab=trot,canter,stand", "--tensor={tiny}"],
+    r"holds \['trot', 'canter'\], not \['stand'\]: add them with .*--extend=.*--add=stand",
+  ),
   # tasks.evaluate (defects 7, 8, 13, 14)
   (KE, ["--episodes=0"], r"--episodes must be an integer >= 1"),
   (KE, ["--episodes=-1"], r"--episodes must be an integer >= 1"),
@@ -364,7 +387,7 @@ USAGE = [
 def test_command_line_refuses(module, argv, message, files, tmp_path):
   argv = fill(BASE[module] + argv, files, tmp_path)
   with pytest.raises(app.UsageError, match=message):
-    run_program(module, *argv)
+    run_program(module.split()[0], *argv)
 
 
 # ---- command lines that must give a correct result -------------------------------------

@@ -113,6 +113,12 @@ def check_extend_flags():
   if FLAGS.add:
     names, more = templates.vocabulary_from_flag(FLAGS.add, FLAGS.templates_dir, "--add")
     added, loaded = tuple(names), {**loaded, **more}
+  present = [name for name in added if name in kept]
+  if present:
+    raise app.UsageError(
+      f"--add: {present} are in {FLAGS.extend} already; --drop them too to simulate their "
+      "pairs anew"
+    )
   try:
     old = storage.load(FLAGS.extend)
     recorded = growth.protocol(old)
