@@ -7,11 +7,13 @@ fraction of a second; `test_user_motion` extends a tensor with real templates.
 """
 
 import dataclasses
+import json
 import types
 
 import numpy as np
 import pytest
 
+from benchmarks import growth as benchmark
 from tmt_dmc import characters
 from tmt_dmc.tensor import growth, population, storage, transitions
 from tmt_dmc.tensor.population import PopulationConfig
@@ -32,7 +34,7 @@ def template(name, version="a"):
   )
 
 
-TEMPLATES = {name: template(name) for name in ("trot", "pace", "walk")}
+TEMPLATES = {name: template(name) for name in ("trot", "pace", "walk", "pronk")}
 
 
 def steady(names):
@@ -186,7 +188,7 @@ def test_load_for_takes_a_grown_file_in_any_order_and_names_what_it_lacks(old, t
   assert set(reordered.metadata["templates"]) == {"trot", "walk"}
   whole = storage.load_for({name: TEMPLATES[name] for name in ("walk", "pace", "trot")}, path)
   assert whole.fingerprint() == grown.fingerprint()
-  lacking = {**TEMPLATES, "stand": template("stand")}
+  lacking = {"trot": TEMPLATES["trot"], "stand": template("stand")}
   with pytest.raises(ValueError, match=r"not \['stand'\]: add them with .* --add=stand"):
     storage.load_for(lacking, path)
 
@@ -200,3 +202,55 @@ def test_protocol_reads_the_settings_of_a_file_built_before_they_were_recorded()
   assert settings["steady_speed_bins"] == 1 and settings["source_cells"] == 3
   with pytest.raises(ValueError, match=r"records no \['seed', 'steady_state'\]"):
     growth.protocol(TransitionTensor.empty(OLD, 2, 2, 1))
+
+
+# ---- benchmarks.growth: its accounting, on the planted simulation --------------------
+
+
+def planted_success(controller, vocabulary, pairs):
+  """evaluate_pairs' figures, planted: each pair's alive fraction at its picked cell."""
+  tables = controller.tables
+  picked = benchmark.picks(tables, pairs)
+  return {
+    key: {
+      "success_rate": float(
+        tables.cell_alive_fraction[
+          tables.index(key.split(":")[0]), i, tables.index(key.split(":")[1]), j
+        ]
+      )
+    }
+    for key, (i, j) in picked.items()
+  }
+
+
+def test_growth_reports_each_step_and_that_the_old_pairs_stay(simulated, tmp_path):
+  start = population.populate(TEMPLATES, OLD, CONFIG)
+  result = benchmark.grow(
+    TEMPLATES, start, ("walk", "pronk"), CONFIG, out_dir=tmp_path, evaluate=planted_success
+  )
+  steps = result["steps"]
+  assert [len(row["vocabulary"]) for row in steps] == [2, 3, 4]
+  assert [row["pairs_populated"] for row in steps] == [2, 4, 6]  # k(k-1), then 2(k-1)
+  assert [row["samples"] for row in steps] == [16, 32, 48]
+  for row in steps[1:]:
+    assert row["old_pairs_unchanged"] == {"samples": True, "picks": True, "success": True}
+    assert row["population_hours"] > 0.0
+  assert set(steps[2]["success"]) == {
+    f"{m}:{n}" for m in steps[2]["vocabulary"] for n in steps[2]["vocabulary"] if m != n
+  }
+  # Rebuilding costs every pair of each size; extending, the new ones.
+  cumulative = [row["cumulative_hours"] for row in steps]
+  assert cumulative[0]["extending"] == cumulative[0]["rebuilding"]
+  assert cumulative[2]["rebuilding"] > cumulative[2]["extending"]
+  assert result["rebuild_cost"].startswith("computed")
+  per_pair = steps[2]["rebuild_hours"] / 12
+  assert steps[1]["rebuild_hours"] == pytest.approx(per_pair * 6)
+  written = json.loads((tmp_path / "growth.json").read_text())
+  assert [row["pairs_populated"] for row in written["steps"]] == [2, 4, 6]
+  assert storage.load(tmp_path / "tensors" / "trot_pace_walk_pronk.npz").is_complete()
+  benchmark.plot(result, tmp_path / "growth.png")
+  assert (tmp_path / "growth.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  # The check can fail: a changed sample is seen.
+  grown = storage.load(tmp_path / "tensors" / "trot_pace_walk.npz")
+  grown.effort[0, 0, 1, 0, 0] += 1.0
+  assert not benchmark.samples_unchanged(start, grown)
