@@ -521,3 +521,16 @@ def test_biped_stands_two_seconds_under_the_reference_pd_targets():
   assert np.all(heights > 0.85)
   assert np.mean(rewards) > 0.9
   env.close()
+
+
+def test_a_biped_template_trains_and_acts_on_its_21_joints(tmp_path, tiny_template_ppo, tiny_run):
+  from tmt_dmc.templates import ppo  # noqa: PLC0415 - only this test trains
+  from tmt_dmc.templates.controller import TemplateController  # noqa: PLC0415
+
+  config = tiny_template_ppo.replace(motion="biped_stand")
+  template = TemplateController(ppo.train(config, str(tmp_path), tiny_run(64)))
+  env = BatchedQuadrupedEnv(num_worlds=3, motion="biped_stand")
+  observation = env.reset()["observation"]
+  assert observation.shape == (3, observations.layout(characters.get("biped")).size)
+  assert template.act(observation).shape == (3, 21)
+  assert template.value(observation).shape == (3,)

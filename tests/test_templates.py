@@ -20,7 +20,9 @@ from tmt_dmc.templates import robustness as evaluate
 
 
 def test_networks_shapes():
-  actor, critic, normalizer = networks.make_networks(observations.SIZE, hidden=(32, 32))
+  actor, critic, normalizer = networks.make_networks(
+    observations.SIZE, action_size=12, hidden=(32, 32)
+  )
   td = TensorDict({"observation": torch.randn(5, observations.SIZE)}, batch_size=[5])
   out = actor(td)
   assert out["action"].shape == (5, 12)

@@ -15,7 +15,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
-from tmt_dmc import motions
+from tmt_dmc import characters, motions
 from tmt_dmc.sim.env import batched_specs, directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import checkpoint, ppo
@@ -345,3 +345,9 @@ def check_vocabulary(vocabulary):
   if len(vocabulary) < 2 or len(set(vocabulary)) != len(vocabulary):
     raise ValueError(f"a vocabulary needs two or more distinct motions; got {vocabulary}")
   return vocabulary
+
+
+def num_joints(config):
+  """Joints of the character whose vocabulary `config` names: the policy's action size."""
+  character = motions.get(config["vocabulary"][0]).character
+  return characters.get(character).num_joints

@@ -197,7 +197,9 @@ def make_networks(config):
       gate, in_keys=["observation", "expert_targets"], out_keys=["loc", "gate_weights"]
     ),
     TensorDictModule(
-      AddStateIndependentNormalScale(12, scale_lb=1e-3, init_value=config["initial_log_std"]),
+      AddStateIndependentNormalScale(
+        common.num_joints(config), scale_lb=1e-3, init_value=config["initial_log_std"]
+      ),
       in_keys=["loc"],
       out_keys=["loc", "scale"],
     ),

@@ -353,7 +353,9 @@ def default_config(vocabulary, **overrides):
 
 def make_networks(config):
   """(actor, critic, normalizer): the templates' networks, on the longer observation."""
-  return networks.make_networks(config["observation_size"], hidden=config["hidden"])
+  return networks.make_networks(
+    config["observation_size"], action_size=common.num_joints(config), hidden=config["hidden"]
+  )
 
 
 def make_core(config):

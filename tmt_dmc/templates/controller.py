@@ -78,7 +78,7 @@ class TemplateController:
     self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
     self.action_scale = config.env.action_scale
     self.actor, self.critic, self.normalizer = networks.make_networks(
-      config.observation_size, hidden=config.hidden
+      config.observation_size, action_size=self.character.num_joints, hidden=config.hidden
     )
     try:
       self.actor.load_state_dict(payload["actor"])
@@ -107,7 +107,7 @@ class TemplateController:
 
   @torch.no_grad()
   def act(self, observation, deterministic=True):
-    """Residual actions (N, 12) for observations (N, SIZE) or (SIZE,)."""
+    """Residual actions (N, J), J joints of the character, for observations (N, SIZE) or (SIZE,)."""
     obs = self._as_tensor(observation)
     if deterministic:
       loc = self._loc_module(obs)

@@ -52,7 +52,7 @@ class _Normalized(nn.Module):
     return self.body(self.normalizer(observation))
 
 
-def make_networks(observation_size, action_size=12, hidden=(256, 256), initial_log_std=-1.0):
+def make_networks(observation_size, action_size, hidden=(256, 256), initial_log_std=-1.0):
   """(actor, critic, normalizer) for one template controller."""
   normalizer = ObservationNormalizer(observation_size)
   policy_body = MLP(

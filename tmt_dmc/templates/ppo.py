@@ -26,7 +26,7 @@ from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
 from tqdm import tqdm
 
-from tmt_dmc import motions, utils
+from tmt_dmc import characters, motions, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
 from tmt_dmc.templates import checkpoint, networks
 from tmt_dmc.templates.config import BACKENDS, PPO_KEYS, PPOConfig, RunConfig
@@ -153,7 +153,11 @@ def train(config, run_dir, run=None, init_from=None):
   if config.env.init_from_states > 0.0:
     env_kwargs["init_states"], metadata["init_state_templates"] = _entry_states(config, run)
   setup_seconds = time.time() - setup_started
-  actor, critic, normalizer = networks.make_networks(config.observation_size, hidden=config.hidden)
+  actor, critic, normalizer = networks.make_networks(
+    config.observation_size,
+    action_size=characters.get(motion.character).num_joints,
+    hidden=config.hidden,
+  )
   if run.backend not in BACKENDS:
     raise ValueError(f"backend must be one of {BACKENDS}; got {run.backend!r}")
   if config.overlap and run.backend != "local":
