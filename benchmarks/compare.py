@@ -236,13 +236,19 @@ def _check_inputs(settings):
         )
 
 
-def _train(strategy, vocabulary, loaded, settings):
+def vocabulary_label(vocabulary):
+  """`T+C+J` for trot, canter and jump."""
+  return "+".join(ABBREVIATIONS.get(m, m) for m in vocabulary)
+
+
+def _train(strategy, vocabulary, loaded, settings, stage=None):
   run_dir = os.path.join(settings.out, "runs", strategy, step_key(vocabulary))
   overrides = _training_overrides(settings)
   common_args = {
     "budget_hours": settings.budget_hours,
     "budget_frames": settings.budget_frames,
     "progress": settings.progress,
+    "label": f"{stage or strategy}, training",
   }
   if strategy == "imitation":
     payload = motion_imitation.train(vocabulary, run_dir, **common_args, **overrides)
@@ -277,7 +283,8 @@ def run(settings):
     "trained": {s: {"hours": 0.0, "samples": 0} for s in settings.strategies},
     "population_hours": 0.0,
   }
-  for vocabulary in settings.schedule:
+  stages = len(settings.schedule) * len(settings.strategies)
+  for step, vocabulary in enumerate(settings.schedule):
     key = step_key(vocabulary)
     tmt_step = None
     if "tmt" in settings.strategies:
@@ -285,14 +292,21 @@ def run(settings):
       spent = tmt_step[1]["population_hours"]
       known = spent is not None and tally["population_hours"] is not None
       tally["population_hours"] = tally["population_hours"] + spent if known else None
-    for strategy in settings.strategies:
+    for number, strategy in enumerate(settings.strategies):
+      # The bars' label: `imitation T+C+J: 5 of 8` (the strategy and step, and how far).
+      stage = (
+        f"{strategy} {vocabulary_label(vocabulary)}: "
+        f"{step * len(settings.strategies) + number + 1} of {stages}"
+      )
       started = time.time()
       controller, breakdown, trained, run_dir = _strategy_step(
-        strategy, vocabulary, loaded, settings, tally, tmt_step
+        strategy, vocabulary, loaded, settings, tally, tmt_step, stage
       )
       setup_s = time.time() - started
       started = time.time()
-      cells = _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, run_dir)
+      cells = _evaluate_step(
+        controller, vocabulary, settings, steady, threads, strategy, run_dir, stage
+      )
       result["results"][strategy][key] = {
         **_cost(strategy, breakdown, tally),
         "paper_hours": PAPER.get(strategy, {}).get(key, {}).get("hours"),
@@ -330,13 +344,14 @@ def _header(settings, loaded, steady):
   }
 
 
-def _strategy_step(strategy, vocabulary, loaded, settings, tally, tmt_step):
+def _strategy_step(strategy, vocabulary, loaded, settings, tally, tmt_step, stage=None):
   """(controller, cost breakdown, what was trained, run folder) of one strategy at one
-  vocabulary step; a trained strategy's spending goes into `tally`."""
+  vocabulary step; a trained strategy's spending goes into `tally`. stage: the progress
+  bars' label."""
   run_dir, trained = None, None
   breakdown = {"templates_hours": 0.0, "templates_samples": 0}
   if strategy in TRAINED:
-    controller, payload, run_dir = _train(strategy, vocabulary, loaded, settings)
+    controller, payload, run_dir = _train(strategy, vocabulary, loaded, settings, stage)
     spent = payload["metadata"]
     so_far = tally["trained"][strategy]
     so_far["hours"] += spent["wall_hours"]
@@ -377,7 +392,9 @@ def _cost(strategy, breakdown, tally):
   return {"hours": hours, "samples": breakdown["templates_samples"] + so_far["samples"]}
 
 
-def _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, run_dir):
+def _evaluate_step(
+  controller, vocabulary, settings, steady, threads, strategy, run_dir, stage=None
+):
   """The success of every ordered pair of `vocabulary`, with the cell's provenance."""
   pairs = success.evaluate_pairs(
     controller,
@@ -391,6 +408,7 @@ def _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, 
     num_threads=threads,
     progress=settings.progress,
     steady=steady,
+    label=f"{stage or strategy}, evaluating",
   )
   paper = PAPER.get(strategy, {}).get(step_key(vocabulary), {})
   commit = utils.code_version()
@@ -485,7 +503,7 @@ def markdown(result, settings):
           continue
         paper = "" if cell["paper"] is None else f" ({_rate(cell['paper'])})"
         cells.append(_rate(cell["success_rate"]) + paper)
-      motions_label = "+".join(ABBREVIATIONS.get(m, m) for m in vocabulary)
+      motions_label = vocabulary_label(vocabulary)
       invalid = sum(c["invalid"] for c in row["pairs"].values())
       total = sum(c["invalid"] + c["trials"] for c in row["pairs"].values())
       lines.append(
@@ -545,7 +563,7 @@ def plot(result, settings, path):
       axis.scatter(offset, marks, marker="_", color="black", s=120, zorder=3)
     axis.set_xticks(x, [_pair_label(p) for p in columns])
     axis.set_ylim(0, 1.05)
-    axis.set_title("+".join(ABBREVIATIONS.get(m, m) for m in vocabulary))
+    axis.set_title(vocabulary_label(vocabulary))
     axis.set_ylabel("success rate")
   axes[0][0].legend(fontsize=7, loc="lower left")
   figure.suptitle(f"Transition success (bars: ours; black ticks: the paper), seed {settings.seed}")

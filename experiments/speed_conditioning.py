@@ -91,7 +91,7 @@ def main(argv):
   results = {}
   started = time.time()
   try:
-    for source, destination in tqdm(pairs, desc="pairs"):
+    for source, destination in tqdm(pairs, desc="speed conditioning: pairs"):
       m, n = vocabulary.index(source), vocabulary.index(destination)
       low, high = directive_range(motions.get(destination))
       if high[0] <= low[0]:

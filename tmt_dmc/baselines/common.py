@@ -274,11 +274,13 @@ def train_policy(
   threads=None,
   checkpoint_every=10,
   metadata=None,
+  label=None,
 ):
   """PPO on `RequestEnv(make_core())` until `budget_hours` (or `budget_frames`) are spent.
 
   A checkpoint in `run_dir` trained with the same config continues (resume) or, if it
-  already spent the budget, is returned as it is. Returns the checkpoint payload.
+  already spent the budget, is returned as it is. Returns the checkpoint payload. label:
+  the progress bar's stage (default: `train <strategy>`).
   """
   path = os.path.join(run_dir, "checkpoint.pt")
   # Without a frame budget, a cap far above this machine's throughput (1.3-2e7 samples
@@ -323,6 +325,7 @@ def train_policy(
     resume=resume,
     checkpoint_every=checkpoint_every,
     progress=progress,
+    label=label,
   )
   return ppo.optimize(
     config,

@@ -224,7 +224,14 @@ def _check_templates(config, templates):
 
 
 def train(
-  templates, vocabulary, run_dir, budget_hours, budget_frames=None, progress=True, **overrides
+  templates,
+  vocabulary,
+  run_dir,
+  budget_hours,
+  budget_frames=None,
+  progress=True,
+  label=None,
+  **overrides,
 ):
   """Trains (or resumes, or reuses) the gate over the frozen `templates` of `vocabulary`."""
   vocabulary = common.check_vocabulary(vocabulary)
@@ -237,6 +244,7 @@ def train(
     budget_hours,
     budget_frames=budget_frames,
     progress=progress,
+    label=label,
   )
 
 

@@ -362,7 +362,9 @@ def make_core(config):
   )
 
 
-def train(vocabulary, run_dir, budget_hours, budget_frames=None, progress=True, **overrides):
+def train(
+  vocabulary, run_dir, budget_hours, budget_frames=None, progress=True, label=None, **overrides
+):
   """Trains (or resumes, or reuses) the imitation policy of `vocabulary` from scratch."""
   vocabulary = common.check_vocabulary(vocabulary)
   config = default_config(vocabulary, **overrides)
@@ -374,6 +376,7 @@ def train(vocabulary, run_dir, budget_hours, budget_frames=None, progress=True, 
     budget_hours,
     budget_frames=budget_frames,
     progress=progress,
+    label=label,
   )
 
 

@@ -7,9 +7,9 @@ rate of its episodes, one seed each.
 
 import numpy as np
 from dm_control.rl.control import PhysicsError
-from tqdm import tqdm
 
 from tmt_dmc import utils
+from tmt_dmc.progress import bar as progress_bar
 from tmt_dmc.tasks import planners, registry
 from tmt_dmc.unified import ComposerRunner
 
@@ -25,9 +25,10 @@ def planned_task(name):
   return entry
 
 
-def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs):
+def evaluate_task(controller, task, episodes, seed, progress=True, label=None, **task_kwargs):
   """Success rate and mean time of `task` over seeds seed .. seed + episodes - 1.
 
+  label: the progress bar's stage (default: the task's name).
   task_kwargs: the task's options (`registry.options_from_flags`, say); the task's
   vocabulary is the controller's unless given. An episode whose physics diverges
   (MuJoCo's `PhysicsError`) is a failure, counted in `diverged`, and the evaluation goes on.
@@ -37,7 +38,8 @@ def evaluate_task(controller, task, episodes, seed, progress=True, **task_kwargs
   utils.check_count("seed", seed, minimum=0)
   rows = []
   task_kwargs.setdefault("vocabulary", tuple(controller.templates))
-  for episode in tqdm(range(episodes), desc=task, disable=not progress):
+  counts = f"episodes (seeds {seed}-{seed + episodes - 1})"
+  for episode in progress_bar(range(episodes), label or task, counts, disable=not progress):
     env = entry.load(random_state=seed + episode, **task_kwargs)
     runner = ComposerRunner(env)
     planner = entry.planner(controller, runner)

@@ -127,3 +127,5 @@ class RunConfig:
   """--backend=ray: remote collector workers."""
   progress: bool = dataclasses.field(default=True, metadata={"flag": None})
   """Show a progress bar."""
+  label: str | None = dataclasses.field(default=None, metadata={"flag": None})
+  """The progress bar's stage, e.g. `imitation T+C+J: 2 of 8` (default: `train <name>`)."""

@@ -10,9 +10,9 @@ trains a template on the very entries the transition tensor will ask of it.
 import collections
 
 import numpy as np
-from tqdm import tqdm
 
 from tmt_dmc import motions
+from tmt_dmc.progress import bar as progress_bar
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import controller as template_controller
 
@@ -54,7 +54,12 @@ def template_states(
   spacing = max(1, round(spacing_s / dt))
   rows = [[] for _ in names]
   have = np.zeros(len(names), dtype=np.int64)
-  bar = tqdm(total=int(wanted.sum()), desc="entry states", disable=not progress)
+  bar = progress_bar(
+    label=f"entry states from {', '.join(names)}",
+    counts="states",
+    total=int(wanted.sum()),
+    disable=not progress,
+  )
   try:
     for _ in range(100):  # rounds of fresh starts; a template that keeps falling stops it
       worlds.reset_to_reference(

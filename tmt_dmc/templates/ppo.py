@@ -24,9 +24,8 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacem
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
-from tqdm import tqdm
 
-from tmt_dmc import motions, utils
+from tmt_dmc import motions, progress, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
 from tmt_dmc.templates import checkpoint, networks
 from tmt_dmc.templates.config import BACKENDS, PPO_KEYS, PPOConfig, RunConfig
@@ -418,7 +417,8 @@ def optimize(
     CSVLogger(exp_name=name, log_dir=run_dir),
     TensorboardLogger(exp_name=name, log_dir=run_dir),
   ]
-  _iterate(learner, state, run, collector, buffer, loggers, collect_policy)
+  label = run.label or f"train {name}"
+  _iterate(learner, state, run, collector, buffer, loggers, collect_policy, label)
   final = _payload(learner, state)
   checkpoint.save(state.checkpoint_path, final)
   logging.info("trained %s: %d samples in %.2f h", name, state.frames, state.wall_seconds / 3600)
@@ -560,11 +560,19 @@ def _payload(learner, state):
   return out
 
 
-def _iterate(learner, state, run, collector, buffer, loggers, collect_policy):
+def _iterate(learner, state, run, collector, buffer, loggers, collect_policy, label):
   """Collects and updates, batch by batch, logging each iteration and checkpointing every
-  `run.checkpoint_every`, until the frames or the hours are spent."""
+  `run.checkpoint_every`, until the frames or the hours are spent (the bar's total: where
+  the first of the two is expected to stop the run)."""
   overlap = learner.overlap
-  bar = tqdm(total=run.total_frames, initial=state.frames, unit="frame", disable=not run.progress)
+  bar = progress.BudgetBar(
+    label,
+    run.total_frames,
+    run.max_hours * 3600.0,
+    spent_frames=state.frames,
+    spent_seconds=state.wall_seconds,
+    disable=not run.progress,
+  )
   started = time.time() - state.wall_seconds
   timings = {}
   # Whole iterations (logging and checkpoints included) of late, to keep within the budget.
@@ -600,8 +608,11 @@ def _iterate(learner, state, run, collector, buffer, loggers, collect_policy):
     for logger in loggers:
       for key, value in metrics.items():
         logger.log_scalar(key, value, step=state.frames)
-    bar.update(batch.numel())
-    bar.set_postfix(reward=f"{metrics['reward_per_step']:.3f}", falls=f"{metrics['fall_rate']:.4f}")
+    postfix = {
+      "reward": f"{metrics['reward_per_step']:.3f}",
+      "falls": f"{metrics['fall_rate']:.4f}",
+    }
+    bar.update(batch.numel(), postfix)
     if state.iteration % run.checkpoint_every == 0:
       checkpoint.save(state.checkpoint_path, _payload(learner, state))
     # Stop before an iteration that would end past the budget, so a run never overruns it:

@@ -40,9 +40,9 @@ import collections
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from tmt_dmc import characters, utils
+from tmt_dmc.progress import bar as progress_bar
 from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, observations
 
 SATURATED = 0.98  # |action| beyond which the tanh-squashed residual counts as saturated
@@ -226,7 +226,8 @@ def _run(template, env, steps, progress):
   }
   td = env.reset()
   trace["directives"] = env.directive.copy()  # each episode's, for the whole episode
-  for step in tqdm(range(steps), desc=f"evaluate {motion.name}", disable=not progress):
+  label, counts = f"evaluate {motion.name}", f"control steps of {env.num_worlds} worlds"
+  for step in progress_bar(range(steps), label, counts, disable=not progress):
     action = template.act(td["observation"].numpy())
     _count_saturation(trace, env, action)
     td["action"] = torch.from_numpy(action)

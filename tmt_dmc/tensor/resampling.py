@@ -290,15 +290,17 @@ def _verify_round(run, budget):
     for c, start in enumerate(range(0, len(samples), num_worlds))
   }
   todo = [k for k, chunk in chunks.items() if not verification.filled[tuple(chunk.T)].all()]
+  done = len(chunks) - len(todo)
   if len(todo) > budget:
     todo = todo[: int(budget)]
   if run.workers is None:
     run.workers = run.make_workers()
+  # The bar's total is where this call stops: the chunks done and those the budget allows.
   bar = tqdm(
-    total=len(chunks),
-    initial=len(chunks) - len(todo),
+    total=done + len(todo),
+    initial=done,
     unit="chunk",
-    desc=f"verifying, round {meta['rounds'] + 1}: {len(cells)} cells",
+    desc=f"verifying, round {meta['rounds'] + 1}: {len(cells)} cells, {len(chunks)} chunks",
     disable=not run.progress,
   )
   try:

@@ -15,9 +15,9 @@ import itertools
 import json
 
 import numpy as np
-from tqdm import tqdm
 
 from tmt_dmc import motions, utils
+from tmt_dmc.progress import bar as progress_bar
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import transitions
@@ -101,11 +101,12 @@ def evaluate_pairs(
   progress=True,
   steady=None,
   steady_speed_bins=transitions.STEADY_SPEED_BINS,
+  label="transitions",
 ):
   """Success rate of every ordered pair, as {"m:n": {...}} plus totals.
 
   steady: the destinations' "stable" thresholds (`transitions.steady_state`, measured
-  here with `steady_speed_bins` when not given)."""
+  here with `steady_speed_bins` when not given). label: the progress bar's stage."""
   vocabulary = tuple(vocabulary)
   pairs = list(pairs or itertools.permutations(vocabulary, 2))
   jobs = np.array(
@@ -124,7 +125,9 @@ def evaluate_pairs(
   outcomes = _TrialOutcomes.empty(len(jobs))
   try:
     batches = range(0, len(jobs), num_worlds)
-    for batch, start in enumerate(tqdm(batches, desc="transitions", disable=not progress)):
+    counts = f"batches of {num_worlds} trials ({len(pairs)} pairs x {trials})"
+    bar = progress_bar(batches, label, counts, disable=not progress)
+    for batch, start in enumerate(bar):
       chunk = jobs[start : start + num_worlds]
       padded = np.resize(chunk, (num_worlds, 2))
       worlds.rng = np.random.default_rng([seed, batch])
