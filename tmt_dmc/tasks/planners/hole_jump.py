@@ -196,6 +196,8 @@ class HoleJumpPlanner(Planner):
   def footprints(self, plan):
     """The plan's footprints, sorted by switch speed (measured on first use)."""
     if plan not in self._footprints:
+      speeds = sorted(set(self.footprint_run_speeds))
+      number = self.plans.index(plan) + 1 if plan in self.plans else None
       measured = [
         footprint_of(
           self.controller,
@@ -205,8 +207,14 @@ class HoleJumpPlanner(Planner):
           plan.jump_speed,
           self.jump_window,
           plan.flight,
+          progress=(
+            f"jump footprint {k + 1} of {len(speeds)}"
+            + (f", plan {number} of {len(self.plans)}" if number else "")
+            + f" ({self.run_motion} {speed:.2f} m/s -> {self.jump_motion} "
+            f"{plan.jump_speed:.2f} m/s, flight {plan.flight})"
+          ),
         )
-        for speed in sorted(set(self.footprint_run_speeds))
+        for k, speed in enumerate(speeds)
       ]
       self._footprints[plan] = sorted(measured, key=lambda f: f.switch_speed)
     return self._footprints[plan]

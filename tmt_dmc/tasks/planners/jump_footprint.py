@@ -1,15 +1,30 @@
 """The jump's footprint: where a switch from the run to the jump puts the feet down.
 
 Measured in simulation (`measure_jump_footprint`: batched flat-ground run->jump switches at
-every run phase), once per set of templates and settings in a process (`footprint_of`);
-`HoleJumpPlanner` times its jumps from them.
+every run phase, about 30 s a footprint on one CPU core), once per set of templates and
+settings in a process (`footprint_of`), and kept on disk across processes in the folder
+`use_cache_dir` names (the demo's, the viewer's and `tasks.evaluate`'s `--cache_dir`):
+a file per footprint, named by the hash of what it depends on (the templates' content
+hashes, the controller's tables and options, the measurement's settings and code), so
+that a changed template or setting is measured afresh. `HoleJumpPlanner` times its jumps
+from them.
 """
 
+import contextlib
+import copy
 import dataclasses
+import hashlib
+import inspect
+import json
+import os
+import sys
 
+import mujoco
 import numpy as np
+from absl import logging
 
-from tmt_dmc import motions
+from tmt_dmc import motions, utils
+from tmt_dmc.progress import bar as progress_bar
 from tmt_dmc.sim import observations
 from tmt_dmc.templates.robustness import flight_edges
 
@@ -82,13 +97,16 @@ def measure_jump_footprint(
   seed=0,
   num_threads=None,
   flight=1,
+  progress=None,
 ):
   """Runs `worlds` flat-ground run->jump switches at random run phases; a JumpFootprint.
 
   Each world runs `run_motion` for 2 s from a random phase, then switches at once (wait
   0, the destination phase the controller's table picks within `omega_range`), and its
   feet are followed through the jump's `flight`-th flight after the switch (1: the first)
-  and a second after its landing.
+  and a second after its landing. The controller is borrowed: its requests, clock,
+  switch log and random state are as they were after. progress: a label for a progress
+  bar of the control steps (None: no bar).
   """
   from tmt_dmc.sim.switching import SwitchingWorlds
 
@@ -104,25 +122,21 @@ def measure_jump_footprint(
   run_speed = run.speed if run_speed is None else float(run_speed)
   jump_speed = jump.speed if jump_speed is None else float(jump_speed)
   sim = SwitchingWorlds(names, worlds, seed=seed, num_threads=num_threads)
-  # The measurement borrows the controller: its requests and clock are put back after.
-  saved = dict(controller.pending), controller.steps
-  controller.pending.clear()
   try:
-    phases, ok, forward, contacts, feet_x = _switch_and_follow(
-      controller,
-      sim,
-      names.index(run_motion),
-      jump_motion,
-      (run_speed, jump_speed),
-      omega_range,
-      int(flight) * jump.period + 1.5,
-      seed,
-    )
+    with _borrowed(controller):
+      phases, ok, forward, contacts, feet_x = _switch_and_follow(
+        controller,
+        sim,
+        names.index(run_motion),
+        jump_motion,
+        (run_speed, jump_speed),
+        omega_range,
+        int(flight) * jump.period + 1.5,
+        seed,
+        progress,
+      )
   finally:
     sim.close()
-    controller.pending.clear()
-    controller.pending.update(saved[0])
-    controller.steps = saved[1]
   takeoff, landing = _flight_edges_per_world(contacts, feet_x, ok, int(flight))
   return JumpFootprint(
     **_means_by_cell(phases, ok, takeoff, landing, cells),
@@ -134,7 +148,26 @@ def measure_jump_footprint(
   )
 
 
-def _switch_and_follow(controller, sim, run_id, jump_motion, speeds, omega_range, follow_s, seed):
+# What a measurement changes on the controller it borrows, put back after: a footprint read
+# from the cache leaves the controller exactly as a measured one does.
+_BORROWED = ("pending", "steps", "routes", "ramps", "_arrived", "switches", "rng")
+
+
+@contextlib.contextmanager
+def _borrowed(controller):
+  """Runs the body with `controller`'s requests cleared, and puts back after what it held."""
+  saved = {name: copy.deepcopy(getattr(controller, name)) for name in _BORROWED}
+  controller.pending.clear()
+  try:
+    yield
+  finally:
+    for name, value in saved.items():
+      setattr(controller, name, value)
+
+
+def _switch_and_follow(
+  controller, sim, run_id, jump_motion, speeds, omega_range, follow_s, seed, progress=None
+):
   """Runs every world of `sim` 2 s in the run from a random phase, switches it to the jump
   at once, and follows it `follow_s` seconds; (run phases at the switch, still-up flags,
   forward speeds at the switch, foot contacts and feet x along the heading per step)."""
@@ -152,8 +185,12 @@ def _switch_and_follow(controller, sim, run_id, jump_motion, speeds, omega_range
     0.02,
   )
   dt = sim.control_timestep
-  for _ in range(round(2.0 / dt)):
+  run_in, steps = round(2.0 / dt), round(follow_s / dt)
+  counts = f"control steps of {worlds} worlds"
+  bar = progress_bar(None, progress, counts, total=run_in + steps, disable=progress is None)
+  for _ in range(run_in):
     sim.step(controller.act(sim))
+    bar.update()
   phases = sim.phase.copy()
   ok = ~np.zeros(worlds, dtype=bool)
   start_xy = sim.physics.qpos[:, :2].copy()
@@ -163,7 +200,6 @@ def _switch_and_follow(controller, sim, run_id, jump_motion, speeds, omega_range
   controller.request(
     sim, every, jump_motion, directive=(jump_speed, 0.0), omega_range=omega_range, waits=[0]
   )
-  steps = round(follow_s / dt)
   index, feet_count = sim.index, sim.character.num_feet
   contacts = np.zeros((steps, worlds, feet_count), dtype=bool)
   feet_x = np.zeros((steps, worlds, feet_count))
@@ -177,6 +213,8 @@ def _switch_and_follow(controller, sim, run_id, jump_motion, speeds, omega_range
     along = np.sum((qpos[:, :2] - start_xy) * heading, axis=-1)
     contacts[step] = result["contacts"]
     feet_x[step] = along[:, None] + feet[..., 0]
+    bar.update()
+  bar.close()
   return phases, ok, forward, contacts, feet_x
 
 
@@ -244,25 +282,121 @@ def footprint_summary(footprint, min_alive):
 
 
 _FOOTPRINTS = {}
+# The folder footprints are kept in across processes (None: this process only).
+_CACHE = {"folder": None}
+# The footprint's arrays and numbers, as a cache file holds them.
+_ARRAYS = ("takeoff", "landing", "gap_spread", "alive", "trials")
+_NUMBERS = ("run_speed", "jump_speed", "flight", "switch_speed")
+
+
+def use_cache_dir(folder):
+  """Keeps the footprints `footprint_of` measures in `folder` and reads them back from it in
+  later processes (None: in this process only). Returns the folder used before."""
+  before, _CACHE["folder"] = _CACHE["folder"], None if folder is None else os.fspath(folder)
+  return before
+
+
+def _digest(*parts):
+  digest = hashlib.sha256()
+  for part in parts:
+    digest.update(part if isinstance(part, bytes) else str(part).encode())
+  return digest.hexdigest()
+
+
+def _planning_digest(controller):
+  """A hash of what the controller plans a request from: its tables and its options."""
+  tables = []
+  for held in (controller.tables, *(getattr(controller, "speed_tables", None) or [])):
+    if held is not None:
+      tables.append(np.ascontiguousarray(held.table(controller.selection)).tobytes())
+  return _digest(repr(getattr(controller, "options", None)), controller.selection, *tables)
+
+
+def _source_digest():
+  """A hash of this module's source: a change to the measurement misses the cache."""
+  try:
+    return _digest(inspect.getsource(sys.modules[__name__]))
+  except (OSError, TypeError):  # no source to read (a frozen install): the package's version
+    from tmt_dmc import __version__
+
+    return __version__
+
+
+def footprint_key(controller, settings):
+  """What a measured footprint depends on, as JSON-ready values: the templates' content
+  hashes, the controller's tables and options, the measurement's `settings` and its code
+  (this module's source and MuJoCo's version)."""
+  return {
+    "templates": {name: t.content_hash for name, t in controller.templates.items()},
+    "planning": _planning_digest(controller),
+    "settings": settings,
+    "code": _source_digest(),
+    "mujoco": mujoco.__version__,
+  }
+
+
+def cache_path(folder, key):
+  """The cache file of a footprint of `key` in `folder`."""
+  name = _digest(json.dumps(key, sort_keys=True))[:20]
+  return os.path.join(folder, f"jump_footprint_{name}.npz")
+
+
+def save_cached(path, footprint, key):
+  """Writes `footprint` and its `key` to `path` (numpy arrays, no pickle), atomically."""
+  arrays = {name: np.asarray(getattr(footprint, name)) for name in _ARRAYS + _NUMBERS}
+  arrays["key"] = np.array(json.dumps(key, sort_keys=True))
+  with utils.atomic_path(path) as temporary:
+    np.savez(temporary, **arrays)
+
+
+def load_cached(path, key):
+  """The footprint cached at `path` for `key`; None where there is none, or the file is
+  unreadable or of another key."""
+  if not os.path.exists(path):
+    return None
+  try:
+    arrays = utils.read_npz(path, "a cached jump footprint")
+    if str(arrays["key"]) != json.dumps(key, sort_keys=True):
+      return None
+    numbers = {name: arrays[name].item() for name in _NUMBERS}
+    return JumpFootprint(**{name: arrays[name] for name in _ARRAYS}, **numbers)
+  except (ValueError, KeyError) as error:
+    logging.warning("ignoring the cached jump footprint %s: %s", path, error)
+    return None
 
 
 def footprint_of(
-  controller, run_motion, jump_motion, run_speed, jump_speed, omega_range, flight=1, worlds=512
+  controller,
+  run_motion,
+  jump_motion,
+  run_speed,
+  jump_speed,
+  omega_range,
+  flight=1,
+  worlds=512,
+  progress=None,
 ):
-  """`measure_jump_footprint`, once per set of templates and settings in a process."""
-  key = (
-    tuple((name, t.content_hash) for name, t in controller.templates.items()),
-    run_motion,
-    jump_motion,
-    float(run_speed),
-    float(jump_speed),
-    tuple(np.round(omega_range, 6)),
-    int(flight),
-    int(worlds),
-    id(controller.tables),
-  )
-  if key not in _FOOTPRINTS:
-    _FOOTPRINTS[key] = measure_jump_footprint(
+  """`measure_jump_footprint`, once per set of templates and settings in a process, and
+  once for all processes where `use_cache_dir` names a folder. progress: the measurement's
+  progress bar's label (None: no bar)."""
+  settings = {
+    "run_motion": run_motion,
+    "jump_motion": jump_motion,
+    "run_speed": float(run_speed),
+    "jump_speed": float(jump_speed),
+    "omega_range": [float(x) for x in np.round(omega_range, 6)],
+    "flight": int(flight),
+    "worlds": int(worlds),
+  }
+  key = footprint_key(controller, settings)
+  memo = json.dumps(key, sort_keys=True)
+  if memo in _FOOTPRINTS:
+    return _FOOTPRINTS[memo]
+  folder = _CACHE["folder"]
+  path = cache_path(folder, key) if folder else None
+  footprint = load_cached(path, key) if path else None
+  if footprint is None:
+    footprint = measure_jump_footprint(
       controller,
       run_motion,
       jump_motion,
@@ -271,5 +405,11 @@ def footprint_of(
       omega_range,
       flight=flight,
       worlds=worlds,
+      progress=progress,
     )
-  return _FOOTPRINTS[key]
+    if path:
+      save_cached(path, footprint, key)
+  else:
+    logging.info("jump footprint read from %s", path)
+  _FOOTPRINTS[memo] = footprint
+  return footprint
