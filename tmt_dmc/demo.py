@@ -21,9 +21,8 @@ import os
 
 import numpy as np
 from absl import app, flags
-from tqdm import tqdm
 
-from tmt_dmc import motions, render, tasks, utils
+from tmt_dmc import motions, progress, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
 
@@ -45,10 +44,21 @@ flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
 flags.DEFINE_integer("width", 320, "Frame width.")
 flags.DEFINE_integer("height", 240, "Frame height.")
-flags.DEFINE_integer("fps", 30, "Video frames per second.")
-flags.DEFINE_string("camera", "walker/side", "Camera to render from.")
+flags.DEFINE_integer("fps", 30, "Video frames per second (of simulated time: real time).")
+flags.DEFINE_string(
+  "camera",
+  "walker/side",
+  "Camera to render from; every task has walker/side, walker/back, walker/egocentric and "
+  "top_camera.",
+)
 flags.DEFINE_string(
   "controller", None, "A saved unified controller (UnifiedController.save) to drive the task."
+)
+flags.DEFINE_string(
+  "cache_dir",
+  "out/cache",
+  "Where the planners keep what they measure of the templates (the jump footprints, about a "
+  "minute and a half on the first run), keyed by the templates' hashes; '' keeps nothing.",
 )
 tasks.define_flags()
 
@@ -64,6 +74,7 @@ class MotionPlayer:
   def _model(self, character):
     if character not in self._models:
       physics, walker, _ = build_model(character=character)
+      render.check_camera(physics, self.camera)
       self._models[character] = (physics, ModelIndex.from_physics(physics, walker, character))
     return self._models[character]
 
@@ -116,33 +127,65 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
   plt.close(figure)
 
 
-def run_task(task):
-  # Loaded here: the motion gallery needs no templates or tensor.
-  from tmt_dmc.tasks import episodes, planners
-  from tmt_dmc.unified import ComposerRunner, make_controller
+def _controller(entry, stage):
+  """The unified controller of the task's vocabulary: `--controller`, or the shipped one."""
+  from tmt_dmc.unified import make_controller
 
-  render.check_gl()
-  entry = episodes.planned_task(task)
+  vocabulary = ", ".join(entry.vocabulary)
   if FLAGS.controller:
     from tmt_dmc import artifact
 
-    controller = artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
-  else:
-    controller = make_controller(entry.vocabulary)
+    stage(f"loading the controller {FLAGS.controller} ({vocabulary})")
+    return artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
+  stage(f"loading the shipped templates and tensor ({vocabulary})")
+  return make_controller(entry.vocabulary)
+
+
+def run_task(task, stage=None):
+  """Plays one episode of `task` with its planner; writes its video, timeline and outcome.
+  stage: a `progress.Stages` to report each stage to."""
+  # Loaded here: the motion gallery needs no templates or tensor.
+  from tmt_dmc.tasks import episodes, planners
+  from tmt_dmc.tasks.planners import jump_footprint
+  from tmt_dmc.unified import ComposerRunner
+
+  stage = stage or progress.Stages()
+  render.check_gl()
+  entry = episodes.planned_task(task)
+  controller = _controller(entry, stage)
   options = tasks.options_from_flags(entry)
+  stage(f"building the task {task} (seed {FLAGS.seed})")
   env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)
+  try:
+    render.check_camera(env.physics, FLAGS.camera)
+  except ValueError as error:
+    env.close()
+    raise app.UsageError(str(error)) from error
   runner = ComposerRunner(env)
   planner = entry.planner(controller, runner)
+  jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
+  stage(
+    f"playing the episode ({env.task.describe()}), rendering {FLAGS.width}x{FLAGS.height} at "
+    f"{FLAGS.fps} fps from {FLAGS.camera}; a planner's first plan measures the templates "
+    + (f"(kept in {FLAGS.cache_dir})" if FLAGS.cache_dir else "(--cache_dir='': kept nowhere)")
+  )
   result = planners.run_episode(
-    env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
+    env,
+    controller,
+    planner,
+    render=(FLAGS.height, FLAGS.width, FLAGS.camera),
+    fps=FLAGS.fps,
+    progress=f"{task} episode",
   )
   landmarks, detail = env.task.landmarks(), env.task.describe()
   env.close()
   metrics = result["metrics"]
   os.makedirs(FLAGS.out, exist_ok=True)
   video = os.path.join(FLAGS.out, f"{task}.mp4")
-  render.save_video(video, result["frames"], fps=40)
+  stage(f"writing the video {video} ({len(result['frames'])} frames)")
+  render.save_video(video, result["frames"], fps=FLAGS.fps)
   plot = os.path.join(FLAGS.out, f"{task}_timeline.png")
+  stage(f"drawing the timeline {plot}")
   outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
   # When the torso was above each landmark (each hole): the crossing, against the switches.
   spans = []
@@ -167,6 +210,7 @@ def run_task(task):
     "video": video,
     "timeline": plot,
   }
+  stage("done")
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, summary)
@@ -195,16 +239,24 @@ def check_flags():
 
 def main(argv):
   del argv
+  stage = progress.Stages()
+  stage(f"checking the flags (--task={FLAGS.task})")
   check_flags()
   if FLAGS.task != "motions":
-    run_task(FLAGS.task)
+    run_task(FLAGS.task, stage)
     return
+  run_gallery(stage)
+
+
+def run_gallery(stage):
+  """--task=motions: the contact sheet and the video of the motions of `--play`."""
   chosen = [motions.get(name) for name in motions.names_from_flag(FLAGS.play, "--play")]
   os.makedirs(FLAGS.out, exist_ok=True)
   player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
   try:
+    stage(f"posing {len(chosen)} motions for the contact sheet")
     rows, labels = [], []
-    for motion in tqdm(chosen, desc="key poses"):
+    for motion in progress.bar(chosen, "motions", "key poses, a motion at a time"):
       phases = np.arange(FLAGS.key_poses) / FLAGS.key_poses
       row = [
         render.label(player.frame(motion, p * motion.period), f"phase {p:.2f}") for p in phases
@@ -214,13 +266,15 @@ def main(argv):
     sheet_path = os.path.join(FLAGS.out, "motions.png")
     render.save_image(sheet_path, render.contact_sheet(rows, labels))
 
+    stage(f"playing {len(chosen)} motions for the video, {FLAGS.cycles} cycles each")
     frames = []
-    for motion in tqdm(chosen, desc="video"):
+    for motion in progress.bar(chosen, "motions", "video, a motion at a time"):
       count = max(2, round(FLAGS.cycles * motion.period * FLAGS.fps))
       for i in range(count):
         frame = player.frame(motion, i / FLAGS.fps)
         frames.append(render.label(frame, f"{motion.name}  t={i / FLAGS.fps:.2f} s"))
     video_path = os.path.join(FLAGS.out, "motions.mp4")
+    stage(f"writing the video {video_path} ({len(frames)} frames)")
     render.save_video(video_path, frames, fps=FLAGS.fps)
   finally:
     player.close()
@@ -230,6 +284,7 @@ def main(argv):
     "motions": FLAGS.play,
     "frames": len(frames),
   }
+  stage("done")
   print(json.dumps(summary, indent=2))
 
 

@@ -22,6 +22,20 @@ def check_gl():
     )
 
 
+def camera_names(physics):
+  """The names of the cameras of `physics`'s model, in its order."""
+  model = physics.model
+  return [model.id2name(k, "camera") for k in range(model.ncam)]
+
+
+def check_camera(physics, camera, name="--camera"):
+  """Raises ValueError naming the model's cameras when it has none called `camera`."""
+  if isinstance(camera, str) and camera not in camera_names(physics):
+    raise ValueError(
+      f"{name}: no camera {camera!r}; the cameras: {', '.join(camera_names(physics))}"
+    )
+
+
 def label(frame, text):
   """`frame` with `text` written in its top-left corner."""
   image = Image.fromarray(frame)

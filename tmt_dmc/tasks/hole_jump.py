@@ -7,6 +7,7 @@ them; the ground plane lies 10 m below, as in dm_control's `GapsCorridor`, so fa
 into a hole is real. The walker starts trotting at the start of the run-up, facing +x.
 """
 
+import numpy as np
 from dm_control import composer
 
 from tmt_dmc import characters, utils
@@ -99,11 +100,24 @@ class HoleCorridor(composer.Arena):
         self.holes.append((start + length, start + length + hole_width))
         start, length = start + length + hole_width, platform_length
     self.goal_x = self.platforms[-1][1] - 1.0
+    self._add_top_camera(width)
     # Far below, so that a walker in a hole falls for real.
     self._mjcf_root.worldbody.add(
       "geom", name="abyss", type="plane", pos=(0, 0, -10), size=(200, 200, 1), rgba=(0, 0, 0, 0)
     )
     self.hole_width = hole_width
+
+  def _add_top_camera(self, width, aspect=4.0 / 3.0, padding=1.05):
+    """`top_camera`, as a `floors.Floor` has: straight down onto the whole corridor, its
+    length across a 4:3 frame (the walker's own cameras, `walker/side` and the others,
+    follow the walker in every task)."""
+    start, end = self.platforms[0][0], self.platforms[-1][1]
+    half_length, half_width = padding * (end - start) / 2, padding * width / 2
+    height = 2.0 * max(half_length / aspect, half_width)
+    fovy = 2.0 * np.degrees(np.arctan(max(half_length / aspect, half_width) / height))
+    self._mjcf_root.worldbody.add(
+      "camera", name="top_camera", pos=((start + end) / 2, 0.0, height), fovy=fovy
+    )
 
 
 class HoleJump(Imitation):
