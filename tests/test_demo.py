@@ -57,16 +57,38 @@ def test_demo_runs_the_hole_jump_task(tmp_path):
   flags.FLAGS.mark_as_parsed()
   out = tmp_path / "outcome.json"
   with flagsaver.flagsaver(
-    task="hole_jump", hole_width=0.2, out=str(tmp_path), json_out=str(out), width=64, height=48
+    task="hole_jump",
+    hole_width=0.2,
+    out=str(tmp_path),
+    json_out=str(out),
+    width=64,
+    height=48,
+    fps=20,
+    camera="walker/back",
+    cache_dir=str(tmp_path / "cache"),
   ):
     demo.main([])
   outcome = json.loads(out.read_text())
+  # The planner's jump footprints are kept, one file each (run speeds of the plan it took).
+  assert len(list((tmp_path / "cache").glob("jump_footprint_*.npz"))) == 3
   assert set(outcome) >= {"success", "time_s", "transitions", "video", "timeline"}
   # The planner asked for the run, then the jump: the transitions say so, in order.
   motions = [t[2] for t in outcome["transitions"]]
   assert motions[:2] == ["canter", "jump"]
   # A 0.2 m hole takes the first plan: the jump's first flight at its nominal speed.
   assert outcome["plans"] == [{"jump_speed": 2.4, "flight": 1, "run_speed": None}]
+  # --fps: a frame every 1/20 s of the episode, from the first step on.
   frames = imageio.mimread(outcome["video"], memtest=False)
-  assert len(frames) == round(outcome["time_s"] / 0.025)
+  assert len(frames) == int(outcome["time_s"] * 20 + 1e-9) + 1
   assert imageio.imread(outcome["timeline"]).std() > 10
+
+
+@needs_gl
+def test_demo_refuses_an_unknown_camera_before_the_episode(tmp_path):
+  from absl import app, flags
+
+  flags.FLAGS.mark_as_parsed()
+  with flagsaver.flagsaver(task="hole_jump", out=str(tmp_path), camera="walker/front"):
+    with pytest.raises(app.UsageError, match="no camera 'walker/front'.*top_camera"):
+      demo.main([])
+  assert not list(tmp_path.iterdir())

@@ -114,14 +114,37 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
   bottom.plot(timeline["time"], timeline["phase"], ".", markersize=2, color="#1f5f8b")
   bottom.set_ylabel("phase")
   bottom.set_xlabel("time (s)")
+  end_time = timeline["time"][-1] if timeline["time"] else 1.0
   for when, source, destination, _ in transitions:
     for ax in (top, bottom):
       ax.axvline(when, color="red", linewidth=0.8, alpha=0.6)
-    top.annotate(f"{source}→{destination}", (when, len(names) - 0.6), fontsize=7, rotation=90)
+    # Inside the axes, beside the line: on its left near the right edge, where it would clip.
+    left = when > 0.85 * end_time
+    top.annotate(
+      f"{source}→{destination} at {when:.2f} s",
+      (when, 0.5),
+      xycoords=("data", "axes fraction"),
+      xytext=(-3 if left else 3, 0),
+      textcoords="offset points",
+      ha="right" if left else "left",
+      va="center",
+      fontsize=7,
+      rotation=90,
+      color="#a01010",
+      bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 0.5},
+    )
   for start, end, label in spans:
     for ax in (top, bottom):
       ax.axvspan(start, end, color="#444444", alpha=0.15, linewidth=0)
-    top.annotate(label, (end, 0.05), xycoords=("data", "axes fraction"), fontsize=7)
+    top.annotate(
+      label,
+      (end, 0.05),
+      xycoords=("data", "axes fraction"),
+      xytext=(2, 0),
+      textcoords="offset points",
+      fontsize=7,
+    )
+  top.set_ylim(-0.4, len(names) - 0.6)
   figure.tight_layout()
   figure.savefig(path, dpi=110)
   plt.close(figure)
@@ -166,8 +189,9 @@ def run_task(task, stage=None):
   jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
   stage(
     f"playing the episode ({env.task.describe()}), rendering {FLAGS.width}x{FLAGS.height} at "
-    f"{FLAGS.fps} fps from {FLAGS.camera}; a planner's first plan measures the templates "
-    + (f"(kept in {FLAGS.cache_dir})" if FLAGS.cache_dir else "(--cache_dir='': kept nowhere)")
+    f"{FLAGS.fps} fps from {FLAGS.camera}; on its first plan the planner measures what it "
+    "needs of the templates, unless "
+    + (f"kept in {FLAGS.cache_dir} already" if FLAGS.cache_dir else "--cache_dir is given")
   )
   result = planners.run_episode(
     env,
