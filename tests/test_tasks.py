@@ -13,6 +13,19 @@ def test_registry_lists_and_rejects():
     tasks.load("hole_run")
 
 
+def test_every_task_has_the_same_cameras():
+  """walker/side (and the walker's other cameras) frame the walker wherever it goes; every
+  arena adds a `top_camera`, as dm_control's floors do."""
+  for name in tasks.names():
+    env = tasks.load(name, random_state=0)
+    model = env.physics.model
+    cameras = {model.id2name(k, "camera") for k in range(model.ncam)}
+    assert cameras == {"top_camera", "walker/side", "walker/back", "walker/egocentric"}, name
+    side = model.name2id("walker/side", "camera")
+    assert model.cam_mode[side] != 0, "walker/side must follow the walker (trackcom)"
+    env.close()
+
+
 def test_hole_corridor_geometry():
   env = tasks.load("hole_jump", random_state=0, hole_width=0.6, holes=2)
   env.reset()

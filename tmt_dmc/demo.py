@@ -9,11 +9,16 @@ row a motion, one column a phase), and `motions.mp4`, two cycles of each motion 
 the walker with its reference root motion.
 
 `--task=hole_jump` (or `goal_reach`, or any registered task with a planner) runs the
-unified controller (shipped templates and tensor of the task's vocabulary) with the task's
-planner, prints the outcome (success, time, transitions), and writes `<task>.mp4`,
-`<task>_timeline.png` (the active motion, its phase and the switch points) and the outcome
-as JSON (`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults
-the task's own.
+unified controller (shipped templates and tensor of the task's vocabulary, or
+`--controller`) with the task's planner, prints the outcome (success, time, transitions),
+and writes `<task>.mp4` (from `--camera`, at `--fps` in real time), `<task>_timeline.png`
+(the active motion, its phase and the switch points) and the outcome as JSON
+(`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults the
+task's own.
+
+Each stage is printed as it starts, with the seconds elapsed; the planner's measurements
+of the templates (the hole jump's footprints, a minute or two) show a bar and are kept in
+`--cache_dir` for the next run.
 """
 
 import json
@@ -25,6 +30,7 @@ from absl import app, flags
 from tmt_dmc import motions, progress, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
+from tmt_dmc.tasks.planners import jump_footprint
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string(
@@ -54,12 +60,7 @@ flags.DEFINE_string(
 flags.DEFINE_string(
   "controller", None, "A saved unified controller (UnifiedController.save) to drive the task."
 )
-flags.DEFINE_string(
-  "cache_dir",
-  "out/cache",
-  "Where the planners keep what they measure of the templates (the jump footprints, about a "
-  "minute and a half on the first run), keyed by the templates' hashes; '' keeps nothing.",
-)
+flags.DEFINE_string("cache_dir", jump_footprint.DEFAULT_CACHE_DIR, jump_footprint.CACHE_DIR_HELP)
 tasks.define_flags()
 
 
@@ -169,7 +170,6 @@ def run_task(task, stage=None):
   stage: a `progress.Stages` to report each stage to."""
   # Loaded here: the motion gallery needs no templates or tensor.
   from tmt_dmc.tasks import episodes, planners
-  from tmt_dmc.tasks.planners import jump_footprint
   from tmt_dmc.unified import ComposerRunner
 
   stage = stage or progress.Stages()

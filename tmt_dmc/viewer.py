@@ -17,6 +17,7 @@ from absl import app, flags
 
 from tmt_dmc import tasks
 from tmt_dmc.sim.env import directive_range
+from tmt_dmc.tasks.planners import jump_footprint
 
 FLAGS = flags.FLAGS
 
@@ -35,6 +36,7 @@ def define_flags():
     "screenshot", None, "Run unpaused for --frames frames, save the window's image here and quit."
   )
   flags.DEFINE_integer("frames", 60, "--screenshot: frames to show before the image is taken.")
+  flags.DEFINE_string("cache_dir", jump_footprint.DEFAULT_CACHE_DIR, jump_footprint.CACHE_DIR_HELP)
   tasks.define_flags()
 
 
@@ -269,6 +271,7 @@ def main(argv):
   except ValueError as error:
     raise app.UsageError(f"--task: {error}") from error
   vocabulary = tuple(FLAGS.vocab or entry.vocabulary)
+  jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
   controller = None
   if FLAGS.controller:
     from tmt_dmc import artifact

@@ -17,6 +17,7 @@ from absl import app, flags
 
 from tmt_dmc import tasks, utils
 from tmt_dmc.tasks.episodes import evaluate_task, planned_task
+from tmt_dmc.tasks.planners import jump_footprint
 from tmt_dmc.tensor import storage
 from tmt_dmc.unified import make_controller
 
@@ -38,6 +39,7 @@ flags.DEFINE_string(
   "A saved unified controller (UnifiedController.save) to evaluate instead of the shipped "
   "templates and --tensor; it needs a template of every --vocab motion.",
 )
+flags.DEFINE_string("cache_dir", jump_footprint.DEFAULT_CACHE_DIR, jump_footprint.CACHE_DIR_HELP)
 tasks.define_flags()
 
 
@@ -76,6 +78,7 @@ def main(argv):
       controller = make_controller(vocabulary, tensor_path=FLAGS.tensor)
     except (FileNotFoundError, ValueError) as error:
       raise app.UsageError(str(error)) from error
+  jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
   result = evaluate_task(
     controller, entry.name, FLAGS.episodes, FLAGS.seed, vocabulary=vocabulary, **options
   )

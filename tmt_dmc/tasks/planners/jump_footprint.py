@@ -282,6 +282,12 @@ def footprint_summary(footprint, min_alive):
 
 
 _FOOTPRINTS = {}
+# The programs' `--cache_dir` (the demo, the viewer, `tasks.evaluate`).
+DEFAULT_CACHE_DIR = "out/cache"
+CACHE_DIR_HELP = (
+  "Where the planners keep what they measure of the templates (the hole jump's footprints: "
+  "a minute or two on the first plan), named by the templates' hashes; '' keeps nothing."
+)
 # The folder footprints are kept in across processes (None: this process only).
 _CACHE = {"folder": None}
 # The footprint's arrays and numbers, as a cache file holds them.
