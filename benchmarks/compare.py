@@ -75,6 +75,9 @@ def define_flags():
   flags.DEFINE_integer("steady_worlds", 64, "Worlds measuring the templates' steady state.")
   flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
   flags.DEFINE_bool("progress", True, "Progress bars.")
+  flags.DEFINE_string(
+    "replot", None, "Only redraw compare.png beside this compare.json (no training, seconds)."
+  )
 
 
 # --quick: what it sets, unless the flag is given on the command line.
@@ -540,37 +543,90 @@ def markdown(result, settings):
   return "\n".join(lines)
 
 
+def _bar_note(axis, x, value, color):
+  """A bar too low to see told apart from a missing one: "0.00" (measured, none succeeded)
+  or "n/a" (no cell: the strategy has no result for the pair)."""
+  text = {"rotation": 90, "ha": "center", "va": "bottom", "fontsize": 7.5}
+  if value is None or not np.isfinite(value):
+    axis.text(x, 0.015, "n/a", color="#666666", **text)
+    return "n/a"
+  if value < 0.005:
+    axis.plot(x, 0.0, marker="o", color=color, markersize=4, clip_on=False, zorder=4)
+    axis.text(x, 0.03, "0.00", color=color, fontweight="bold", **text)
+    return "0.00"
+  return None
+
+
 def plot(result, settings, path):
+  """Draws the bars of every step; returns the notes on bars too low to see, (strategy,
+  step, pair, "0.00" or "n/a")."""
   import matplotlib
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  from matplotlib.lines import Line2D
 
   steps = settings.schedule
-  figure, axes = plt.subplots(1, len(steps), figsize=(5 + 2.5 * len(steps), 4), squeeze=False)
+  figure, axes = plt.subplots(1, len(steps), figsize=(5 + 2.5 * len(steps), 4.6), squeeze=False)
   width = 0.8 / len(settings.strategies)
+  colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+  handles, notes = [], []
   for axis, vocabulary in zip(axes[0], steps, strict=True):
     columns = pairs_of(vocabulary)
     x = np.arange(len(columns))
+    handles = []
     for s, strategy in enumerate(settings.strategies):
-      row = result["results"][strategy][step_key(vocabulary)]["pairs"]
-      ours = [row[p]["success_rate"] for p in columns]
-      paper = [row[p]["paper"] for p in columns]
+      row = result["results"][strategy].get(step_key(vocabulary), {}).get("pairs", {})
+      ours = [row.get(p, {}).get("success_rate") for p in columns]
+      paper = [row.get(p, {}).get("paper") for p in columns]
       offset = x - 0.4 + width * (s + 0.5)
+      color = colors[s % len(colors)]
       values = [np.nan if v is None else v for v in ours]
-      axis.bar(offset, values, width, label=TITLES[strategy])
+      handles.append(axis.bar(offset, values, width, label=TITLES[strategy], color=color))
+      for where, value, pair in zip(offset, values, columns, strict=True):
+        note = _bar_note(axis, where, value, color)
+        if note:
+          notes.append((strategy, step_key(vocabulary), pair, note))
       marks = [np.nan if v is None else v for v in paper]
-      axis.scatter(offset, marks, marker="_", color="black", s=120, zorder=3)
+      axis.scatter(offset, marks, marker="_", color="black", s=120, zorder=3, clip_on=False)
     axis.set_xticks(x, [_pair_label(p) for p in columns])
     axis.set_ylim(0, 1.05)
     axis.set_title(vocabulary_label(vocabulary))
     axis.set_ylabel("success rate")
-  axes[0][0].legend(fontsize=7, loc="lower left")
-  figure.suptitle(f"Transition success (bars: ours; black ticks: the paper), seed {settings.seed}")
-  figure.tight_layout()
+  paper = Line2D([], [], marker="_", color="black", linestyle="none", markersize=12)
+  figure.legend(
+    [*handles, paper],
+    [*(TITLES[s] for s in settings.strategies), "the paper's (Table 1)"],
+    loc="lower center",
+    ncol=len(settings.strategies) + 1,
+    fontsize=8,
+    frameon=False,
+  )
+  figure.suptitle(
+    f"Transition success (bars: ours; black ticks: the paper; 0.00: none succeeded, n/a: no "
+    f"result), seed {settings.seed}",
+    fontsize=10,
+  )
+  figure.tight_layout(rect=(0, 0.07, 1, 1))
   with utils.atomic_path(path) as temporary:
     figure.savefig(temporary, dpi=100)
   plt.close(figure)
+  return notes
+
+
+def replot(json_path, path=None):
+  """Redraws `compare.png` (beside `json_path`, or at `path`) from a written `compare.json`,
+  without training or evaluating anything; returns the figure's path and `plot`'s notes."""
+  with open(json_path) as file:
+    result = json.load(file)
+  recorded = result["settings"]
+  settings = Settings(
+    strategies=parse_strategies(recorded["strategies"]),
+    schedule=parse_schedule(recorded["schedule"]),
+    seed=recorded["seed"],
+  )
+  path = path or os.path.join(os.path.dirname(json_path), "compare.png")
+  return path, plot(result, settings, path)
 
 
 def write_outputs(result, settings):
@@ -622,6 +678,10 @@ def settings_from_flags():
 
 def main(argv):
   del argv
+  if FLAGS.replot:
+    path, notes = replot(FLAGS.replot)
+    print(f"wrote {path}; bars noted: {notes}")
+    return
   try:
     settings = settings_from_flags()
   except ValueError as error:

@@ -13,6 +13,7 @@ task's hole widths plus those allowances.
 """
 
 import dataclasses
+import json
 
 import numpy as np
 import torch
@@ -21,12 +22,17 @@ from absl import app, flags
 from tmt_dmc import utils
 from tmt_dmc.tasks import planners
 from tmt_dmc.tasks.hole_jump import BODY_LENGTH, MAX_HOLE_WIDTH
+from tmt_dmc.tasks.planners import jump_footprint
 from tmt_dmc.unified import make_controller
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("hole_widths", ["0.4", "0.645", "0.9675"], "Widths drawn on the plot, m.")
 flags.DEFINE_string("json_out", None, "Where to write the figures.")
 flags.DEFINE_string("plot_out", None, "Where to write the plot (PNG).")
+flags.DEFINE_string(
+  "replot", None, "Only redraw --plot_out from this written --json_out (no simulation, seconds)."
+)
+flags.DEFINE_string("cache_dir", jump_footprint.DEFAULT_CACHE_DIR, jump_footprint.CACHE_DIR_HELP)
 
 
 class _NoRunner:
@@ -35,9 +41,24 @@ class _NoRunner:
   task = None
 
 
+def replot(json_path, path):
+  """Redraws the plot at `path` from a written `--json_out` file."""
+  with open(json_path) as file:
+    result = json.load(file)
+  widths = [float(w) for w in result["plan_per_hole"]]
+  _plot(result["plans"], widths, result["allowance_m"], result["min_alive"], path)
+
+
 def main(argv):
   del argv
+  if FLAGS.replot:
+    if not FLAGS.plot_out:
+      raise app.UsageError("--replot redraws --plot_out: give --plot_out=PATH.png")
+    replot(FLAGS.replot, FLAGS.plot_out)
+    print(f"wrote {FLAGS.plot_out}")
+    return
   torch.set_num_threads(1)
+  jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
   controller = make_controller()
   planner = planners.HoleJumpPlanner(controller, _NoRunner())
   rows = []
@@ -82,36 +103,59 @@ def _plot(rows, widths, allowance, min_alive, path):
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  from matplotlib.lines import Line2D
 
-  fig, axes = plt.subplots(1, len(rows), figsize=(5.5 * len(rows), 4), sharey=True, squeeze=False)
+  fig, axes = plt.subplots(
+    1, len(rows), figsize=(5.5 * len(rows) + 1.4, 4.4), sharey=True, squeeze=False
+  )
+  colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+  speeds = []
   for ax, row in zip(axes[0], rows, strict=True):
-    for footprint in row["footprints"]:
+    for k, footprint in enumerate(row["footprints"]):
       gap = np.array(footprint["gap_m"], dtype=float)
       alive = np.array(footprint["alive"], dtype=float)
       phase = np.arange(len(gap)) / len(gap)
-      (line,) = ax.plot(phase, gap, ":", alpha=0.5)
+      color = colors[k % len(colors)]
+      ax.plot(phase, gap, ":", alpha=0.5, color=color)
       safe = np.where(np.nan_to_num(alive) >= min_alive, gap, np.nan)
-      ax.plot(
-        phase,
-        safe,
-        "o-",
-        color=line.get_color(),
-        label=f"canter {footprint['switch_speed']:.2f} m/s",
-      )
+      ax.plot(phase, safe, "o-", color=color, markersize=4)
+      if k == len(speeds):
+        speeds.append(footprint["run_speed"])
     for width in widths:
       ax.axhline(width + allowance, color="k", lw=0.8, ls="--")
-      ax.text(0.01, width + allowance + 0.01, f"{width:.3f} m hole + {allowance:.2f}", fontsize=7)
     ax.set_title(
       f"jump at {row['jump_speed']:g} m/s, flight {row['flight']}: "
-      f"clears {row['widest_clearable_hole_m']:.2f} m"
+      f"clears {row['widest_clearable_hole_m']:.2f} m",
+      fontsize=10,
     )
     ax.set_xlabel("canter phase at the switch")
     ax.set_ylim(0.0, 1.3)
     ax.grid(alpha=0.3)
+  # The dashed lines' labels once, right of the last panel, where no data runs.
+  last = axes[0][-1]
+  for width in widths:
+    last.annotate(
+      f"{width:.3f} m hole\n+ {allowance:.2f} m allowance",
+      (1.0, width + allowance),
+      xycoords=("axes fraction", "data"),
+      xytext=(4, 0),
+      textcoords="offset points",
+      va="center",
+      fontsize=7,
+    )
   axes[0][0].set_ylabel("gap, last foot off to first foot down (m)")
-  axes[0][0].legend(fontsize=7, loc="lower center")
-  fig.suptitle(f"Jump plans: dotted where under {min_alive:.0%} of the switches stay up")
-  fig.tight_layout()
+  handles = [
+    Line2D([], [], color=colors[k % len(colors)], marker="o", markersize=4)
+    for k in range(len(speeds))
+  ]
+  labels = [f"canter directive {speed:.2f} m/s" for speed in speeds]
+  handles.append(Line2D([], [], color="grey", ls=":"))
+  labels.append(f"phases where under {min_alive:.0%} of the switches stay up")
+  handles.append(Line2D([], [], color="k", ls="--", lw=0.8))
+  labels.append("gap a hole needs (its width + the planner's allowance)")
+  fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+  fig.suptitle("Jump plans: the gap each canter phase gives, per plan", fontsize=11)
+  fig.tight_layout(rect=(0, 0.11, 0.93, 1))
   fig.savefig(path, dpi=110)
   plt.close(fig)
 

@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
+from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
 from tmt_dmc import utils  # noqa: E402
 from tmt_dmc.tensor import storage  # noqa: E402
@@ -28,11 +29,22 @@ flags.DEFINE_string("out", "out/tensor_plots", "Output folder.")
 
 PANELS = (
   ("quality", "quality Q = ψ·Γ", "viridis"),
-  ("cell_alive_fraction", "alive η", "RdYlGn"),
+  ("cell_alive_fraction", "alive η (fraction of samples)", "RdYlGn"),
   ("duration", "duration Δt (s)", "magma_r"),
-  ("effort", "effort e", "magma_r"),
+  ("effort", "effort e (destination cycles of Σ|τ|·dt)", "magma_r"),
   ("accuracy", "accuracy α", "viridis"),
   ("stability", "stability ψ(δ)", "viridis"),
+)
+# The cells a mean over alive, stabilized samples leaves empty (NaN): hatched, not white,
+# as the light end of magma_r is nearly white.
+EMPTY_HATCH = {"hatch": "////", "edgecolor": "#9a9a9a", "facecolor": "white", "linewidth": 0}
+EMPTY_LABEL = "no sample of the cell stabilized alive in the destination: no mean"
+CAPTION = (
+  "Hatched cells: no sample of that (φ, ω) cell both survived and stabilized in the "
+  "destination within the population's horizon, so duration, effort and accuracy have no "
+  "mean there; η, ψ and Q count every sample and are defined everywhere.  Effort: the "
+  "transition's summed |joint torque|·dt over the destination's mean per stable cycle "
+  "(1 = one plain cycle).  Red star: the chosen transition, argmax Q."
 )
 
 
@@ -47,16 +59,28 @@ def best_cell(tables, m, n):
   return i, j
 
 
+def _hatch_behind(ax, extent):
+  """A hatched rectangle under the image: its masked (empty) cells show it."""
+  left, right, bottom, top = extent
+  ax.add_patch(Rectangle((left, top), right - left, bottom - top, zorder=0, **EMPTY_HATCH))
+
+
 def plot_pair(tables, source, destination, path):
   m, n = tables.index(source), tables.index(destination)
   i, j = best_cell(tables, m, n)
-  figure, axes = plt.subplots(2, 3, figsize=(12, 7.2))
+  figure, axes = plt.subplots(2, 3, figsize=(12, 7.8))
   # Cell (i, j) is the phase pair (i / P, j / Q): pixel centres sit on those phases.
   extent = _extent(tables)
   for ax, (field, title, cmap) in zip(axes.ravel(), PANELS, strict=True):
     data = getattr(tables, field)[m, :, n, :]
+    _hatch_behind(ax, extent)
     image = ax.imshow(
-      np.ma.masked_invalid(data), cmap=cmap, extent=extent, aspect="auto", interpolation="nearest"
+      np.ma.masked_invalid(data),
+      cmap=cmap,
+      extent=extent,
+      aspect="auto",
+      interpolation="nearest",
+      zorder=1,
     )
     ax.plot(
       j / tables.destination_cells,
@@ -76,7 +100,15 @@ def plot_pair(tables, source, destination, path):
     f"ω*={j / tables.destination_cells:.2f}, Q={q:.3g}, "
     f"alive η(δ)={tables.alive_fraction[m, i, n, j]:.2f}"
   )
-  figure.tight_layout()
+  figure.legend(
+    handles=[Patch(label=EMPTY_LABEL, **EMPTY_HATCH)],
+    loc="lower left",
+    bbox_to_anchor=(0.01, 0.0),
+    fontsize=8,
+    frameon=False,
+  )
+  figure.text(0.01, 0.035, CAPTION, fontsize=7.5, wrap=True, va="bottom")
+  figure.tight_layout(rect=(0, 0.07, 1, 1))
   figure.savefig(path, dpi=100)
   plt.close(figure)
   return {
@@ -87,17 +119,40 @@ def plot_pair(tables, source, destination, path):
 
 
 def plot_all_pairs(tables, path):
+  """Every pair's Q on one colour scale (0 to the largest Q of any pair), with phase ticks
+  and labels on the outer axes, and each pair's chosen transition starred."""
   count = len(tables.vocabulary)
-  figure, axes = plt.subplots(count, count, figsize=(2.6 * count, 2.4 * count), squeeze=False)
+  figure, axes = plt.subplots(
+    count, count, figsize=(2.7 * count + 1.2, 2.5 * count + 0.6), squeeze=False
+  )
+  top = float(np.nanmax(tables.quality))  # the diagonal is all zeros: no effect on the top
+  norm = matplotlib.colors.Normalize(vmin=0.0, vmax=top if top > 0 else 1.0)
+  ticks = [0.0, 0.25, 0.5, 0.75]
+  image = None
   for m, source in enumerate(tables.vocabulary):
     for n, destination in enumerate(tables.vocabulary):
       ax = axes[m, n]
-      ax.set_xticks([])
-      ax.set_yticks([])
       if m == n:
         ax.axis("off")
+        ax.text(
+          0.5,
+          0.5,
+          f"{source}\n(no transition\nto itself)",
+          ha="center",
+          va="center",
+          fontsize=8,
+          color="#777777",
+          transform=ax.transAxes,
+        )
         continue
-      ax.imshow(tables.quality[m, :, n, :], cmap="viridis", extent=_extent(tables), aspect="auto")
+      image = ax.imshow(
+        tables.quality[m, :, n, :],
+        cmap="viridis",
+        norm=norm,
+        extent=_extent(tables),
+        aspect="auto",
+        interpolation="nearest",
+      )
       i, j = best_cell(tables, m, n)
       ax.plot(
         j / tables.destination_cells,
@@ -108,8 +163,19 @@ def plot_all_pairs(tables, path):
         markeredgecolor="white",
       )
       ax.set_title(f"{source} → {destination}", fontsize=9)
-  figure.suptitle("Q[m, φ, n, ω] of every pair (rows: source, columns: destination)")
-  figure.tight_layout()
+      ax.set_xticks(ticks)
+      ax.set_yticks(ticks)
+      ax.tick_params(labelsize=7)
+      ax.set_xlabel("destination phase ω", fontsize=8)
+      ax.set_ylabel("source phase φ", fontsize=8)
+  figure.suptitle(
+    "Q[m, φ, n, ω] of every pair (rows: source m, columns: destination n); one colour scale; "
+    "red star: argmax Q",
+    fontsize=10,
+  )
+  figure.tight_layout(rect=(0, 0, 0.9, 1))
+  bar_axis = figure.add_axes((0.92, 0.12, 0.02, 0.74))
+  figure.colorbar(image, cax=bar_axis, label="quality Q = ψ·Γ")
   figure.savefig(path, dpi=100)
   plt.close(figure)
 

@@ -90,6 +90,21 @@ def test_quick_run_writes_a_traceable_table(tmp_path):
   assert "| TMT | T+C+J |" in text and "(155.96)" in text and "Forgetting" in text
 
 
+def test_the_figure_tells_a_zero_bar_from_a_missing_one(tmp_path):
+  """Redrawn from the committed compare.json, with one cell planted missing."""
+  committed = os.path.join(os.path.dirname(compare.__file__), "results", "compare", "compare.json")
+  result = json.loads(open(committed).read())
+  result["results"]["gating"]["trot+canter+jump"]["pairs"]["jump:trot"]["success_rate"] = None
+  planted = tmp_path / "compare.json"
+  planted.write_text(json.dumps(result))
+  path, notes = compare.replot(str(planted))
+  assert path == str(tmp_path / "compare.png") and os.path.getsize(path) > 0
+  assert ("gating", "trot+canter+jump", "jump:trot", "n/a") in notes
+  # Motion Imitation's T->J and C->J: measured, none succeeded.
+  zeros = {(s, pair) for s, _, pair, note in notes if note == "0.00"}
+  assert zeros == {("imitation", "trot:jump"), ("imitation", "canter:jump")}
+
+
 def test_bad_input_is_a_clear_error(tmp_path):
   with pytest.raises(ValueError, match="unknown strategies"):
     compare.parse_strategies(["tmt", "dagger"])

@@ -74,7 +74,7 @@ def test_jump_plans_reports_every_plan_and_plots_it(tmp_path):
     "app.run(jump_plans.main)\n"
   )
   out, plot = tmp_path / "plans.json", tmp_path / "plans.png"
-  run("-c", program, f"--json_out={out}", f"--plot_out={plot}", "--hole_widths=0.4")
+  run("-c", program, f"--json_out={out}", f"--plot_out={plot}", "--hole_widths=0.4", "--cache_dir=")
   result = json.loads(out.read_text())
   assert len(result["plans"]) >= 2
   for row in result["plans"]:
@@ -83,3 +83,4 @@ def test_jump_plans_reports_every_plan_and_plots_it(tmp_path):
     assert abs(row["widest_clearable_hole_m"] - (widest_gap - result["allowance_m"])) < 2e-3
   assert set(result["plan_per_hole"]) == {"0.4"}
   assert plot.stat().st_size > 0
+
