@@ -123,7 +123,11 @@ def plot_all_pairs(tables, path):
   and labels on the outer axes, and each pair's chosen transition starred."""
   count = len(tables.vocabulary)
   figure, axes = plt.subplots(
-    count, count, figsize=(2.7 * count + 1.2, 2.5 * count + 0.6), squeeze=False
+    count,
+    count,
+    figsize=(2.7 * count + 1.4, 2.5 * count + 0.9),
+    squeeze=False,
+    layout="constrained",
   )
   top = float(np.nanmax(tables.quality))  # the diagonal is all zeros: no effect on the top
   norm = matplotlib.colors.Normalize(vmin=0.0, vmax=top if top > 0 else 1.0)
@@ -169,13 +173,11 @@ def plot_all_pairs(tables, path):
       ax.set_xlabel("destination phase ω", fontsize=8)
       ax.set_ylabel("source phase φ", fontsize=8)
   figure.suptitle(
-    "Q[m, φ, n, ω] of every pair (rows: source m, columns: destination n); one colour scale; "
-    "red star: argmax Q",
+    "Q[m, φ, n, ω] of every pair, on one colour scale\n"
+    "(rows: source m, columns: destination n; red star: argmax Q)",
     fontsize=10,
   )
-  figure.tight_layout(rect=(0, 0, 0.9, 1))
-  bar_axis = figure.add_axes((0.92, 0.12, 0.02, 0.74))
-  figure.colorbar(image, cax=bar_axis, label="quality Q = ψ·Γ")
+  figure.colorbar(image, ax=axes, fraction=0.04, pad=0.02, label="quality Q = ψ·Γ")
   figure.savefig(path, dpi=100)
   plt.close(figure)
 
