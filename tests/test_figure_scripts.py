@@ -83,4 +83,3 @@ def test_jump_plans_reports_every_plan_and_plots_it(tmp_path):
     assert abs(row["widest_clearable_hole_m"] - (widest_gap - result["allowance_m"])) < 2e-3
   assert set(result["plan_per_hole"]) == {"0.4"}
   assert plot.stat().st_size > 0
-

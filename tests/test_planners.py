@@ -147,7 +147,12 @@ def test_footprint_is_measured_in_simulation(controller):
   window = planners.HoleJumpPlanner.jump_window.fget(
     types.SimpleNamespace(lift_phase=planners.flight_of(motions.get("jump"))[0])
   )
+  before = (list(controller.switches), controller.steps, dict(controller._arrived))
+  random_state = controller.rng.bit_generator.state
   footprint = planners.measure_jump_footprint(controller, omega_range=window, cells=4, worlds=16)
+  # The controller is as it was: a cached footprint and a measured one leave it alike.
+  assert (controller.switches, controller.steps, controller._arrived) == before
+  assert controller.rng.bit_generator.state == random_state and not controller.pending
   assert footprint.trials.sum() == 16 and footprint.cells == 4
   assert np.all((footprint.alive >= 0) & (footprint.alive <= 1))
   flown = np.isfinite(footprint.takeoff)
