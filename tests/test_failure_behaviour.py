@@ -326,6 +326,7 @@ USAGE = [
   (KE, ["--vocab="], r"--vocab takes two or more distinct motions .*got \(\)"),
   (KE, ["--vocab=trot,gallop"], r"--vocab: unknown motions \['gallop'\]"),
   (KE, ["--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
+  (KE, ["--cache_dir={file}/c"], r"--cache_dir=.*: cannot write there"),
   (KE, ["--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz; build it with"),
   # demo (defects 7, 13)
   (DM, ["--play="], r"--play needs at least one motion \(a registered name or a \.npz clip\)"),
@@ -338,6 +339,7 @@ USAGE = [
   (DM, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (DM, ["--out={file}/demo"], r"--out=.*: cannot write there"),
   (DM, ["--task=hole_jump", "--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
+  (DM, ["--task=hole_jump", "--cache_dir={file}/c"], r"--cache_dir=.*: cannot write there"),
   (DM, ["--task=hole_jump", "--hole_width=nan"], r"--task=hole_jump: --hole_width must be in"),
   # benchmarks.compare (defects 7, 8, 13)
   (CP, ["--trials=-1"], r"--trials must be an integer >= 1"),

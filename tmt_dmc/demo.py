@@ -257,6 +257,8 @@ def check_flags():
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   utils.check_writable(FLAGS.out, "--out", folder=True, **usage)
+  if FLAGS.cache_dir:
+    utils.check_writable(FLAGS.cache_dir, "--cache_dir", folder=True, **usage)
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)
 

@@ -62,6 +62,8 @@ def check_flags():
     raise app.UsageError(str(error)) from error
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)
+  if FLAGS.cache_dir:
+    utils.check_writable(FLAGS.cache_dir, "--cache_dir", folder=True, **usage)
   return entry, vocabulary, options
 
 

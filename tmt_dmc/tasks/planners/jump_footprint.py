@@ -414,7 +414,10 @@ def footprint_of(
       progress=progress,
     )
     if path:
-      save_cached(path, footprint, key)
+      try:
+        save_cached(path, footprint, key)
+      except OSError as error:  # a full or read-only disk costs the next run, not this one
+        logging.warning("could not keep the jump footprint in %s: %s", path, error)
   else:
     logging.info("jump footprint read from %s", path)
   _FOOTPRINTS[memo] = footprint
