@@ -88,7 +88,10 @@ def test_demo_refuses_an_unknown_camera_before_the_episode(tmp_path):
   from absl import app, flags
 
   flags.FLAGS.mark_as_parsed()
-  with flagsaver.flagsaver(task="hole_jump", out=str(tmp_path), camera="walker/front"):
+  out, cache = tmp_path / "out", tmp_path / "cache"
+  with flagsaver.flagsaver(
+    task="hole_jump", out=str(out), cache_dir=str(cache), camera="walker/front"
+  ):
     with pytest.raises(app.UsageError, match="no camera 'walker/front'.*top_camera"):
       demo.main([])
-  assert not list(tmp_path.iterdir())
+  assert not list(out.iterdir()) and not list(cache.iterdir())

@@ -196,9 +196,9 @@ BASE = {
     "--out={tmp}/t.npz",
   ],
   TV: ["--vocab=trot,canter", "--trials=1", "--num_worlds=2", "--selection=random"],
-  KE: ["--episodes=1", "--hole_width=0.2"],
+  KE: ["--episodes=1", "--hole_width=0.2", "--cache_dir={tmp}/cache"],
   DM: ["--task=motions", "--play=trot", "--key_poses=1", "--cycles=1", "--width=32"]
-  + ["--height=24", "--out={tmp}/demo"],
+  + ["--height=24", "--out={tmp}/demo", "--cache_dir={tmp}/cache"],
   CP: ["--quick", "--trials=1", "--strategies=value_function", "--vocab_schedule=trot+canter"]
   + ["--steady_worlds=4", "--num_worlds=4", "--noprogress", "--out={tmp}/compare"],
   PT: ["--vocab=trot,canter", "--out={tmp}/plots"],
