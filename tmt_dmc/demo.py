@@ -186,21 +186,24 @@ def run_task(task, stage=None):
     raise app.UsageError(str(error)) from error
   runner = ComposerRunner(env)
   planner = entry.planner(controller, runner)
-  jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
   stage(
     f"playing the episode ({env.task.describe()}), rendering {FLAGS.width}x{FLAGS.height} at "
     f"{FLAGS.fps} fps from {FLAGS.camera}; on its first plan the planner measures what it "
     "needs of the templates, unless "
     + (f"kept in {FLAGS.cache_dir} already" if FLAGS.cache_dir else "--cache_dir is given")
   )
-  result = planners.run_episode(
-    env,
-    controller,
-    planner,
-    render=(FLAGS.height, FLAGS.width, FLAGS.camera),
-    fps=FLAGS.fps,
-    progress=f"{task} episode",
-  )
+  before = jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
+  try:
+    result = planners.run_episode(
+      env,
+      controller,
+      planner,
+      render=(FLAGS.height, FLAGS.width, FLAGS.camera),
+      fps=FLAGS.fps,
+      progress=f"{task} episode",
+    )
+  finally:  # the process's setting as it was, for a caller that goes on (a test)
+    jump_footprint.use_cache_dir(before)
   landmarks, detail = env.task.landmarks(), env.task.describe()
   env.close()
   metrics = result["metrics"]
