@@ -202,9 +202,9 @@ BASE = {
   ],
   TX: ["--extend={tiny}", "--out={tmp}/grown.npz"],  # its grid and worlds are the file's
   TV: ["--vocab=trot,canter", "--trials=1", "--num_worlds=2", "--selection=random"],
-  KE: ["--episodes=1", "--hole_width=0.2"],
+  KE: ["--episodes=1", "--hole_width=0.2", "--cache_dir={tmp}/cache"],
   DM: ["--task=motions", "--play=trot", "--key_poses=1", "--cycles=1", "--width=32"]
-  + ["--height=24", "--out={tmp}/demo"],
+  + ["--height=24", "--out={tmp}/demo", "--cache_dir={tmp}/cache"],
   CP: ["--quick", "--trials=1", "--strategies=value_function", "--vocab_schedule=trot+canter"]
   + ["--steady_worlds=4", "--num_worlds=4", "--noprogress", "--out={tmp}/compare"],
   PT: ["--vocab=trot,canter", "--out={tmp}/plots"],
@@ -349,6 +349,7 @@ USAGE = [
   (KE, ["--vocab="], r"--vocab takes two or more distinct motions .*got \(\)"),
   (KE, ["--vocab=trot,gallop"], r"--vocab: unknown motions \['gallop'\]"),
   (KE, ["--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
+  (KE, ["--cache_dir={file}/c"], r"--cache_dir=.*: cannot write there"),
   (KE, ["--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz; build it with"),
   # demo (defects 7, 13)
   (DM, ["--play="], r"--play needs at least one motion \(a registered name or a \.npz clip\)"),
@@ -361,6 +362,7 @@ USAGE = [
   (DM, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (DM, ["--out={file}/demo"], r"--out=.*: cannot write there"),
   (DM, ["--task=hole_jump", "--json_out={file}/x.json"], r"--json_out=.*: cannot write there"),
+  (DM, ["--task=hole_jump", "--cache_dir={file}/c"], r"--cache_dir=.*: cannot write there"),
   (DM, ["--task=hole_jump", "--hole_width=nan"], r"--task=hole_jump: --hole_width must be in"),
   # benchmarks.compare (defects 7, 8, 13)
   (CP, ["--trials=-1"], r"--trials must be an integer >= 1"),

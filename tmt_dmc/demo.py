@@ -9,11 +9,16 @@ row a motion, one column a phase), and `motions.mp4`, two cycles of each motion 
 the walker with its reference root motion.
 
 `--task=hole_jump` (or `goal_reach`, or any registered task with a planner) runs the
-unified controller (shipped templates and tensor of the task's vocabulary) with the task's
-planner, prints the outcome (success, time, transitions), and writes `<task>.mp4`,
-`<task>_timeline.png` (the active motion, its phase and the switch points) and the outcome
-as JSON (`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults
-the task's own.
+unified controller (shipped templates and tensor of the task's vocabulary, or
+`--controller`) with the task's planner, prints the outcome (success, time, transitions),
+and writes `<task>.mp4` (from `--camera`, at `--fps` in real time), `<task>_timeline.png`
+(the active motion, its phase and the switch points) and the outcome as JSON
+(`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults the
+task's own.
+
+Each stage is printed as it starts, with the seconds elapsed; the planner's measurements
+of the templates (the hole jump's footprints, a minute or two) show a bar and are kept in
+`--cache_dir` for the next run.
 """
 
 import json
@@ -21,11 +26,11 @@ import os
 
 import numpy as np
 from absl import app, flags
-from tqdm import tqdm
 
-from tmt_dmc import motions, render, tasks, utils
+from tmt_dmc import motions, progress, render, tasks, utils
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.sim.physics import ModelIndex, build_model
+from tmt_dmc.tasks.planners import jump_footprint
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string(
@@ -45,11 +50,17 @@ flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
 flags.DEFINE_integer("width", 320, "Frame width.")
 flags.DEFINE_integer("height", 240, "Frame height.")
-flags.DEFINE_integer("fps", 30, "Video frames per second.")
-flags.DEFINE_string("camera", "walker/side", "Camera to render from.")
+flags.DEFINE_integer("fps", 30, "Video frames per second (of simulated time: real time).")
+flags.DEFINE_string(
+  "camera",
+  "walker/side",
+  "Camera to render from; every task has walker/side, walker/back, walker/egocentric and "
+  "top_camera.",
+)
 flags.DEFINE_string(
   "controller", None, "A saved unified controller (UnifiedController.save) to drive the task."
 )
+flags.DEFINE_string("cache_dir", jump_footprint.DEFAULT_CACHE_DIR, jump_footprint.CACHE_DIR_HELP)
 tasks.define_flags()
 
 
@@ -64,6 +75,7 @@ class MotionPlayer:
   def _model(self, character):
     if character not in self._models:
       physics, walker, _ = build_model(character=character)
+      render.check_camera(physics, self.camera)
       self._models[character] = (physics, ModelIndex.from_physics(physics, walker, character))
     return self._models[character]
 
@@ -103,46 +115,104 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
   bottom.plot(timeline["time"], timeline["phase"], ".", markersize=2, color="#1f5f8b")
   bottom.set_ylabel("phase")
   bottom.set_xlabel("time (s)")
+  end_time = timeline["time"][-1] if timeline["time"] else 1.0
   for when, source, destination, _ in transitions:
     for ax in (top, bottom):
       ax.axvline(when, color="red", linewidth=0.8, alpha=0.6)
-    top.annotate(f"{source}→{destination}", (when, len(names) - 0.6), fontsize=7, rotation=90)
+    # Inside the axes, beside the line: on its left near the right edge, where it would clip.
+    left = when > 0.85 * end_time
+    top.annotate(
+      f"{source}→{destination} at {when:.2f} s",
+      (when, 0.5),
+      xycoords=("data", "axes fraction"),
+      xytext=(-3 if left else 3, 0),
+      textcoords="offset points",
+      ha="right" if left else "left",
+      va="center",
+      fontsize=7,
+      rotation=90,
+      color="#a01010",
+      bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 0.5},
+    )
   for start, end, label in spans:
     for ax in (top, bottom):
       ax.axvspan(start, end, color="#444444", alpha=0.15, linewidth=0)
-    top.annotate(label, (end, 0.05), xycoords=("data", "axes fraction"), fontsize=7)
+    top.annotate(
+      label,
+      (end, 0.05),
+      xycoords=("data", "axes fraction"),
+      xytext=(2, 0),
+      textcoords="offset points",
+      fontsize=7,
+    )
+  top.set_ylim(-0.4, len(names) - 0.6)
   figure.tight_layout()
   figure.savefig(path, dpi=110)
   plt.close(figure)
 
 
-def run_task(task):
-  # Loaded here: the motion gallery needs no templates or tensor.
-  from tmt_dmc.tasks import episodes, planners
-  from tmt_dmc.unified import ComposerRunner, make_controller
+def _controller(entry, stage):
+  """The unified controller of the task's vocabulary: `--controller`, or the shipped one."""
+  from tmt_dmc.unified import make_controller
 
-  render.check_gl()
-  entry = episodes.planned_task(task)
+  vocabulary = ", ".join(entry.vocabulary)
   if FLAGS.controller:
     from tmt_dmc import artifact
 
-    controller = artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
-  else:
-    controller = make_controller(entry.vocabulary)
+    stage(f"loading the controller {FLAGS.controller} ({vocabulary})")
+    return artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
+  stage(f"loading the shipped templates and tensor ({vocabulary})")
+  return make_controller(entry.vocabulary)
+
+
+def run_task(task, stage=None):
+  """Plays one episode of `task` with its planner; writes its video, timeline and outcome.
+  stage: a `progress.Stages` to report each stage to."""
+  # Loaded here: the motion gallery needs no templates or tensor.
+  from tmt_dmc.tasks import episodes, planners
+  from tmt_dmc.unified import ComposerRunner
+
+  stage = stage or progress.Stages()
+  render.check_gl()
+  entry = episodes.planned_task(task)
+  controller = _controller(entry, stage)
   options = tasks.options_from_flags(entry)
+  stage(f"building the task {task} (seed {FLAGS.seed})")
   env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)
+  try:
+    render.check_camera(env.physics, FLAGS.camera)
+  except ValueError as error:
+    env.close()
+    raise app.UsageError(str(error)) from error
   runner = ComposerRunner(env)
   planner = entry.planner(controller, runner)
-  result = planners.run_episode(
-    env, controller, planner, render=(FLAGS.height, FLAGS.width, "walker/side")
+  stage(
+    f"playing the episode ({env.task.describe()}), rendering {FLAGS.width}x{FLAGS.height} at "
+    f"{FLAGS.fps} fps from {FLAGS.camera}; on its first plan the planner measures what it "
+    "needs of the templates, unless "
+    + (f"kept in {FLAGS.cache_dir} already" if FLAGS.cache_dir else "--cache_dir is given")
   )
+  before = jump_footprint.use_cache_dir(FLAGS.cache_dir or None)
+  try:
+    result = planners.run_episode(
+      env,
+      controller,
+      planner,
+      render=(FLAGS.height, FLAGS.width, FLAGS.camera),
+      fps=FLAGS.fps,
+      progress=f"{task} episode",
+    )
+  finally:  # the process's setting as it was, for a caller that goes on (a test)
+    jump_footprint.use_cache_dir(before)
   landmarks, detail = env.task.landmarks(), env.task.describe()
   env.close()
   metrics = result["metrics"]
   os.makedirs(FLAGS.out, exist_ok=True)
   video = os.path.join(FLAGS.out, f"{task}.mp4")
-  render.save_video(video, result["frames"], fps=40)
+  stage(f"writing the video {video} ({len(result['frames'])} frames)")
+  render.save_video(video, result["frames"], fps=FLAGS.fps)
   plot = os.path.join(FLAGS.out, f"{task}_timeline.png")
+  stage(f"drawing the timeline {plot}")
   outcome = "success" if metrics["success"] else ("fell" if metrics["fallen"] else "timed out")
   # When the torso was above each landmark (each hole): the crossing, against the switches.
   spans = []
@@ -167,6 +237,7 @@ def run_task(task):
     "video": video,
     "timeline": plot,
   }
+  stage("done")
   print(json.dumps(summary, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, summary)
@@ -189,22 +260,32 @@ def check_flags():
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   utils.check_writable(FLAGS.out, "--out", folder=True, **usage)
+  if FLAGS.cache_dir:
+    utils.check_writable(FLAGS.cache_dir, "--cache_dir", folder=True, **usage)
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)
 
 
 def main(argv):
   del argv
+  stage = progress.Stages()
+  stage(f"checking the flags (--task={FLAGS.task})")
   check_flags()
   if FLAGS.task != "motions":
-    run_task(FLAGS.task)
+    run_task(FLAGS.task, stage)
     return
+  run_gallery(stage)
+
+
+def run_gallery(stage):
+  """--task=motions: the contact sheet and the video of the motions of `--play`."""
   chosen = [motions.get(name) for name in motions.names_from_flag(FLAGS.play, "--play")]
   os.makedirs(FLAGS.out, exist_ok=True)
   player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
   try:
+    stage(f"posing {len(chosen)} motions for the contact sheet")
     rows, labels = [], []
-    for motion in tqdm(chosen, desc="key poses"):
+    for motion in progress.bar(chosen, "motions", "key poses, a motion at a time"):
       phases = np.arange(FLAGS.key_poses) / FLAGS.key_poses
       row = [
         render.label(player.frame(motion, p * motion.period), f"phase {p:.2f}") for p in phases
@@ -214,13 +295,15 @@ def main(argv):
     sheet_path = os.path.join(FLAGS.out, "motions.png")
     render.save_image(sheet_path, render.contact_sheet(rows, labels))
 
+    stage(f"playing {len(chosen)} motions for the video, {FLAGS.cycles} cycles each")
     frames = []
-    for motion in tqdm(chosen, desc="video"):
+    for motion in progress.bar(chosen, "motions", "video, a motion at a time"):
       count = max(2, round(FLAGS.cycles * motion.period * FLAGS.fps))
       for i in range(count):
         frame = player.frame(motion, i / FLAGS.fps)
         frames.append(render.label(frame, f"{motion.name}  t={i / FLAGS.fps:.2f} s"))
     video_path = os.path.join(FLAGS.out, "motions.mp4")
+    stage(f"writing the video {video_path} ({len(frames)} frames)")
     render.save_video(video_path, frames, fps=FLAGS.fps)
   finally:
     player.close()
@@ -230,6 +313,7 @@ def main(argv):
     "motions": FLAGS.play,
     "frames": len(frames),
   }
+  stage("done")
   print(json.dumps(summary, indent=2))
 
 
