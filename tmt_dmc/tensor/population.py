@@ -23,9 +23,8 @@ import typing
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from tmt_dmc import motions, utils
+from tmt_dmc import motions, progress, utils
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor import storage, transitions
@@ -186,11 +185,14 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once, plan=
   todo = [k for k, chunk in enumerate(chunks) if not tensor.filled[tuple(chunk.T)].all()]
   if config.max_chunks is not None:
     todo = todo[: config.max_chunks]
-  bar = tqdm(
-    total=len(chunks),
-    initial=len(chunks) - len(todo),
+  # The total is what this run will do (--max_chunks cuts it), on top of what is done.
+  done = sum(1 for chunk in chunks if tensor.filled[tuple(chunk.T)].all())
+  bar = progress.bar(
+    total=done + len(todo),
+    initial=done,
     unit="chunk",
-    desc="populating",
+    label=f"populating {'+'.join(vocabulary)}",
+    counts=f"chunks of {num_worlds} transitions",
     disable=not config.progress,
   )
 
