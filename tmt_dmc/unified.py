@@ -11,9 +11,12 @@ newer request replaces a pending one; `cancel` drops it.
 
 `selection="value"` is the paper's Value Function strategy (after DeepMimic), which needs
 no tensor: at every step of a pending request it evaluates the destination template's
-value V_n(s, omega) of the current state at `VALUE_PHASES` destination phases, and
-switches at the best omega as soon as that value reaches `value_threshold` (at once when
-the threshold is None), or when `max_wait_s` has passed.
+value V_n(s, omega) of the current state at `VALUE_PHASES` destination phases. The value
+regulates when to switch as well as where: once a whole source cycle has been watched
+since the request, the switch fires at the best omega at the first step whose best value
+is at least `value_ratio` (`VALUE_RATIO`) of its maximum over the last source cycle (and at
+least `value_threshold` where given), or when `max_wait_s` has passed, TMT's own longest
+wait. `value_ratio=0` switches at once, at the best omega of the request's step.
 
 It drives any runner with the `SwitchingWorlds` interface (`active`, `phase`, `names`,
 `periods`, `control_timestep`, `observe`, `switch`, `groups`), batched or one Composer
@@ -32,14 +35,25 @@ from tmt_dmc import templates as template_library
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import directive_range
 from tmt_dmc.tensor import queries, storage
+from tmt_dmc.tensor.quality import (
+  ALPHAS,
+  DEFAULT_ALPHA,
+  VARIANCE_OVER,
+  Preferences,
+  speed_bin,
+  speed_weights,
+)
 from tmt_dmc.tensor.quality import SELECTIONS as TABLE_SELECTIONS
-from tmt_dmc.tensor.quality import Preferences, speed_bin, speed_weights
 from tmt_dmc.tensor.quality import quality as compute_quality
 
 # The quality tables' selections, then the two that need no tensor.
 SELECTIONS = TABLE_SELECTIONS + ("random", "value")
 # Destination phases the value-function strategy compares at each step.
 VALUE_PHASES = 24
+# The value-function strategy's timing (`UnifiedOptions.value_ratio`): switch once the best
+# V_n(s, omega) reaches this fraction of its maximum over the last source cycle. Chosen on
+# seed 0 (`benchmarks/results/tensor/value_ratio_seed0.json`).
+VALUE_RATIO = 0.95
 # `make_controller`'s vocabulary unless told: the hole jump's.
 DEFAULT_VOCABULARY = ("trot", "canter", "jump")
 
@@ -51,6 +65,7 @@ class Pending:
   destination_phase: float
   directive: np.ndarray
   score: float
+  values: list = dataclasses.field(default_factory=list)  # selection="value": best V per step
 
 
 def _speed_tables(tensor, options):
@@ -70,7 +85,13 @@ def _speed_tables(tensor, options):
   if isinstance(speed_bins, bool) or not isinstance(speed_bins, int) or speed_bins < 1:
     raise ValueError(f"speed_bins must be a positive integer; got {speed_bins!r}")
   return [
-    compute_quality(tensor, options.preferences, weights=weights)
+    compute_quality(
+      tensor,
+      options.preferences,
+      weights=weights,
+      alpha=options.alpha,
+      variance_over=options.variance_over,
+    )
     for weights in speed_weights(
       tensor, speed_bins, outside=float(options.speed_outside), reach=int(options.speed_reach)
     )
@@ -92,7 +113,20 @@ class UnifiedOptions:
   max_wait_s: float = 2.0
   """Longest wait for the chosen source phase."""
   value_threshold: float | None = None
-  """--selection=value: switch once V reaches this (None: at the best phase at once)."""
+  """--selection=value: switch only once the best V reaches this (None: no such floor)."""
+  value_ratio: float = VALUE_RATIO
+  """--selection=value: wait until the best V_n(s, omega) reaches this fraction, in [0, 1],
+  of its maximum over the last source cycle, watched from the request on (0: switch at
+  once, as before this option; either way within max_wait_s)."""
+  alpha: typing.Literal[ALPHAS] = DEFAULT_ALPHA
+  """Control accuracy α of Q: the sum of the control rewards over the first stable cycle
+  (the paper's) or their mean."""
+  variance_over: typing.Literal[VARIANCE_OVER] = "valid"
+  """ζ of ψ: the variance of Γ over the neighbourhood's valid samples, or its alive ones
+  only (the original release's)."""
+  alive_threshold: float | None = None
+  """Pick only cells whose neighbourhood is alive in more than this fraction of its samples
+  (the original release: 0.9), the best cell when none is within reach; None: no threshold."""
   route: bool = False
   """Follow multi-hop routes where they are more reliable."""
   route_max_s: float | None = None
@@ -138,14 +172,23 @@ class UnifiedController:
     _check_templates(templates)
     utils.check_finite("max_wait_s", options.max_wait_s, low=0.0)
     utils.check_finite("value_threshold", options.value_threshold, none=True)
+    utils.check_finite("value_ratio", options.value_ratio, 0.0, 1.0)
+    utils.check_finite("alive_threshold", options.alive_threshold, 0.0, 1.0, none=True)
     utils.check_finite("speed_outside", options.speed_outside, 0.0, 1.0)
     utils.check_count("speed_reach", options.speed_reach, minimum=0)
     if tables is None and selection not in ("random", "value"):
       if tensor is None:
         raise ValueError("a UnifiedController needs a transition tensor (or its quality tables)")
-      tables = compute_quality(tensor, preferences, verification=verification)
+      tables = compute_quality(
+        tensor,
+        preferences,
+        verification=verification,
+        alpha=options.alpha,
+        variance_over=options.variance_over,
+      )
     if selection in TABLE_SELECTIONS:
       tables.table(selection)  # fails now, naming what is missing, not at the first request
+      _check_definitions(tables, options)
       uncovered = [name for name in templates if name not in tables.vocabulary]
       if uncovered:
         raise ValueError(
@@ -160,6 +203,8 @@ class UnifiedController:
     self.selection = selection
     self.max_wait_s = float(options.max_wait_s)
     self.value_threshold = options.value_threshold
+    self.value_ratio = float(options.value_ratio)
+    self.alive_threshold = options.alive_threshold
     # Beyond the paper: with route=True a request whose direct transition is less
     # reliable than a chain through other motions follows that chain (`plan_route`),
     # playing each intermediate motion for a cycle before the next hop.
@@ -195,11 +240,21 @@ class UnifiedController:
     self.steps = 0
     self.switches = []  # (step, world, source, destination, source phase, destination phase)
 
-  def _table(self, destination_name=None, speed=None):
+  def _tables_for(self, destination_name=None, speed=None):
+    """The `QualityTables` a request is planned on: the speed bin's, or the one set."""
     if self.speed_tables is None or speed is None:
-      return self.tables.table(self.selection)
+      return self.tables
     b = speed_bin(speed, motion_library.get(destination_name), len(self.speed_tables))
-    return self.speed_tables[0 if b is None else int(b)].table(self.selection)
+    return self.speed_tables[0 if b is None else int(b)]
+
+  def _alive_enough(self, rows, tables, src, cells, dst):
+    """`rows` without the cells whose neighbourhood alive fraction η(δ) is at most
+    `alive_threshold` (the original release's pick), unless that leaves none within reach."""
+    if self.alive_threshold is None:
+      return rows
+    alive = tables.alive_fraction[src, cells, dst, :]
+    kept = np.where(alive > self.alive_threshold, rows, -np.inf)
+    return kept if np.any(kept > -np.inf) else rows
 
   def plan(self, runner, world, destination, omega_range=None, waits=None, speed=None):
     """(steps to wait, destination phase, score) for switching `world` to `destination`.
@@ -216,7 +271,8 @@ class UnifiedController:
     if self.selection == "value":
       # Decided step by step in `_fire`; the wait is only an upper bound here.
       return int(self.max_wait_s / runner.control_timestep), 0.0, 0.0
-    table = self._table(runner.names[destination], speed)
+    tables = self._tables_for(runner.names[destination], speed)
+    table = tables.table(self.selection)
     src = self.tables.index(runner.names[source])
     dst = self.tables.index(runner.names[destination])
     step_phase = runner.control_timestep / runner.periods[source]
@@ -239,6 +295,7 @@ class UnifiedController:
       low, high = omega_range
       inside = ((omegas - low) % 1.0) <= ((high - low) % 1.0)
       rows = np.where(inside[None, :], rows, -np.inf)
+    rows = self._alive_enough(rows, tables, src, cells, dst)
     best_cell = rows.argmax(axis=1)
     best = rows[np.arange(len(rows)), best_cell]
     wait = int(np.argmax(best >= best.max()))  # the earliest of the best
@@ -364,22 +421,47 @@ class UnifiedController:
 
     return policies.ComposerPolicy(self, env)
 
-  def _value_choices(self, runner, observation):
-    """Switches value-strategy requests whose best V_n(s, omega) is good enough now."""
+  def _best_values(self, runner, observation, worlds):
+    """(best V_n(s, omega), its omega) of each pending world in `worlds` (its destination's
+    value of the current state at `VALUE_PHASES` destination phases), batched per
+    destination."""
     omegas = np.arange(VALUE_PHASES) / VALUE_PHASES
     angle = 2.0 * np.pi * omegas
-    for world, pending in self.pending.items():
-      template = self.templates[runner.names[pending.destination]]
-      rows = np.repeat(observation[world][None], VALUE_PHASES, axis=0)
-      rows[:, observations.SLICES["phase"]] = np.stack([np.sin(angle), np.cos(angle)], -1)
-      rows[:, observations.SLICES["directive"]] = pending.directive
-      values = template.value(rows)
-      best = int(np.argmax(values))
-      threshold = self.value_threshold
-      if threshold is None or values[best] >= threshold or pending.switch_step <= self.steps:
+    phase_rows = np.stack([np.sin(angle), np.cos(angle)], -1)
+    best, best_omega = np.zeros(len(worlds)), np.zeros(len(worlds))
+    destinations = np.array([self.pending[w].destination for w in worlds])
+    for destination in np.unique(destinations):
+      chosen = np.flatnonzero(destinations == destination)
+      rows = np.repeat(observation[[worlds[k] for k in chosen]], VALUE_PHASES, axis=0)
+      rows[:, observations.SLICES["phase"]] = np.tile(phase_rows, (len(chosen), 1))
+      directives = np.array([self.pending[worlds[k]].directive for k in chosen])
+      rows[:, observations.SLICES["directive"]] = np.repeat(directives, VALUE_PHASES, axis=0)
+      values = self.templates[runner.names[destination]].value(rows).reshape(len(chosen), -1)
+      best[chosen] = values.max(axis=1)
+      best_omega[chosen] = omegas[values.argmax(axis=1)]
+    return best, best_omega
+
+  def _value_choices(self, runner, observation):
+    """Switches value-strategy requests whose best V_n(s, omega) is good enough now: at
+    least `value_threshold`, and at least `value_ratio` of its maximum over the last source
+    cycle (a whole cycle watched since the request); at `max_wait_s` in any case."""
+    worlds = list(self.pending)
+    best, best_omega = self._best_values(runner, observation, worlds)
+    for world, value, omega in zip(worlds, best, best_omega, strict=True):
+      pending = self.pending[world]
+      pending.values.append(float(value))
+      ready = self.value_threshold is None or value >= self.value_threshold
+      if self.value_ratio > 0.0:
+        period = runner.periods[int(runner.active[world])]
+        cycle = max(1, int(round(period / runner.control_timestep)))
+        peak = max(pending.values[-cycle:])
+        # value_ratio of the peak (of a negative peak too: within (1 - ratio) |peak| of it).
+        floor = peak - (1.0 - self.value_ratio) * abs(peak)
+        ready &= len(pending.values) >= cycle and value >= floor
+      if ready or pending.switch_step <= self.steps:
         pending.switch_step = self.steps
-        pending.destination_phase = float(omegas[best])
-        pending.score = float(values[best])
+        pending.destination_phase = float(omega)
+        pending.score = float(value)
 
   def _fire(self, runner):
     if self.selection == "value" and self.pending:
@@ -492,6 +574,18 @@ def make_controller(vocabulary=DEFAULT_VOCABULARY, tensor_path=None, **options):
   loaded = {name: template_library.load(name) for name in vocabulary}
   tensor = storage.load_for(loaded, tensor_path)
   return UnifiedController(loaded, tensor, UnifiedOptions(**options))
+
+
+def _check_definitions(tables, options):
+  """Raises ValueError unless `tables` were computed with the α and ζ `options` ask for."""
+  asked = (options.alpha, options.variance_over)
+  given = (getattr(tables, "alpha", None), getattr(tables, "variance_over", None))
+  if given != asked:
+    raise ValueError(
+      f"the quality tables were computed with alpha={given[0]!r}, variance_over={given[1]!r}; "
+      f"the options ask for alpha={asked[0]!r}, variance_over={asked[1]!r}: compute them with "
+      "quality(tensor, alpha=..., variance_over=...) as the options say"
+    )
 
 
 def _check_templates(templates):

@@ -90,6 +90,8 @@ def check_flags():
     utils.check_finite(f"--{name}", FLAGS[name].value, 0.0, low_open=True, none=True, **usage)
   utils.check_finite("--delta", FLAGS.delta, 0.0, 1.0, high_open=True, none=True, **usage)
   utils.check_finite("--value_threshold", FLAGS.value_threshold, none=True, **usage)
+  utils.check_finite("--value_ratio", FLAGS.value_ratio, 0.0, 1.0, **usage)
+  utils.check_finite("--alive_threshold", FLAGS.alive_threshold, 0.0, 1.0, none=True, **usage)
   if FLAGS.json_out:
     utils.check_writable(FLAGS.json_out, "--json_out", **usage)
   return vocabulary, loaded
@@ -130,7 +132,14 @@ def main(argv):
   tables = None
   if FLAGS.selection in TABLE_SELECTIONS:
     try:
-      tables = compute_quality(tensor, preferences, delta=FLAGS.delta, verification=fresh)
+      tables = compute_quality(
+        tensor,
+        preferences,
+        delta=FLAGS.delta,
+        verification=fresh,
+        alpha=FLAGS.alpha,
+        variance_over=FLAGS.variance_over,
+      )
     except ValueError as error:
       raise app.UsageError(str(error)) from error
   # The speed bins' tables are computed with the preferences too.
@@ -160,6 +169,12 @@ def main(argv):
     "speed_bins": FLAGS.speed_bins,
     "speed_reach": FLAGS.speed_reach,
     "speed_outside": FLAGS.speed_outside,
+    "alpha": FLAGS.alpha,
+    "variance_over": FLAGS.variance_over,
+    "alive_threshold": FLAGS.alive_threshold,
+    "value_threshold": FLAGS.value_threshold,
+    "value_ratio": FLAGS.value_ratio,
+    "max_wait_s": FLAGS.max_wait_s,
     "trials": FLAGS.trials,
     "seed": FLAGS.seed,
     "steady_speed_bins": FLAGS.steady_speed_bins,

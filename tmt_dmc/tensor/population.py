@@ -26,9 +26,9 @@ import torch
 from tqdm import tqdm
 
 from tmt_dmc import motions, utils
-from tmt_dmc.sim.env import directive_range
+from tmt_dmc.sim.env import CONTROL_TIMESTEP, directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.tensor import storage, transitions
+from tmt_dmc.tensor import quality, storage, transitions
 from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 
@@ -137,6 +137,7 @@ def _resumed(path, hashes, config):
 
 def _empty(templates, vocabulary, hashes, config):
   """A new tensor of `config`'s grid, with the destinations' steady-state statistics."""
+  dt = CONTROL_TIMESTEP
   steady = transitions.steady_state(
     templates,
     vocabulary,
@@ -161,6 +162,16 @@ def _empty(templates, vocabulary, hashes, config):
       "horizon_s": config.horizon_s,
       "num_worlds": config.num_worlds,
       "steady_speed_bins": config.steady_speed_bins,
+      # What `accuracy` holds: each sample's mean control reward over its first stable
+      # cycle, and that window's steps per destination, so that the paper's sum
+      # (`quality(alpha="sum")`) is the mean times it.
+      quality.ACCURACY_KEY: {
+        "stored": "mean",
+        "window_steps": {
+          name: int(transitions.stable_window_steps(motions.get(name).period, dt))
+          for name in vocabulary
+        },
+      },
     },
   )
 

@@ -9,10 +9,20 @@ weights; w = (1, 1, 1) is the paper's Γ_w = η · α / e · exp(−Δt)):
 stabilized (Δt = NaN reads as an infinite duration). A cell's Γ is the mean over its
 valid (filled, non-diverged) repetitions.
 
+α is the paper's by default (`alpha="sum"`): the sum of the control rewards over the first
+stable cycle of the destination, as the original release's `np.sum(control_reward[cycles[0]:
+cycles[1]])`. The tensor stores each sample's mean over that window (`TransitionTensor`),
+and the window's length in steps is fixed per destination (`accuracy_window_steps`), so the
+sum is the mean times that length, recovered without repopulating; `alpha="mean"` uses the
+stored mean, as the project did before. For a pair the two differ by one factor L_n, so Γ
+scales by L_n and ζ by L_n²: with β fixed, the choice moves the argmax through ψ alone.
+
 The neighbourhood of a cell is the 2-D sub-tensor {m, φ ± δ, n, ω ± δ}: (2k + 1) × (2k + 1)
 cells, wrapping around in both phase axes since phases are cyclic. Over all valid
 samples (all repetitions) of the neighbourhood, η_w(δ) is the fraction alive and ζ_w(δ)
-the (population) variance of Γ; the stability and the quality are
+the (population) variance of Γ (`variance_over="valid"`; with `"alive"`, over the alive
+samples only, as the original release, where a fallen sample's Γ is NaN); the stability
+and the quality are
 
   ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)),   β = 0.015,
   Q_w = ψ_w(δ) · Γ_w.
@@ -47,6 +57,15 @@ from tmt_dmc.tensor.transition_tensor import _index
 
 BETA = 0.015
 SELECTIONS = ("quality", "outcome", "stability", "cautious", "verified")
+# α: the sum of the control rewards over the destination's first stable cycle (the paper's
+# and the original release's), or their mean (what the tensor stores per sample).
+ALPHAS = ("sum", "mean")
+DEFAULT_ALPHA = "mean"
+# ζ over the neighbourhood's valid samples (the project's) or its alive ones (the release's).
+VARIANCE_OVER = ("valid", "alive")
+# The tensor metadata key that says what its `accuracy` array holds: {"stored": "mean" or
+# "sum", "window_steps": {motion: steps of its first stable cycle}} (`population` writes it).
+ACCURACY_KEY = "accuracy"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,15 +98,16 @@ class QualityTables:
 
   Attributes:
     vocabulary, source_cells, destination_cells: the tensor's.
-    preferences, beta: what the tables were computed with.
+    preferences, beta: what the tables were computed with (and alpha, variance_over below).
     radius: (k along φ, k along ω), the neighbourhood's half-width in cells.
     samples: valid (filled, non-diverged) samples per cell.
     consolidated: Γ, the mean over the cell's valid samples (0 where none).
     cell_alive_fraction: the fraction of the cell's valid samples alive (0 where none).
     duration, effort, accuracy: means over the cell's alive, stabilized valid samples
-      (NaN where none).
+      (NaN where none); accuracy is α as `alpha` defines it.
     alive_fraction: η_w(δ), the fraction alive over the neighbourhood's valid samples.
-    variance: ζ_w(δ), the variance of Γ over the neighbourhood's valid samples.
+    variance: ζ_w(δ), the variance of Γ over the neighbourhood's valid samples (alive ones
+      with variance_over="alive").
     stability: ψ_w(δ) = η_w(δ) · exp(−β ζ_w(δ)); 0 where the cell has no valid sample.
     quality: Q_w = ψ_w(δ) · Γ_w.
     neighbourhood_consolidated: Γ̄_w(δ), Γ's mean over the neighbourhood's valid samples.
@@ -96,6 +116,7 @@ class QualityTables:
     verified: cells whose fresh samples the verification holds (all False without one).
     verified_consolidated: Γ_v, Γ's mean over a verified cell's fresh samples (NaN elsewhere).
     verified_quality: ψ_w(δ) · Γ_v on verified cells, Q_w elsewhere.
+    alpha, variance_over: the definitions of α and ζ the tables were computed with.
   """
 
   vocabulary: tuple
@@ -119,6 +140,8 @@ class QualityTables:
   verified: np.ndarray = None
   verified_consolidated: np.ndarray = None
   verified_quality: np.ndarray = None
+  alpha: str = "mean"
+  variance_over: str = "valid"
 
   def __post_init__(self):
     # Tables made without a verification: nothing verified, the verified quality is Q.
@@ -197,15 +220,68 @@ def neighbourhood_radius(delta, cells):
   return min(radius, (cells - 1) // 2)
 
 
-def consolidated_samples(tensor, preferences=None):
-  """Γ per sample, (M, P, M, Q, R): NaN where invalid, 0 where fallen or never stabilized."""
+def _alpha(alpha):
+  if alpha not in ALPHAS:
+    raise ValueError(f"alpha must be one of {ALPHAS} (over the first stable cycle); got {alpha!r}")
+  return alpha
+
+
+def _variance_over(variance_over):
+  if variance_over not in VARIANCE_OVER:
+    raise ValueError(
+      f"variance_over must be one of {VARIANCE_OVER} (ζ over the neighbourhood's valid or "
+      f"alive samples); got {variance_over!r}"
+    )
+  return variance_over
+
+
+def accuracy_window_steps(tensor):
+  """(M,) control steps of each destination's first stable cycle, the window of α.
+
+  Read from the tensor's metadata (`ACCURACY_KEY`) where population recorded it, else from
+  the registered motions as population computes it (`transitions.stable_window_steps` of
+  the motion's period at the control timestep): a tensor's templates are hash-checked on
+  loading, and with them the motions' periods.
+  """
+  recorded = (tensor.metadata.get(ACCURACY_KEY) or {}).get("window_steps")
+  if recorded is not None:
+    missing = [name for name in tensor.vocabulary if name not in recorded]
+    if missing:
+      raise ValueError(f"the tensor's metadata gives no accuracy window for {missing}")
+    return np.array([int(recorded[name]) for name in tensor.vocabulary], dtype=np.int64)
+  from tmt_dmc import motions
+  from tmt_dmc.sim.env import CONTROL_TIMESTEP
+  from tmt_dmc.tensor.transitions import stable_window_steps
+
+  periods = [motions.get(name).period for name in tensor.vocabulary]
+  return np.asarray(stable_window_steps(periods, CONTROL_TIMESTEP), dtype=np.int64)
+
+
+def accuracy_samples(tensor, alpha=DEFAULT_ALPHA):
+  """α per sample, (M, P, M, Q, R), as `alpha` defines it ("sum" or "mean" of the control
+  rewards over the first stable cycle), from what the tensor stores (its metadata says
+  which; a tensor that does not say stores the mean)."""
+  alpha = _alpha(alpha)
+  stored = (tensor.metadata.get(ACCURACY_KEY) or {}).get("stored", "mean")
+  if stored not in ALPHAS:
+    raise ValueError(f"the tensor's metadata says its accuracy is the {stored!r}, not {ALPHAS}")
+  if alpha == stored:
+    return tensor.accuracy
+  steps = accuracy_window_steps(tensor)[None, None, :, None, None].astype(np.float64)
+  return tensor.accuracy * steps if alpha == "sum" else tensor.accuracy / steps
+
+
+def consolidated_samples(tensor, preferences=None, alpha=DEFAULT_ALPHA):
+  """Γ per sample, (M, P, M, Q, R): NaN where invalid, 0 where fallen or never stabilized;
+  α as `alpha` defines it (`accuracy_samples`)."""
   preferences = _preferences(preferences)
   valid = tensor.valid
   stable = valid & tensor.alive & np.isfinite(tensor.duration)
+  accuracy = accuracy_samples(tensor, alpha)
   gamma = np.where(valid, 0.0, np.nan)
   with np.errstate(over="ignore"):
     gamma[stable] = (
-      tensor.accuracy[stable] ** preferences.accuracy
+      accuracy[stable] ** preferences.accuracy
       / tensor.effort[stable] ** preferences.effort
       * np.exp(-preferences.duration * tensor.duration[stable])
     )
@@ -258,10 +334,10 @@ def check_verification(tensor, verification):
     )
 
 
-def _verified(tensor, verification, preferences, stability, quality_table):
+def _verified(tensor, verification, preferences, stability, quality_table, alpha):
   """(verified, Γ_v, verified quality) of a checked verification."""
   check_verification(tensor, verification)
-  gamma = consolidated_samples(verification, preferences)
+  gamma = consolidated_samples(verification, preferences, alpha)
   verified = verification.filled.all(axis=-1)
   count = verification.valid.sum(axis=-1)
   mean = _ratio(np.where(verification.valid, gamma, 0.0).sum(axis=-1), count, 0.0)
@@ -350,9 +426,11 @@ def _sample_weights(tensor, weights):
   return weight, weight > 0.0
 
 
-def _cell_sums(tensor, gamma, weight, valid):
-  """Per-cell weighted sums of Γ (shifted by each pair's mean), alive counts and means."""
+def _cell_sums(tensor, gamma, weight, valid, accuracy):
+  """Per-cell weighted sums of Γ (shifted by each pair's mean), alive counts and means
+  (α's from `accuracy`, (M, P, M, Q, R)); Σ Γ and Σ Γ² also over the alive samples alone."""
   stable = valid & tensor.alive & np.isfinite(tensor.duration)
+  outcomes = {"duration": tensor.duration, "effort": tensor.effort, "accuracy": accuracy}
   # Shift Γ by each pair's mean before squaring: E[x²] − E[x]² then loses little precision.
   with np.errstate(invalid="ignore"):
     counts = valid.sum(axis=(1, 3, 4))
@@ -364,26 +442,46 @@ def _cell_sums(tensor, gamma, weight, valid):
   stable_weight = np.where(stable, weight, 0.0)
   stable_count = stable_weight.sum(axis=-1)
   means = {
-    name: _ratio(
-      (stable_weight * np.where(stable, getattr(tensor, name), 0.0)).sum(axis=-1),
-      stable_count,
-      np.nan,
-    )
-    for name in ("duration", "effort", "accuracy")
+    name: _ratio((stable_weight * np.where(stable, values, 0.0)).sum(axis=-1), stable_count, np.nan)
+    for name, values in outcomes.items()
   }
+  alive_weight = np.where(valid & tensor.alive, weight, 0.0)
   return {
     "shift": shift,
     "samples": samples,
     "alive": alive,
     "total": (weight * centred).sum(axis=-1),
     "squares": (weight * centred**2).sum(axis=-1),
+    "alive_total": (alive_weight * centred).sum(axis=-1),
+    "alive_squares": (alive_weight * centred**2).sum(axis=-1),
     "consolidated": _ratio((weight * np.where(valid, gamma, 0.0)).sum(axis=-1), samples, 0.0),
     "cell_alive_fraction": _ratio(alive, samples, 0.0),
     "means": means,
   }
 
 
-def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, weights=None):
+def _neighbourhood_variance(cells, window, near_samples, near_mean, variance_over):
+  """ζ_w(δ): the variance of Γ (shifted) over the neighbourhood's valid samples, or over its
+  alive ones alone (`variance_over="alive"`, the original release's)."""
+  if variance_over == "alive":
+    near_samples = window(cells["alive"])
+    near_mean = _ratio(window(cells["alive_total"]), near_samples, 0.0)
+    squares = window(cells["alive_squares"])
+  else:
+    squares = window(cells["squares"])
+  return np.maximum(_ratio(squares, near_samples, 0.0) - near_mean**2, 0.0)
+
+
+def quality(
+  tensor,
+  preferences=None,
+  beta=BETA,
+  delta=None,
+  verification=None,
+  weights=None,
+  alpha=DEFAULT_ALPHA,
+  variance_over="valid",
+):
   """Every quality table of `tensor`, vectorized (see the module docstring).
 
   Args:
@@ -396,19 +494,24 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     weights: optional (M, P, M, Q, R) weights >= 0 of the samples (beyond the paper, e.g.
       `speed_weights`): every mean, fraction and variance is then weighted by them, and a
       sample of weight 0 counts as absent. None: every sample weighs 1, the paper's.
+    alpha: α as the "sum" or the "mean" of the control rewards over the first stable
+      cycle (see the module docstring).
+    variance_over: ζ over the neighbourhood's "valid" samples, or its "alive" ones only
+      (the original release's).
 
   Returns:
     `QualityTables`.
   """
   preferences = _preferences(preferences)
   beta = _beta(beta)
+  alpha, variance_over = _alpha(alpha), _variance_over(variance_over)
   radius = (
     neighbourhood_radius(delta, tensor.source_cells),
     neighbourhood_radius(delta, tensor.destination_cells),
   )
-  gamma = consolidated_samples(tensor, preferences)
+  gamma = consolidated_samples(tensor, preferences, alpha)
   weight, valid = _sample_weights(tensor, weights)
-  cells = _cell_sums(tensor, gamma, weight, valid)
+  cells = _cell_sums(tensor, gamma, weight, valid, accuracy_samples(tensor, alpha))
 
   def window(values):
     return _cyclic_window_sum(_cyclic_window_sum(values, 1, radius[0]), 3, radius[1])
@@ -416,7 +519,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
   samples, shift, consolidated = cells["samples"], cells["shift"], cells["consolidated"]
   near_samples = window(samples)
   near_mean = _ratio(window(cells["total"]), near_samples, 0.0)
-  variance = np.maximum(_ratio(window(cells["squares"]), near_samples, 0.0) - near_mean**2, 0.0)
+  variance = _neighbourhood_variance(cells, window, near_samples, near_mean, variance_over)
   alive_fraction = _ratio(window(cells["alive"]), near_samples, 0.0)
   stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
   near_consolidated = np.where(near_samples > 0, near_mean + shift[..., 0], 0.0)
@@ -426,7 +529,7 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     verified = dict(
       zip(
         ("verified", "verified_consolidated", "verified_quality"),
-        _verified(tensor, verification, preferences, stability, stability * consolidated),
+        _verified(tensor, verification, preferences, stability, stability * consolidated, alpha),
         strict=True,
       )
     )
@@ -450,10 +553,20 @@ def quality(tensor, preferences=None, beta=BETA, delta=None, verification=None, 
     neighbourhood_consolidated=near_consolidated,
     cautious_quality=stability * np.minimum(consolidated, near_consolidated),
     **verified,
+    alpha=alpha,
+    variance_over=variance_over,
   )
 
 
-def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verification=None):
+def quality_reference(
+  tensor,
+  preferences=None,
+  beta=BETA,
+  delta=None,
+  verification=None,
+  alpha=DEFAULT_ALPHA,
+  variance_over="valid",
+):
   """`quality` by plain loops over cells, neighbours and repetitions: slow, obviously right.
 
   For the tests and the benchmark only (the original release filters its sample table
@@ -461,12 +574,15 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
   """
   preferences = _preferences(preferences)
   beta = _beta(beta)
+  alpha, variance_over = _alpha(alpha), _variance_over(variance_over)
   count, sources, _, destinations, _ = tensor.shape
   radius = (neighbourhood_radius(delta, sources), neighbourhood_radius(delta, destinations))
   lists = {
     name: getattr(tensor, name).tolist()
     for name in ("valid", "alive", "duration", "effort", "accuracy")
   }
+  lists["accuracy"] = _reference_accuracy(tensor, lists["accuracy"], alpha)
+  lists["variance_over"] = variance_over
   shape = (count, sources, count, destinations)
   tables = {
     name: np.zeros(shape)
@@ -491,7 +607,9 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
       )
   if verification is not None:
     tables.update(
-      _reference_verified(tensor, verification, preferences, tables["stability"], tables["quality"])
+      _reference_verified(
+        tensor, verification, preferences, tables["stability"], tables["quality"], alpha
+      )
     )
   return QualityTables(
     vocabulary=tensor.vocabulary,
@@ -502,7 +620,23 @@ def quality_reference(tensor, preferences=None, beta=BETA, delta=None, verificat
     radius=radius,
     samples=samples,
     **tables,
+    alpha=alpha,
+    variance_over=variance_over,
   )
+
+
+def _reference_accuracy(tensor, accuracy, alpha):
+  """The nested lists `accuracy` as α by `alpha`: each sample's stored value times (or over)
+  its destination's window, one by one."""
+  stored = (tensor.metadata.get(ACCURACY_KEY) or {}).get("stored", "mean")
+  if alpha == stored:
+    return accuracy
+  steps = accuracy_window_steps(tensor).tolist()
+  out = np.full(tensor.shape, np.nan).tolist()
+  for m, i, n, j, r in np.ndindex(tensor.shape):
+    value = accuracy[m][i][n][j][r]
+    out[m][i][n][j][r] = value * steps[n] if alpha == "sum" else value / steps[n]
+  return out
 
 
 def _reference_outcome(lists, preferences, index):
@@ -546,7 +680,11 @@ def _reference_cell(lists, shape, cell_index, radius, preferences, beta, tables)
   if not near_gammas:
     return len(cell)
   mean = sum(near_gammas) / len(near_gammas)
-  variance = sum((x - mean) ** 2 for x in near_gammas) / len(near_gammas)
+  spread = near_gammas
+  if lists["variance_over"] == "alive":
+    spread = [x for x, up in zip(near_gammas, near_alive, strict=True) if up]
+  centre = sum(spread) / len(spread) if spread else 0.0
+  variance = sum((x - centre) ** 2 for x in spread) / len(spread) if spread else 0.0
   alive_fraction = sum(near_alive) / len(near_alive)
   # An empty cell still has a neighbourhood, but no outcome to vouch for.
   stability = alive_fraction * math.exp(-beta * variance) if cell else 0.0
@@ -559,13 +697,14 @@ def _reference_cell(lists, shape, cell_index, radius, preferences, beta, tables)
   return len(cell)
 
 
-def _reference_verified(tensor, verification, preferences, stability, quality_table):
+def _reference_verified(tensor, verification, preferences, stability, quality_table, alpha):
   """The verified tables of `quality_reference`, by loops over the fresh samples."""
   check_verification(tensor, verification)
   fresh = {
     field: getattr(verification, field).tolist()
     for field in ("valid", "alive", "duration", "effort", "accuracy", "filled")
   }
+  fresh["accuracy"] = _reference_accuracy(verification, fresh["accuracy"], alpha)
   shape = stability.shape
   tables = {
     "verified": np.zeros(shape, dtype=bool),

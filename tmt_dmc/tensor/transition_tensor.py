@@ -11,7 +11,10 @@ template of n (started at phase ω_j of its reference). Arrays, shape (M, P, M, 
                    not alive, or alive but never stabilized.
   effort    float  e, the transition's summed joint torque over the destination's mean
                    effort per stable cycle (so > 0; 1 is "as hard as one plain cycle").
-  accuracy  float  α, the sum of control rewards over the first stable cycle (>= 0).
+  accuracy  float  α as stored: the *mean* control reward over the destination's first
+                   stable cycle (>= 0). The paper's α is their sum; the window is fixed
+                   per destination (metadata "accuracy", `quality.accuracy_window_steps`),
+                   so `quality(alpha="sum")` recovers the sum as the mean times it.
   filled    bool   the sample has been simulated.
 
 Optional (None in tensors built before it was recorded):
@@ -94,7 +97,8 @@ def check_outcomes(alive, diverged, duration, effort, accuracy, where="outcomes"
   bad = stable & ~(np.isfinite(accuracy) & (accuracy >= 0.0))
   if np.any(bad):
     raise ValueError(
-      f"{where}: accuracy must be finite and >= 0 (a sum of control rewards) for alive, "
+      f"{where}: accuracy must be finite and >= 0 (control rewards over the first stable "
+      "cycle) for alive, "
       f"stabilized samples; got {np.unique(accuracy[bad])[:5]}"
     )
 

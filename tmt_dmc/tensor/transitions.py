@@ -42,7 +42,9 @@ class Outcomes:
   stable: np.ndarray  # the destination stabilized within the horizon
   duration: np.ndarray  # Delta t, s: switch -> first stable cycle (NaN if never)
   effort: np.ndarray  # e: sum |torque| dt over the transition / destination's per cycle
-  accuracy: np.ndarray  # alpha: mean control reward over the first stable cycle
+  # alpha as stored: the mean control reward over the first stable cycle (the paper's
+  # sum is this times the window, `stable_window_steps`; `quality(alpha="sum")`)
+  accuracy: np.ndarray
   raw_effort: np.ndarray  # N m s, before normalization
   speed: np.ndarray = None  # the destination's forward-speed directive, m/s
 
