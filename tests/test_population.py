@@ -19,6 +19,7 @@ from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import TemplateController, checkpoint, ppo
 from tmt_dmc.tensor import population, storage, success, transitions
 from tmt_dmc.tensor.quality import quality
+from tmt_dmc.tensor.transition_tensor import TransitionTensor
 from tmt_dmc.unified import UnifiedController, UnifiedOptions
 
 VOCABULARY = ("stand", "sit")
@@ -58,6 +59,9 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path, populate
   loaded = storage.load(path, expected_templates={n: t.content_hash for n, t in templates.items()})
   np.testing.assert_array_equal(loaded.effort, whole.effort)
   assert set(loaded.metadata["steady_state"]) == set(VOCABULARY)
+  # What `accuracy` holds and over how many steps (stand and sit: 1 s of their 2 s cycles),
+  # so that quality(alpha="sum") is the mean times the window.
+  assert loaded.metadata["accuracy"] == {"stored": "mean", "window_steps": {"stand": 40, "sit": 40}}
   # Its cost adds up over the killed and the resumed run.
   assert loaded.metadata["population_wall_s"] > partial.metadata["population_wall_s"] > 0.0
 
@@ -240,11 +244,14 @@ def test_evaluation_reports_every_pair(templates):
   assert set(result) == {"stand:sit", "sit:stand"}
   for row in result.values():
     assert row["trials"] + row["invalid"] == 3
-    assert row["success_rate"] is None or 0.0 <= row["success_rate"] <= 1.0
     assert row["success_by_speed"] is None  # stand and sit hold still
-    # Every failed trial has exactly one reason.
-    failed = row["trials"] - round((row["success_rate"] or 0.0) * row["trials"])
-    assert sum(row["failures"].values()) == failed
+    # Every failed trial has exactly one reason, and the rate is the rest over the valid
+    # trials (the rule itself, on planted trials: tests/test_outcome_arithmetic.py).
+    succeeded = row["trials"] - sum(row["failures"].values())
+    if row["trials"] == 0:
+      assert row["success_rate"] is None and succeeded == 0
+    else:
+      assert row["success_rate"] == succeeded / row["trials"]
 
 
 def test_success_by_speed_splits_trials_over_the_destination_speed_range():
@@ -264,7 +271,9 @@ def test_success_by_speed_splits_trials_over_the_destination_speed_range():
 def test_value_strategy_switches_at_the_best_value(templates):
   from tmt_dmc.unified import VALUE_PHASES
 
-  controller = UnifiedController(templates, options=UnifiedOptions(selection="value", seed=0))
+  controller = UnifiedController(
+    templates, options=UnifiedOptions(selection="value", value_ratio=0.0, seed=0)
+  )
   worlds = SwitchingWorlds(VOCABULARY, 2, seed=0)
   worlds.reset_to_reference([0, 1], 0, 0.0)
   controller.request(worlds, [0, 1], "sit", directive=[0.0, 0.0])
@@ -289,6 +298,73 @@ def test_value_strategy_switches_at_the_best_value(templates):
   worlds.step(patient.act(worlds))
   assert worlds.names[worlds.active[0]] == "sit"
   worlds.close()
+
+
+def test_value_strategy_waits_for_its_peak_over_the_last_source_cycle(templates, monkeypatch):
+  """value_ratio: once a whole source cycle has been watched, switch at the first step whose
+  best V is within the ratio of the last cycle's maximum (planted values, a 10-step cycle)."""
+  cycle = [1.0, 2.0, 3.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  planted = cycle + [1.0, 2.0, 2.8, 3.0] + [1.0] * 40
+
+  def switch_step(ratio):
+    controller = UnifiedController(
+      templates, options=UnifiedOptions(selection="value", value_ratio=ratio, max_wait_s=1.0)
+    )
+    calls = iter(range(len(planted)))
+
+    def best_values(runner, observation, worlds):
+      k = next(calls)
+      return np.full(len(worlds), planted[k]), np.full(len(worlds), k / 100.0)
+
+    monkeypatch.setattr(controller, "_best_values", best_values)
+    worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+    worlds.periods = np.array([10 * worlds.control_timestep, 2.0])  # the stand's clock: 10 steps
+    worlds.reset_to_reference([0], 0, 0.0)
+    controller.request(worlds, [0], "sit", directive=[0.0, 0.0])
+    while not controller.switches:
+      worlds.step(controller.act(worlds))
+    worlds.close()
+    step, _, _, _, _, omega = controller.switches[0]
+    assert omega == step / 100.0  # the best omega of the step it fired at
+    return step
+
+  assert switch_step(0.0) == 0  # at once
+  # Step 12: the first cycle's 3.0 has left the window, and 2.8 is its new maximum.
+  assert switch_step(0.95) == 12
+  assert switch_step(1.0) == 12
+  # 0.5: the first step after a whole cycle whose value is at least half the peak (1.5).
+  assert switch_step(0.5) == 11
+  # Values halving at every step never come within 0.95 of the last cycle's peak: it
+  # switches at max_wait_s (40 steps) anyway.
+  planted[10:] = list(0.5 ** np.arange(len(planted) - 10))
+  assert switch_step(0.95) == 40
+
+
+def test_alive_threshold_picks_only_cells_whose_neighbourhood_is_alive_enough(templates):
+  # The tiny population's 2×2 grid, filled by hand: only the planted tables below count.
+  tensor = TransitionTensor.empty(VOCABULARY, 2, 2, 2)
+  for m, n in tensor.pairs():
+    tensor.set_samples(m, n, 0, 0, 0, alive=True, duration=0.1, effort=1.0, accuracy=1.0)
+  tables = quality(tensor)
+  tables.quality[:] = 0.0
+  tables.alive_fraction[:] = 0.5
+  tables.quality[0, 1, 1, 1] = 1.0  # the best Q, in a neighbourhood alive half the time
+  tables.quality[0, 0, 1, 0] = 0.5  # the next best, alive 0.95
+  tables.alive_fraction[0, 0, 1, 0] = 0.95
+  worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
+  picks = {}
+  for threshold in (None, 0.9, 0.96):
+    options = UnifiedOptions(alive_threshold=threshold, max_wait_s=2.0)
+    controller = UnifiedController(templates, tables=tables, options=options)
+    worlds.reset_to_reference([0], 0, 0.0)
+    controller.request(worlds, 0, "sit")
+    pending = controller.status(worlds, 0)["pending"]
+    picks[threshold] = (pending["in_steps"], pending["destination_phase"])
+  worlds.close()
+  assert picks[None] == (20, 0.5)
+  assert picks[0.9] == (0, 0.0)
+  # No cell within reach clears 0.96: the pick without the threshold.
+  assert picks[0.96] == (20, 0.5)
 
 
 def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp_path, populate):

@@ -28,7 +28,8 @@ from tqdm import tqdm
 from tmt_dmc import motions, utils
 from tmt_dmc.sim.env import CONTROL_TIMESTEP, directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
-from tmt_dmc.tensor import quality, storage, transitions
+from tmt_dmc.tensor import storage, transitions
+from tmt_dmc.tensor.quality import ACCURACY_KEY
 from tmt_dmc.tensor.transition_tensor import TransitionTensor
 
 
@@ -165,7 +166,7 @@ def _empty(templates, vocabulary, hashes, config):
       # What `accuracy` holds: each sample's mean control reward over its first stable
       # cycle, and that window's steps per destination, so that the paper's sum
       # (`quality(alpha="sum")`) is the mean times it.
-      quality.ACCURACY_KEY: {
+      ACCURACY_KEY: {
         "stored": "mean",
         "window_steps": {
           name: int(transitions.stable_window_steps(motions.get(name).period, dt))
