@@ -264,3 +264,64 @@ def test_costs_come_from_the_checkpoints_and_the_tensors(loaded):
     tmt.controller(loaded, ("trot", "jump"))
   with pytest.raises(ValueError, match="unknown motions"):
     value_function.controller(loaded, ("trot", "gallop"))
+
+
+def test_the_four_strategies_see_identical_trials(loaded, monkeypatch):
+  """evaluate_pairs hands every strategy the same trials: the same starting states, and the
+  same destination directives drawn at the same step (the protocol has no pushes), so a
+  difference in success is the strategies' own."""
+  from tmt_dmc.tensor import success
+
+  class RecordingWorlds(SwitchingWorlds):
+    steps_taken = 0
+
+    def reset_to_reference(self, worlds, motion_ids, phases, directive=None, noise=0.0):
+      super().reset_to_reference(worlds, motion_ids, phases, directive, noise)
+      record["starts"].append(np.hstack([self.physics.get_state(), self.phase[:, None]]))
+
+    def random_directive(self, motion_ids):
+      drawn = super().random_directive(motion_ids)
+      step = np.full((len(drawn), 1), self.steps_taken)
+      record["directives"].append(np.hstack([step, np.asarray(motion_ids)[:, None], drawn]))
+      return drawn
+
+    def step(self, actions, *args, **kwargs):
+      self.steps_taken += 1
+      return super().step(actions, *args, **kwargs)
+
+    def close(self):
+      pass  # one set of worlds for the four runs (each starts by resetting every world)
+
+  shared = RecordingWorlds(VOCABULARY, 4, seed=0)
+
+  def fresh_run(vocabulary, num_worlds, num_threads=None, seed=0):
+    shared.steps_taken = 0
+    return shared
+
+  monkeypatch.setattr(success, "SwitchingWorlds", fresh_run)
+  thresholds = {"pose_error": 0.2, "contact_agreement": 0.75, "effort_per_cycle": 1.0}
+  seen = {}
+  for name, controller in make_controllers(loaded).items():
+    record = {"starts": [], "directives": []}
+    success.evaluate_pairs(
+      controller,
+      VOCABULARY,
+      trials=2,
+      num_worlds=4,
+      pairs=[("trot", "jump"), ("jump", "canter")],
+      warmup_s=0.1,
+      settle_s=0.05,
+      hold_s=0.05,
+      steady=dict.fromkeys(VOCABULARY, thresholds),
+      progress=False,
+    )
+    seen[name] = {key: np.vstack(rows) for key, rows in record.items()}
+  SwitchingWorlds.close(shared)
+  reference = seen.pop("tmt")
+  assert reference["starts"].shape[0] == 4  # one batch of four worlds
+  # Every world draws a directive at its start (step 0) and one at its request.
+  steps = reference["directives"][:, 0]
+  assert (steps == 0).sum() == 4 and (steps > 0).sum() == 4 and len(set(steps[steps > 0])) == 1
+  for name, record in seen.items():
+    for key, rows in record.items():
+      np.testing.assert_array_equal(rows, reference[key], err_msg=f"{name}: {key}")

@@ -259,6 +259,23 @@ def test_vectorized_quality_matches_reference(preferences, beta, delta):
   assert vectorized.variance.max() > 0.1  # the check is not vacuous
 
 
+@pytest.mark.parametrize("alpha", ["sum", "mean"])
+@pytest.mark.parametrize("variance_over", ["valid", "alive"])
+def test_alpha_and_variance_definitions_match_reference(alpha, variance_over):
+  tensor = random_tensor()
+  vectorized = quality(tensor, alpha=alpha, variance_over=variance_over)
+  reference = quality_reference(tensor, alpha=alpha, variance_over=variance_over)
+  assert_tables_equal(vectorized, reference)
+  assert (vectorized.alpha, vectorized.variance_over) == (alpha, variance_over)
+  # Not vacuous: each definition changes the tables.
+  other = quality(tensor, alpha="mean" if alpha == "sum" else "sum", variance_over=variance_over)
+  assert not np.allclose(other.quality, vectorized.quality)
+  spread = quality(
+    tensor, alpha=alpha, variance_over="alive" if variance_over == "valid" else "valid"
+  )
+  assert not np.allclose(spread.variance, vectorized.variance)
+
+
 def test_uneven_grid_matches_reference():
   tensor = TransitionTensor.empty(("a", "b"), 5, 7, 2)
   rng = np.random.default_rng(1)
@@ -777,9 +794,9 @@ def test_verified_quality_matches_reference():
         effort=rng.uniform(0.5, 3.0, count),
         accuracy=rng.uniform(0.0, 20.0, count),
       )
-  for preferences in (None, Preferences(2.0, 0.5, 1.5)):
-    vectorized = quality(tensor, preferences, verification=fresh)
-    reference = quality_reference(tensor, preferences, verification=fresh)
+  for preferences, alpha in ((None, "mean"), (Preferences(2.0, 0.5, 1.5), "mean"), (None, "sum")):
+    vectorized = quality(tensor, preferences, verification=fresh, alpha=alpha)
+    reference = quality_reference(tensor, preferences, verification=fresh, alpha=alpha)
     assert 0 < vectorized.verified.sum() < fresh.filled.any(axis=-1).sum()  # not vacuous
     np.testing.assert_array_equal(vectorized.verified, reference.verified)
     for name in ("verified_consolidated", "verified_quality"):

@@ -202,7 +202,10 @@ def _run_trials(worlds, controller, vocabulary, source, destination, steady, tim
   # The destination's speed directive: taken at the switch, or still pending.
   speed = worlds.directive[:, 0].copy()
   for world, pending in controller.pending.items():
-    speed[world] = pending.directive[0]
+    # A `Pending` (the unified controller), or a (destination, directive) pair (the
+    # motion-imitation baseline's, which waits for the seam of its clip).
+    directive = pending.directive if hasattr(pending, "directive") else pending[1]
+    speed[world] = directive[0]
   pose_threshold, agreement_threshold = _step_thresholds(
     steady, worlds.names, destination, speed, watched["speed_by_step"]
   )
