@@ -62,6 +62,7 @@ def test_demo_runs_the_hole_jump_task(tmp_path):
     demo.main([])
   outcome = json.loads(out.read_text())
   assert set(outcome) >= {"success", "time_s", "transitions", "video", "timeline"}
+  assert outcome["success"] is True  # past the goal line without a fall
   # The planner asked for the run, then the jump: the transitions say so, in order.
   motions = [t[2] for t in outcome["transitions"]]
   assert motions[:2] == ["canter", "jump"]

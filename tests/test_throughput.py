@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -51,20 +52,34 @@ def test_json_has_positive_rates(results):
     assert results[key] > 0, key
 
 
-def test_batched_is_measured_or_explained(results):
+def test_batched_is_measured(results):
+  # The batched engine runs on this machine: a missing rate is a failure, not an excuse.
   batched = results["batched_steps_per_s"]
-  if batched is None:
-    assert results["batched_error"]
-    assert results["ratio_batched_to_limit"] is None
-    assert results["ratio_batched_to_naive"] is None
-  else:
-    assert batched > 0
-    assert results["ratio_batched_to_limit"] == pytest.approx(
-      batched / results["limit_steps_per_s"]
-    )
-    assert results["ratio_batched_to_naive"] == pytest.approx(
-      batched / results["naive_steps_per_s"]
-    )
+  assert batched is not None and batched > 0, results.get("batched_error")
+  assert "batched_error" not in results
+  assert results["ratio_batched_to_limit"] == pytest.approx(batched / results["limit_steps_per_s"])
+  assert results["ratio_batched_to_naive"] == pytest.approx(batched / results["naive_steps_per_s"])
+
+
+def test_a_broken_batched_env_is_reported_not_hidden(monkeypatch, results):
+  """The failure path: the error is recorded, the ratios are n/a, the table says why."""
+  from benchmarks import throughput
+  from tmt_dmc import sim
+
+  class Broken:
+    def __init__(self, *args, **kwargs):
+      raise RuntimeError("no engine here")
+
+  monkeypatch.setattr(sim, "BatchedQuadrupedEnv", Broken)
+  measured = throughput.measure_batched(num_worlds=2, threads=1, seconds=0.01)
+  assert measured == {
+    "batched_steps_per_s": None,
+    "batched_error": "RuntimeError: no engine here",
+  }
+  assert throughput._ratio(measured["batched_steps_per_s"], results["limit_steps_per_s"]) is None
+  table = throughput.format_table({**results, **measured, "ratio_batched_to_limit": None})
+  assert "(b) unavailable: RuntimeError: no engine here" in table
+  assert re.search(r"ratio_batched_to_limit +n/a +>= 0.75 +n/a", table)
 
 
 def test_json_records_machine_and_config(results):
