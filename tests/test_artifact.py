@@ -11,7 +11,7 @@ from absl import app
 from tmt_dmc import artifact
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.tensor.quality import Preferences
-from tmt_dmc.unified import UnifiedController, make_controller
+from tmt_dmc.unified import UnifiedController, UnifiedOptions, make_controller
 
 VOCABULARY = ("trot", "canter", "jump")
 
@@ -113,3 +113,10 @@ def test_the_flag_names_missing_motions(saved):
   assert list(artifact.load_from_flag(str(path), ("trot", "jump")).templates) == list(VOCABULARY)
   with pytest.raises(app.UsageError, match=r"--controller=.*lack \['pace'\]"):
     artifact.load_from_flag(str(path), ("trot", "pace"))
+
+
+def test_options_saved_before_the_value_timing_keep_switching_at_once():
+  old = artifact._options_from_json({"selection": "value", "max_wait_s": 2.0}, "old.zip")
+  assert old.value_ratio == 0.0 and old.alpha == "mean" and old.alive_threshold is None
+  saved = artifact._options_from_json(artifact._options_json(UnifiedOptions()), "new.zip")
+  assert saved == UnifiedOptions() and saved.value_ratio == 1.0

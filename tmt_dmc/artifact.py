@@ -62,6 +62,8 @@ def _options_from_json(fields, where):
     fields["preferences"] = Preferences(**fields["preferences"])
   if fields.get("route_reliability") is not None:
     fields["route_reliability"] = {(s, d): rate for s, d, rate in fields["route_reliability"]}
+  # Saved before the Value Function had a timing of its own: it switched at once.
+  fields.setdefault("value_ratio", 0.0)
   known = {field.name for field in dataclasses.fields(UnifiedOptions)}
   unknown = sorted(set(fields) - known)
   if unknown:

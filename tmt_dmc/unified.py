@@ -53,7 +53,7 @@ VALUE_PHASES = 24
 # The value-function strategy's timing (`UnifiedOptions.value_ratio`): switch once the best
 # V_n(s, omega) reaches this fraction of its maximum over the last source cycle. Chosen on
 # seed 0 (`benchmarks/results/tensor/value_ratio_seed0.json`).
-VALUE_RATIO = 0.95
+VALUE_RATIO = 1.0
 # `make_controller`'s vocabulary unless told: the hole jump's.
 DEFAULT_VOCABULARY = ("trot", "canter", "jump")
 
