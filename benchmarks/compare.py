@@ -20,6 +20,10 @@ Writes `<out>/compare.json` (every cell with its seed, commit, budget and trials
 `<out>/compare.md` (the table beside the paper's numbers, and forgetting: each step's
 pairs of the previous vocabulary before and after the new motion joined) and
 `<out>/compare.png` (bars: ours; black ticks: the paper's).
+
+`--eval_seed=S` evaluates on seed S's trials what `--seed` trained (the same checkpoints
+under `<out>/runs/`, reused), into `<out>/compare_seedS.{json,md,png}`: the held-out
+seeds of `docs/benchmarks.md`.
 """
 
 import dataclasses
@@ -57,7 +61,13 @@ def define_flags():
     "vocab_schedule", ["trot+canter", "trot+canter+jump"], "Growing vocabularies, '+'-joined."
   )
   flags.DEFINE_integer("trials", 200, "Trials per ordered pair.")
-  flags.DEFINE_integer("seed", 0, "Seed of training and evaluation.")
+  flags.DEFINE_integer("seed", 0, "Seed of training (and of evaluation, unless --eval_seed).")
+  flags.DEFINE_integer(
+    "eval_seed",
+    None,
+    "Seed of the evaluation trials and the stability thresholds (default: --seed); another "
+    "seed writes <out>/compare_seed<S>.* and reuses --seed's checkpoints.",
+  )
   flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
   flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
   flags.DEFINE_string(
@@ -121,6 +131,7 @@ class Settings:
   schedule: tuple = (("trot", "canter"), ("trot", "canter", "jump"))
   trials: int = 200
   seed: int = 0
+  eval_seed: int | None = None  # the evaluation's seed; None: `seed`
   budget_hours: float = 0.12
   budget_frames: int | None = None
   out: str = "out/compare"
@@ -194,6 +205,8 @@ def check_settings(settings, prefix="", error=ValueError):
   for name in COUNTS:
     utils.check_count(prefix + name, getattr(settings, name), error=error)
   utils.check_count(prefix + "seed", settings.seed, minimum=0, error=error)
+  if settings.eval_seed is not None:
+    utils.check_count(prefix + "eval_seed", settings.eval_seed, minimum=0, error=error)
   for name in ("budget_frames", "threads"):
     if getattr(settings, name) is not None:
       utils.check_count(prefix + name, getattr(settings, name), error=error)
@@ -203,6 +216,19 @@ def check_settings(settings, prefix="", error=ValueError):
   for size in settings.hidden:
     utils.check_count(prefix + "hidden", int(size), error=error)
   utils.check_writable(settings.out, prefix + "out", folder=True, error=error)
+
+
+def evaluation_seed(settings):
+  """The seed of the evaluation trials: `eval_seed`, else the training `seed`."""
+  return settings.seed if settings.eval_seed is None else settings.eval_seed
+
+
+def output_name(settings, extension):
+  """compare.<extension>, or compare_seed<S>.<extension> for another evaluation seed."""
+  held_out = evaluation_seed(settings) != settings.seed
+  return (
+    f"compare_seed{evaluation_seed(settings)}.{extension}" if held_out else f"compare.{extension}"
+  )
 
 
 def _training_overrides(settings):
@@ -268,7 +294,11 @@ def run(settings):
   threads = settings.threads or os.cpu_count()
   # One set of "stable" thresholds for every strategy: the templates' own steady state.
   steady = transitions.steady_state(
-    loaded, union, num_worlds=settings.steady_worlds, seed=settings.seed, num_threads=threads
+    loaded,
+    union,
+    num_worlds=settings.steady_worlds,
+    seed=evaluation_seed(settings),
+    num_threads=threads,
   )
   result = _header(settings, loaded, steady)
   # What each strategy has spent so far (the trained ones re-train at every step), and
@@ -302,7 +332,7 @@ def run(settings):
         "setup_s": setup_s,
         "evaluation_s": time.time() - started,
       }
-      utils.write_json(os.path.join(settings.out, "compare.json"), result)
+      utils.write_json(os.path.join(settings.out, output_name(settings, "json")), result)
   result["forgetting"] = forgetting(result, settings)
   result["complete"] = True
   write_outputs(result, settings)
@@ -383,7 +413,7 @@ def _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, 
     controller,
     vocabulary,
     trials=settings.trials,
-    seed=settings.seed,
+    seed=evaluation_seed(settings),
     num_worlds=settings.num_worlds,
     warmup_s=settings.warmup_s,
     settle_s=settings.settle_s,
@@ -398,7 +428,8 @@ def _evaluate_step(controller, vocabulary, settings, steady, threads, strategy, 
     pair: {
       **row,
       "paper": paper.get("success", {}).get(pair),
-      "seed": settings.seed,
+      "seed": evaluation_seed(settings),
+      "training_seed": settings.seed,
       "commit": commit,
       "budget_hours": settings.budget_hours if strategy in TRAINED else None,
       "budget_frames": settings.budget_frames if strategy in TRAINED else None,
@@ -450,6 +481,12 @@ def machine():
   )
 
 
+def _seed_text(settings):
+  if evaluation_seed(settings) == settings.seed:
+    return f"seed {settings.seed}"
+  return f"evaluation seed {evaluation_seed(settings)} (trained on seed {settings.seed})"
+
+
 def _budget_text(settings):
   if settings.budget_frames is None:
     return f"{settings.budget_hours} h"
@@ -462,7 +499,7 @@ def markdown(result, settings):
     "# Table 1: transition success and training cost",
     "",
     f"Commit {result['settings']['commit']}, {result['settings'].get('date', '?')} on "
-    f"{result['settings'].get('machine', '?')}; seed {settings.seed}, {settings.trials} trials per "
+    f"{result['settings'].get('machine', '?')}; {_seed_text(settings)}, {settings.trials} trials per "
     f"ordered pair, training budget {_budget_text(settings)} per trained strategy per "
     "vocabulary step. Cells: ours (paper). Hours are cumulative wall-clock hours on this "
     "machine (paper: theirs), templates included where used.",
@@ -548,7 +585,9 @@ def plot(result, settings, path):
     axis.set_title("+".join(ABBREVIATIONS.get(m, m) for m in vocabulary))
     axis.set_ylabel("success rate")
   axes[0][0].legend(fontsize=7, loc="lower left")
-  figure.suptitle(f"Transition success (bars: ours; black ticks: the paper), seed {settings.seed}")
+  figure.suptitle(
+    f"Transition success (bars: ours; black ticks: the paper), {_seed_text(settings)}"
+  )
   figure.tight_layout()
   with utils.atomic_path(path) as temporary:
     figure.savefig(temporary, dpi=100)
@@ -557,10 +596,10 @@ def plot(result, settings, path):
 
 def write_outputs(result, settings):
   os.makedirs(settings.out, exist_ok=True)
-  utils.write_json(os.path.join(settings.out, "compare.json"), result)
-  with utils.atomic_write(os.path.join(settings.out, "compare.md"), "w") as file:
+  utils.write_json(os.path.join(settings.out, output_name(settings, "json")), result)
+  with utils.atomic_write(os.path.join(settings.out, output_name(settings, "md")), "w") as file:
     file.write(markdown(result, settings))
-  plot(result, settings, os.path.join(settings.out, "compare.png"))
+  plot(result, settings, os.path.join(settings.out, output_name(settings, "png")))
 
 
 def settings_from_flags():
@@ -585,6 +624,7 @@ def settings_from_flags():
     strategies=parse_strategies(FLAGS.strategies),
     schedule=parse_schedule(FLAGS.vocab_schedule),
     seed=FLAGS.seed,
+    eval_seed=FLAGS.eval_seed,
     budget_frames=FLAGS.budget_frames,
     out=FLAGS.out,
     threads=FLAGS.threads,

@@ -11,6 +11,10 @@
 #   MOTIONS=canter bash benchmarks/rerun_figures.sh  # re-evaluate only the changed templates
 #   MOTIONS=jump TENSORS="tcj all" GOAL=0 bash benchmarks/rerun_figures.sh  # a new jump only:
 #       the T+C and goal tensors (tc, goal) and the goal_reach figure have no jump in them
+#   bash benchmarks/rerun_figures.sh heldout    # the headline tables on the held-out seeds
+#       (SEEDS, default "7001 8001", docs/benchmarks.md#held-out-seeds), after the others:
+#       T+C+J (every selection, and alpha=sum), all six, the tasks, Table 1 (compare's
+#       checkpoints reused), into *_seed<S>.json beside the seed-0 figures
 #
 # Each command's output goes to a .txt beside its JSON, headed by the command and commit.
 set -euo pipefail
@@ -22,6 +26,28 @@ HEAD="# $(date -u +%F) commit $(git rev-parse --short HEAD)"
 
 wants() {  # wants TENSOR: is it among $TENSORS (default: all four)?
   [[ " ${TENSORS:-tc tcj all goal} " == *" $1 "* ]]
+}
+
+tasks_on() {  # tasks_on SEED SUFFIX: the task figures, episodes from SEED on, into *SUFFIX.json
+  local seed=$1 suffix=$2
+  for w in 0.1 0.2 0.4 0.645 0.9675; do
+    record "$R/tasks/hole_jump_${w}m$suffix.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
+      --episodes=100 --seed=$seed --hole_width=$w --json_out=$R/tasks/hole_jump_${w}m$suffix.json
+  done
+  for w in 0.4 0.645; do
+    record "$R/tasks/hole_jump_2x${w}m$suffix.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
+      --episodes=100 --seed=$seed --hole_width=$w --holes=2 --platform_length=6 \
+      --json_out=$R/tasks/hole_jump_2x${w}m$suffix.json
+    # The task's default 4 m platform between the holes.
+    record "$R/tasks/hole_jump_2x${w}m_platform4$suffix.txt" python -m tmt_dmc.tasks.evaluate \
+      --task=hole_jump --episodes=100 --seed=$seed --hole_width=$w --holes=2 \
+      --json_out=$R/tasks/hole_jump_2x${w}m_platform4$suffix.json
+  done
+  if [[ "${GOAL:-1}" != 0 ]]; then
+    record "$R/tasks/goal_reach$suffix.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
+      --episodes=100 --seed=$seed --distance_min=3 --distance_max=10 \
+      --json_out=$R/tasks/goal_reach$suffix.json
+  fi
 }
 
 record() {  # record OUT.txt python -m module flags...
@@ -86,24 +112,7 @@ for stage in $STAGES; do
     fi
     ;;
   tasks)
-    for w in 0.1 0.2 0.4 0.645 0.9675; do
-      record "$R/tasks/hole_jump_${w}m.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
-        --episodes=100 --seed=0 --hole_width=$w --json_out=$R/tasks/hole_jump_${w}m.json
-    done
-    for w in 0.4 0.645; do
-      record "$R/tasks/hole_jump_2x${w}m.txt" python -m tmt_dmc.tasks.evaluate --task=hole_jump \
-        --episodes=100 --seed=0 --hole_width=$w --holes=2 --platform_length=6 \
-        --json_out=$R/tasks/hole_jump_2x${w}m.json
-      # The task's default 4 m platform between the holes.
-      record "$R/tasks/hole_jump_2x${w}m_platform4.txt" python -m tmt_dmc.tasks.evaluate \
-        --task=hole_jump --episodes=100 --seed=0 --hole_width=$w --holes=2 \
-        --json_out=$R/tasks/hole_jump_2x${w}m_platform4.json
-    done
-    if [[ "${GOAL:-1}" != 0 ]]; then
-      record "$R/tasks/goal_reach.txt" python -m tmt_dmc.tasks.evaluate --task=goal_reach \
-        --episodes=100 --seed=0 --distance_min=3 --distance_max=10 \
-        --json_out=$R/tasks/goal_reach.json
-    fi
+    tasks_on 0 ""
     record "$R/tasks/jump_plans.txt" python -m benchmarks.jump_plans \
       --json_out=$R/tasks/jump_plans.json --plot_out=$R/tasks/jump_plans.png
     ;;
@@ -114,8 +123,30 @@ for stage in $STAGES; do
     record "$R/compare/compare.txt" python -m benchmarks.compare --out=$R/compare --trials=200 \
       --seed=0 --budget_frames=1500000 --budget_hours=0.25
     ;;
+  heldout)
+    # Fixed before their results were seen; nothing is tuned on them.
+    all=trot,canter,jump,pace,stand,sit
+    for seed in ${SEEDS:-7001 8001}; do
+      for s in quality outcome stability value random; do
+        record "$R/tensor/evaluate_${s}_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
+          --vocab=trot,canter,jump --trials=200 --seed=$seed --selection=$s \
+          --json_out=$R/tensor/evaluate_${s}_seed$seed.json
+      done
+      for vocab in trot,canter,jump:tensor $all:tensor_all; do
+        record "$R/${vocab#*:}/evaluate_quality_sum_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
+          --vocab=${vocab%%:*} --trials=200 --seed=$seed --selection=quality --alpha=sum \
+          --json_out=$R/${vocab#*:}/evaluate_quality_sum_seed$seed.json
+      done
+      record "$R/tensor_all/evaluate_quality_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$all --trials=200 --seed=$seed --selection=quality \
+        --json_out=$R/tensor_all/evaluate_quality_seed$seed.json
+      tasks_on "$seed" "_seed$seed"
+      record "$R/compare/compare_seed$seed.txt" python -m benchmarks.compare --out=$R/compare \
+        --trials=200 --seed=0 --eval_seed=$seed --budget_frames=1500000 --budget_hours=0.25
+    done
+    ;;
   *)
-    echo "unknown stage $stage; expected some of: templates tensor tasks compare" >&2
+    echo "unknown stage $stage; expected some of: templates tensor tasks compare heldout" >&2
     exit 2
     ;;
   esac

@@ -117,3 +117,16 @@ def test_bad_input_is_a_clear_error(tmp_path):
   assert not (tmp_path / "runs").exists()
   result = run_cli("--strategies=tmt,dagger", f"--out={tmp_path}")
   assert result.returncode != 0 and "unknown strategies ['dagger']" in result.stderr
+
+
+def test_a_held_out_evaluation_seed_keeps_the_training_and_writes_beside_it(tmp_path):
+  same = compare.Settings(seed=0, out=str(tmp_path))
+  held_out = compare.Settings(seed=0, eval_seed=7001, out=str(tmp_path))
+  assert compare.evaluation_seed(same) == 0 and compare.evaluation_seed(held_out) == 7001
+  assert compare.output_name(same, "json") == "compare.json"
+  assert compare.output_name(held_out, "md") == "compare_seed7001.md"
+  # Training settings (what a checkpoint is reused by) do not see the evaluation seed.
+  assert compare._training_overrides(held_out) == compare._training_overrides(same)
+  assert "evaluation seed 7001 (trained on seed 0)" in compare._seed_text(held_out)
+  with pytest.raises(ValueError, match="eval_seed"):
+    compare.check_settings(compare.Settings(eval_seed=-1, out=str(tmp_path)))
