@@ -29,6 +29,7 @@ from tmt_dmc.templates import checkpoint
 from tmt_dmc.templates.robustness import evaluate as evaluate_template
 from tmt_dmc.tensor import population, storage, success
 from tmt_dmc.tensor.population import PopulationConfig
+from tmt_dmc.tensor.quality import quality
 from tmt_dmc.tensor.transition_tensor import TransitionTensor
 from tmt_dmc.unified import UnifiedController, UnifiedOptions, make_controller
 
@@ -295,6 +296,8 @@ USAGE = [
   (TV, ["--delta=nan"], r"--delta must be a finite number"),
   (TV, ["--delta=1"], r"--delta must be \[0, 1\)"),
   (TV, ["--value_threshold=nan"], r"--value_threshold must be a finite number"),
+  (TV, ["--value_ratio=2"], r"--value_ratio must be \[0, 1\]"),
+  (TV, ["--alive_threshold=1.5"], r"--alive_threshold must be \[0, 1\]"),
   (TV, ["--speed_outside=2"], r"--speed_outside must be \[0, 1\]"),
   (TV, ["--speed_bins=0"], r"--speed_bins must be an integer >= 1"),
   (TV, ["--speed_reach=-1"], r"--speed_reach must be an integer >= 0"),
@@ -538,6 +541,25 @@ refuse(
   r"value_threshold must be a finite number",
   lambda c: UnifiedController(
     c.shipped, options=UnifiedOptions(selection="value", value_threshold=NAN)
+  ),
+)
+refuse(
+  "unified value_ratio=nan",
+  r"value_ratio must be a finite number",
+  lambda c: UnifiedController(
+    c.shipped, options=UnifiedOptions(selection="value", value_ratio=NAN)
+  ),
+)
+refuse(
+  "unified alive_threshold=2",
+  r"alive_threshold must be \[0, 1\]",
+  lambda c: UnifiedController(c.shipped, c.tensor, UnifiedOptions(alive_threshold=2.0)),
+)
+refuse(
+  "unified tables of another alpha",
+  r"tables were computed with alpha='mean'.*options ask for alpha='sum'",
+  lambda c: UnifiedController(
+    c.shipped, tables=quality(c.tensor), options=UnifiedOptions(alpha="sum")
   ),
 )
 refuse(
