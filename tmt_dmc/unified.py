@@ -119,8 +119,8 @@ class UnifiedOptions:
   of its maximum over the last source cycle, watched from the request on (0: switch at
   once, as before this option; either way within max_wait_s)."""
   alpha: typing.Literal[ALPHAS] = DEFAULT_ALPHA
-  """Control accuracy α of Q: the sum of the control rewards over the first stable cycle
-  (the paper's) or their mean."""
+  """Control accuracy α of Q: the mean of the control rewards over the first stable cycle
+  (the default, better on seed 0) or their sum (the paper's)."""
   variance_over: typing.Literal[VARIANCE_OVER] = "valid"
   """ζ of ψ: the variance of Γ over the neighbourhood's valid samples, or its alive ones
   only (the original release's)."""

@@ -9,13 +9,14 @@ weights; w = (1, 1, 1) is the paper's Γ_w = η · α / e · exp(−Δt)):
 stabilized (Δt = NaN reads as an infinite duration). A cell's Γ is the mean over its
 valid (filled, non-diverged) repetitions.
 
-α is the paper's by default (`alpha="sum"`): the sum of the control rewards over the first
-stable cycle of the destination, as the original release's `np.sum(control_reward[cycles[0]:
-cycles[1]])`. The tensor stores each sample's mean over that window (`TransitionTensor`),
-and the window's length in steps is fixed per destination (`accuracy_window_steps`), so the
-sum is the mean times that length, recovered without repopulating; `alpha="mean"` uses the
-stored mean, as the project did before. For a pair the two differ by one factor L_n, so Γ
-scales by L_n and ζ by L_n²: with β fixed, the choice moves the argmax through ψ alone.
+α, the control accuracy, is the mean of the control rewards over the destination's first
+stable cycle by default (`alpha="mean"`, what the tensor stores per sample); the paper's,
+and the original release's `np.sum(control_reward[cycles[0]:cycles[1]])`, is their sum
+(`alpha="sum"`). The window's length in steps is fixed per destination
+(`accuracy_window_steps`), so the sum is the stored mean times it, without repopulating. For
+a pair the two differ by one factor L_n, so Γ scales by L_n and ζ by L_n²: with β fixed,
+the choice moves the argmax through ψ alone. The sum measured worse on the development seed
+0 (`benchmarks/results/tensor/alpha_seed0.json`), so the mean is the default.
 
 The neighbourhood of a cell is the 2-D sub-tensor {m, φ ± δ, n, ω ± δ}: (2k + 1) × (2k + 1)
 cells, wrapping around in both phase axes since phases are cyclic. Over all valid
@@ -58,7 +59,8 @@ from tmt_dmc.tensor.transition_tensor import _index
 BETA = 0.015
 SELECTIONS = ("quality", "outcome", "stability", "cautious", "verified")
 # α: the sum of the control rewards over the destination's first stable cycle (the paper's
-# and the original release's), or their mean (what the tensor stores per sample).
+# and the original release's), or their mean (what the tensor stores per sample; the default,
+# chosen on seed 0: `benchmarks/results/tensor/alpha_seed0.json`).
 ALPHAS = ("sum", "mean")
 DEFAULT_ALPHA = "mean"
 # ζ over the neighbourhood's valid samples (the project's) or its alive ones (the release's).
@@ -526,13 +528,11 @@ def quality(
   means = cells["means"]
   verified = {}
   if verification is not None:
-    verified = dict(
-      zip(
-        ("verified", "verified_consolidated", "verified_quality"),
-        _verified(tensor, verification, preferences, stability, stability * consolidated, alpha),
-        strict=True,
-      )
+    tables = _verified(
+      tensor, verification, preferences, stability, stability * consolidated, alpha
     )
+    names = ("verified", "verified_consolidated", "verified_quality")
+    verified = dict(zip(names, tables, strict=True))
   return QualityTables(
     vocabulary=tensor.vocabulary,
     source_cells=tensor.source_cells,
