@@ -97,26 +97,18 @@ def check_flags():
   return vocabulary, loaded
 
 
-def main(argv):
-  del argv
-  vocabulary, loaded = check_flags()
-  torch.set_num_threads(1)
-  tensor = None
+def _inputs(vocabulary, loaded):
+  """(tensor, verification, its path, tables, options) the flags ask for, each checked:
+  a usage error names what is missing or wrong, and the command that makes it."""
+  tensor = fresh = fresh_path = tables = reliability = None
   if FLAGS.selection not in ("random", "value"):
     path = FLAGS.tensor or storage.default_path(vocabulary)
     try:
       tensor = storage.load_for(loaded, path)
     except (FileNotFoundError, ValueError) as error:  # absent, stale or broken: what to run
       raise app.UsageError(str(error)) from error
-  reliability = None
-  if FLAGS.route_reliability:
-    try:
-      reliability = success.load_reliability(FLAGS.route_reliability, vocabulary)
-    except ValueError as error:
-      raise app.UsageError(str(error)) from error
   if FLAGS.speed_bins is not None and (FLAGS.delta is not None or FLAGS.selection == "verified"):
     raise app.UsageError("--speed_bins takes neither --delta nor --selection=verified")
-  fresh = None
   if FLAGS.selection == "verified":
     fresh_path = FLAGS.verification or resampling.path_for(path)
     if not os.path.exists(fresh_path):
@@ -126,12 +118,10 @@ def main(argv):
       )
     fresh = storage.load(fresh_path, expected_templates=storage.template_hashes(loaded))
   try:
+    if FLAGS.route_reliability:
+      reliability = success.load_reliability(FLAGS.route_reliability, vocabulary)
     preferences = success.parse_preferences(FLAGS.preferences)
-  except ValueError as error:
-    raise app.UsageError(str(error)) from error
-  tables = None
-  if FLAGS.selection in TABLE_SELECTIONS:
-    try:
+    if FLAGS.selection in TABLE_SELECTIONS:
       tables = compute_quality(
         tensor,
         preferences,
@@ -140,12 +130,46 @@ def main(argv):
         alpha=FLAGS.alpha,
         variance_over=FLAGS.variance_over,
       )
-    except ValueError as error:
-      raise app.UsageError(str(error)) from error
+  except ValueError as error:
+    raise app.UsageError(str(error)) from error
   # The speed bins' tables are computed with the preferences too.
   options = settings.from_flags(
     UnifiedOptions, preferences=preferences, route_reliability=reliability
   )
+  return tensor, fresh, fresh_path, tables, options
+
+
+# The flags a result records beside its figures, as given.
+RECORDED_FLAGS = (
+  "selection",
+  "route",
+  "route_max_s",
+  "route_reliability",
+  "delta",
+  "preferences",
+  "verification",
+  "speed_ramp",
+  "nearest_phase",
+  "speed_bins",
+  "speed_reach",
+  "speed_outside",
+  "alpha",
+  "variance_over",
+  "alive_threshold",
+  "value_threshold",
+  "value_ratio",
+  "max_wait_s",
+  "trials",
+  "seed",
+  "steady_speed_bins",
+)
+
+
+def main(argv):
+  del argv
+  vocabulary, loaded = check_flags()
+  torch.set_num_threads(1)
+  tensor, fresh, fresh_path, tables, options = _inputs(vocabulary, loaded)
   controller = UnifiedController(loaded, tensor, options, tables=tables)
   pairs = success.evaluate_pairs(
     controller,
@@ -156,34 +180,13 @@ def main(argv):
     num_worlds=FLAGS.num_worlds,
     steady_speed_bins=FLAGS.steady_speed_bins,
   )
-  result = {
-    "selection": FLAGS.selection,
-    "route": FLAGS.route,
-    "route_max_s": FLAGS.route_max_s,
-    "route_reliability": FLAGS.route_reliability,
-    "delta": FLAGS.delta,
-    "preferences": FLAGS.preferences and [float(w) for w in FLAGS.preferences],
-    "verification": os.path.relpath(fresh_path) if fresh is not None else None,
-    "speed_ramp": FLAGS.speed_ramp,
-    "nearest_phase": FLAGS.nearest_phase,
-    "speed_bins": FLAGS.speed_bins,
-    "speed_reach": FLAGS.speed_reach,
-    "speed_outside": FLAGS.speed_outside,
-    "alpha": FLAGS.alpha,
-    "variance_over": FLAGS.variance_over,
-    "alive_threshold": FLAGS.alive_threshold,
-    "value_threshold": FLAGS.value_threshold,
-    "value_ratio": FLAGS.value_ratio,
-    "max_wait_s": FLAGS.max_wait_s,
-    "trials": FLAGS.trials,
-    "seed": FLAGS.seed,
-    "steady_speed_bins": FLAGS.steady_speed_bins,
-    "success": {pair: row["success_rate"] for pair, row in pairs.items()},
-    "details": pairs,
-    "templates": {n: t.content_hash for n, t in loaded.items()},
-  }
-  text = json.dumps(result, indent=2)
-  print(text)
+  result = {name: getattr(FLAGS, name) for name in RECORDED_FLAGS}
+  result["preferences"] = FLAGS.preferences and [float(w) for w in FLAGS.preferences]
+  result["verification"] = os.path.relpath(fresh_path) if fresh is not None else None
+  result["success"] = {pair: row["success_rate"] for pair, row in pairs.items()}
+  result["details"] = pairs
+  result["templates"] = {n: t.content_hash for n, t in loaded.items()}
+  print(json.dumps(result, indent=2))
   if FLAGS.json_out:
     utils.write_json(FLAGS.json_out, result)
 

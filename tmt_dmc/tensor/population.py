@@ -245,28 +245,40 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once, plan=
     "source_jitter": bool(config.source_jitter),
     "stream": [int(v) for v in plan.get("stream", ())],
   }
-  backend, num_threads = config.backend, config.num_threads
+  outcomes = _outcomes(templates, chunks, todo, settings, config, fail_once)
   try:
-    if backend == "local":
-      workers = min(config.workers or num_threads or os.cpu_count() or 1, max(len(todo), 1))
-      local = LocalWorkers(vocabulary, num_worlds, seed, num_threads, workers)
-      try:
-        for k, outcome in local.run(templates, chunks, todo, settings):
-          record(k, outcome)
-      finally:
-        local.close()
-    elif backend == "ray":
-      from tmt_dmc.tensor import ray_backend
-
-      for k, outcome in ray_backend.run_chunks(
-        templates, chunks, todo, settings, config.ray_address, fail_once=fail_once
-      ):
-        record(k, outcome)
-    else:
-      raise ValueError(f"backend must be 'local' or 'ray'; got {backend!r}")
+    for k, outcome in outcomes:
+      record(k, outcome)
   finally:
+    outcomes.close()  # the workers stop now, also when a record fails
     bar.close()
   return tensor
+
+
+def _outcomes(templates, chunks, todo, settings, config, fail_once):
+  """(k, outcome) of every chunk index in `todo`, as `config.backend` simulates them."""
+  if config.backend == "local":
+    workers = config.workers or config.num_threads or os.cpu_count() or 1
+    workers = min(workers, max(len(todo), 1))
+    local = LocalWorkers(
+      settings["vocabulary"],
+      settings["num_worlds"],
+      settings["seed"],
+      config.num_threads,
+      workers,
+    )
+    try:
+      yield from local.run(templates, chunks, todo, settings)
+    finally:
+      local.close()
+  elif config.backend == "ray":
+    from tmt_dmc.tensor import ray_backend  # noqa: PLC0415 - Ray is optional
+
+    yield from ray_backend.run_chunks(
+      templates, chunks, todo, settings, config.ray_address, fail_once=fail_once
+    )
+  else:
+    raise ValueError(f"backend must be 'local' or 'ray'; got {config.backend!r}")
 
 
 # What a tensor file built before a setting was recorded was built with (the default of

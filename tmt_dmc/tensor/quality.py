@@ -474,6 +474,26 @@ def _neighbourhood_variance(cells, window, near_samples, near_mean, variance_ove
   return np.maximum(_ratio(squares, near_samples, 0.0) - near_mean**2, 0.0)
 
 
+def _neighbourhood(cells, radius, beta, variance_over):
+  """Per cell, over its neighbourhood of `radius` cells: the alive fraction η(δ), the
+  variance ζ of Γ, the stability ψ and the mean Γ (shifted back; 0 where no samples)."""
+
+  def window(values):
+    return _cyclic_window_sum(_cyclic_window_sum(values, 1, radius[0]), 3, radius[1])
+
+  samples, shift = cells["samples"], cells["shift"]
+  near_samples = window(samples)
+  near_mean = _ratio(window(cells["total"]), near_samples, 0.0)
+  variance = _neighbourhood_variance(cells, window, near_samples, near_mean, variance_over)
+  alive_fraction = _ratio(window(cells["alive"]), near_samples, 0.0)
+  return {
+    "alive": alive_fraction,
+    "variance": variance,
+    "stability": np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0),
+    "consolidated": np.where(near_samples > 0, near_mean + shift[..., 0], 0.0),
+  }
+
+
 def quality(
   tensor,
   preferences=None,
@@ -515,16 +535,10 @@ def quality(
   weight, valid = _sample_weights(tensor, weights)
   cells = _cell_sums(tensor, gamma, weight, valid, accuracy_samples(tensor, alpha))
 
-  def window(values):
-    return _cyclic_window_sum(_cyclic_window_sum(values, 1, radius[0]), 3, radius[1])
-
-  samples, shift, consolidated = cells["samples"], cells["shift"], cells["consolidated"]
-  near_samples = window(samples)
-  near_mean = _ratio(window(cells["total"]), near_samples, 0.0)
-  variance = _neighbourhood_variance(cells, window, near_samples, near_mean, variance_over)
-  alive_fraction = _ratio(window(cells["alive"]), near_samples, 0.0)
-  stability = np.where(samples > 0, alive_fraction * np.exp(-beta * variance), 0.0)
-  near_consolidated = np.where(near_samples > 0, near_mean + shift[..., 0], 0.0)
+  consolidated = cells["consolidated"]
+  near = _neighbourhood(cells, radius, beta, variance_over)
+  alive_fraction, variance, stability = near["alive"], near["variance"], near["stability"]
+  near_consolidated = near["consolidated"]
   means = cells["means"]
   verified = {}
   if verification is not None:
