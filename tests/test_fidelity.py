@@ -54,18 +54,13 @@ def test_a_break_reports_how_high_the_foot_rose():
   reference = trot_schedule(cycles=4, worlds=2)
   contacts = reference.copy()
   contacts[34:36, 1, 2] = False  # one break of hind left, world 1
-  heights = np.where(contacts, -0.002, 0.02)  # pressed into the ground, or in the air
+  heights = np.where(contacts, -0.002, 0.0)
   heights[34, 1, 2], heights[35, 1, 2] = 0.003, 0.004  # it rose 4 mm at most
   heights[10, 0, 2] = 0.05  # a normal swing's height is no break's
   lifts = fidelity.stance_break_lift_mm(contacts, reference, heights)
   assert lifts == [None, None, 4.0, None]
   got = fidelity.metrics(contacts, reference, still(reference), 8, PAIRS, heights=heights)
   assert got["break_lift_mm"] == lifts
-  assert got["touching_stance_breaks"] == [0.0, 0.0, 0.125, 0.0]  # it did leave the ground
-  heights[34:36, 1, 2] = -0.001  # unloaded but still in the ground: a break of load only
-  got = fidelity.metrics(contacts, reference, still(reference), 8, PAIRS, heights=heights)
-  assert got["touching_stance_breaks"] == [0.0] * 4
-  assert got["stance_breaks"][2] == pytest.approx(0.125)
 
 
 def test_a_gap_half_in_the_reference_stance_is_a_break():

@@ -174,9 +174,7 @@ def asymmetry(values, pairs, reference=None, scale=None):
 def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
   """Every fidelity figure of one set of (T, N, F) contacts against the reference's
   schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles;
-  with (T, N, F) foot heights, also `break_lift_mm` and `touching_stance_breaks`, the
-  breaks of the feet's geometric contact (lowest point at or below the ground) rather than
-  of their load (no bars: they say what a break is)."""
+  with (T, N, F) foot heights, also `break_lift_mm` (no bar: it says what a break is)."""
   reference = np.asarray(reference, bool)
   per_foot = {
     "contact_iou": contact_iou(contacts, reference),
@@ -204,9 +202,6 @@ def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
   }
   if heights is not None:
     result["break_lift_mm"] = stance_break_lift_mm(contacts, reference, heights)
-    # The same count with stance as geometry: the foot's lowest point on or in the ground.
-    touching = np.asarray(heights) <= 0.0
-    result["touching_stance_breaks"] = stance_breaks(touching, reference, cycles).round(4).tolist()
   result["cycles"] = round(float(cycles), 2)
   return result
 
