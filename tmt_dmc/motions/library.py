@@ -139,20 +139,26 @@ def _bounce_knots(touchdown, duty, period, stance_time, takeoff_speed, height):
   return sorted(height_knots)
 
 
-def _jump():
-  duty = LEAP_STANCE_TIME / LEAP_PERIOD
-  touchdown = 1.0 - 0.5 * duty  # stance centred on phase 0
+def _bounce_gait(name, period, speed, stance_time, takeoff_speed, height, swing_height):
+  """All four feet down together for `stance_time`, centred on phase 0, in a spring-mass
+  bounce (`_bounce_knots`); the rest of the cycle a ballistic flight."""
+  duty = stance_time / period
+  touchdown = 1.0 - 0.5 * duty
   return GaitParameters(
-    name="jump",
-    period=LEAP_PERIOD,
-    speed=LEAP_SPEED,
+    name=name,
+    period=period,
+    speed=speed,
     touchdown_phases=touchdown,
     duty=duty,
-    swing_height=0.05,
+    swing_height=swing_height,
     swing_follow=1.0,
-    height_knots=_bounce_knots(
-      touchdown, duty, LEAP_PERIOD, LEAP_STANCE_TIME, LEAP_TAKEOFF_SPEED, LEAP_HEIGHT
-    ),
+    height_knots=_bounce_knots(touchdown, duty, period, stance_time, takeoff_speed, height),
+  )
+
+
+def _jump():
+  return _bounce_gait(
+    "jump", LEAP_PERIOD, LEAP_SPEED, LEAP_STANCE_TIME, LEAP_TAKEOFF_SPEED, LEAP_HEIGHT, 0.05
   )
 
 
@@ -191,19 +197,14 @@ PRONK_PERIOD = PRONK_STANCE_TIME + 2.0 * PRONK_TAKEOFF_SPEED / GRAVITY
 
 
 def _pronk():
-  duty = PRONK_STANCE_TIME / PRONK_PERIOD
-  touchdown = 1.0 - 0.5 * duty  # stance centred on phase 0
-  return GaitParameters(
-    name="pronk",
-    period=PRONK_PERIOD,
-    speed=PRONK_SPEED,
-    touchdown_phases=touchdown,
-    duty=duty,
-    swing_height=0.04,
-    swing_follow=1.0,
-    height_knots=_bounce_knots(
-      touchdown, duty, PRONK_PERIOD, PRONK_STANCE_TIME, PRONK_TAKEOFF_SPEED, PRONK_HEIGHT
-    ),
+  return _bounce_gait(
+    "pronk",
+    PRONK_PERIOD,
+    PRONK_SPEED,
+    PRONK_STANCE_TIME,
+    PRONK_TAKEOFF_SPEED,
+    PRONK_HEIGHT,
+    0.04,
   )
 
 
