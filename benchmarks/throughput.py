@@ -8,8 +8,13 @@ All figures are physics steps per second (one control frame is 5 physics steps o
                TorchRL's `Collector`, with the same MLP policy.
 It also compares our walker's raw physics cost with dm_control suite's `quadruped`.
 
+The default `--workload=ratios` gives the engine, training and population as ratios of
+the limit at 64 and 256 worlds (`benchmarks/ratios.py`); `--workload=env` the rates above
+at one `--num_worlds`, `--workload=tensor` the population's.
+
 Usage:
-  python -m benchmarks.throughput --seconds=3 --json_out=out/throughput.json
+  python -m benchmarks.throughput --json_out=benchmarks/results/throughput_ratios.json
+  python -m benchmarks.throughput --workload=env --seconds=3 --json_out=out/throughput.json
 """
 
 import os
@@ -32,23 +37,11 @@ from mujoco import rollout
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import MLP
 
 from tmt_dmc import characters, utils
 from tmt_dmc.sim.composer_wrapper import ComposerEnvWrapper
-
-flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
-flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
-flags.DEFINE_integer("threads", None, "Physics threads. Defaults to os.cpu_count().")
-flags.DEFINE_integer(
-  "num_worlds",
-  None,
-  "Worlds stepped together (limit and batched). Default: 64, or for --workload=tensor "
-  "population's own default batch (256).",
-)
-flags.DEFINE_integer("rounds", 3, "--workload=tensor: alternating limit/population rounds.")
-flags.DEFINE_enum("workload", "env", ["env", "tensor"], "What the batched path runs.")
-flags.DEFINE_bool("include_naive", True, "Also measure the naive Composer + Collector path.")
 
 FLAGS = flags.FLAGS
 
@@ -66,7 +59,7 @@ SETTLE_SECONDS = 1.0
 MJ_STEP_CHUNK = 200  # physics steps between clock reads in the single-thread loop
 NAIVE_FRAMES_PER_BATCH = 64
 NAIVE_TIMED_RESETS = 5
-BATCHED_FRAMES_PER_WORLD = 8
+BATCHED_FRAMES_PER_WORLD = 32  # a training batch's steps per world
 REPLAY_FRAMES = 40  # control steps of (b) recorded for the workload replay
 FULL_PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -226,26 +219,35 @@ def make_mlp_policy(env, seed=0):
   return TensorDictModule(net, in_keys=keys, out_keys=["action"])
 
 
-def measure_collector(env, policy, frames_per_batch, seconds):
-  """Frames/s and finished episodes of a TorchRL `Collector` over `env` with `policy`."""
-  collector = Collector(
-    env,
-    policy,
-    frames_per_batch=frames_per_batch,
-    total_frames=-1,
-    # A feed-forward policy needs no InitTracker; torchrl 0.15 warns about it otherwise.
-    auto_register_policy_transforms=False,
-  )
+def measure_collector(env, policy, frames_per_batch, seconds, collector=None, stats=None):
+  """Frames/s, finished episodes and frames of a TorchRL `Collector` over `env` with
+  `policy` (or of `collector`, any iterable of batches with a `shutdown()`). A
+  `LeanCollector`'s share of the time in physics and waiting for it goes into `stats`."""
+  if collector is None:
+    collector = Collector(
+      env,
+      policy,
+      frames_per_batch=frames_per_batch,
+      total_frames=-1,
+      # A feed-forward policy needs no InitTracker; torchrl 0.15 warns about it otherwise.
+      auto_register_policy_transforms=False,
+    )
   try:
     batches = iter(collector)
     next(batches)  # warm-up
     frames = episodes = 0
+    physics = getattr(collector, "physics_seconds", 0.0)
+    wait = getattr(collector, "wait_seconds", 0.0)
     start = time.perf_counter()
     for batch in batches:
       frames += batch.numel()
       episodes += int(batch["next", "done"].sum())
       elapsed = time.perf_counter() - start
       if elapsed >= seconds:
+        if stats is not None and hasattr(collector, "physics_seconds"):
+          stats["physics_share"] = (collector.physics_seconds - physics) / elapsed
+          stats["wait_share"] = (collector.wait_seconds - wait) / elapsed
+          stats["physics_frames_per_s"] = frames / (collector.physics_seconds - physics)
         return frames / elapsed, episodes, frames
   finally:
     collector.shutdown()
@@ -301,7 +303,7 @@ def record_workload(env, policy, frames):
   env.physics.step = recording_step
   try:
     td = env.reset()
-    with torch.no_grad():
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
       for _ in range(frames):
         _, td = env.step_and_maybe_reset(policy(td))
   finally:
@@ -343,22 +345,61 @@ def measure_replay(model, recorded, threads, seconds, nstep=PHYSICS_STEPS_PER_FR
     return _rate(step_frame, num_worlds * nstep, seconds)
 
 
-def measure_batched(num_worlds, threads, seconds):
-  """(b): `BatchedQuadrupedEnv` + Collector + the same MLP policy, in physics steps/s.
+def benchmark_policy(env, kind="untrained"):
+  """The policy in (b)'s loop: "untrained", the benchmark's MLP (falls within about 15
+  frames, so resets weigh in), or "template", the shipped trot template's actor sampling
+  as it does in training (episodes of 400 steps: the engine as training and population
+  use it)."""
+  if kind == "untrained":
+    return make_mlp_policy(env)
+  if kind == "template":
+    from tmt_dmc import templates
+
+    return templates.load("trot").actor
+  raise ValueError(f"policy is 'untrained' or 'template', got {kind!r}")
+
+
+def measure_batched(num_worlds, threads, seconds, policy_kind="untrained", env_config=None):
+  """(b): `BatchedQuadrupedEnv` + the same MLP policy, in physics steps/s, collected three
+  ways: TorchRL's `Collector`, the `LeanCollector` (the same batches without TorchRL's
+  per-step machinery) and the lean one pipelined (two halves, one's physics stepping while
+  the other's policy, rewards and observations run). `policy_kind`: `benchmark_policy`;
+  `env_config`: the env's `EnvConfig` (default: unpushed imitation).
 
   Also replays the physics work it did, alone (`workload_limit_steps_per_s`). While the
   batched env is missing or broken, records `batched_steps_per_s: None` and the error,
   so the rest of the benchmark still runs.
   """
   try:
-    from tmt_dmc.sim import BatchedQuadrupedEnv
+    from tmt_dmc import sim
+    from tmt_dmc.sim.collection import LeanCollector
 
-    env = BatchedQuadrupedEnv(num_worlds, "trot", num_threads=threads, seed=0)
-    policy = make_mlp_policy(env)
-    frames_per_s, episodes, frames = measure_collector(
-      env, policy, num_worlds * BATCHED_FRAMES_PER_WORLD, seconds
-    )
+    def make_env(worlds, seed):
+      return sim.BatchedQuadrupedEnv(worlds, "trot", env_config, num_threads=threads, seed=seed)
+
+    env = make_env(num_worlds, 0)
+    policy = benchmark_policy(env, policy_kind)
+    frames_per_batch = num_worlds * BATCHED_FRAMES_PER_WORLD
+    frames_per_s, episodes, frames = measure_collector(env, policy, frames_per_batch, seconds)
     steps_per_frame = env.physics_steps_per_frame
+    lean_stats, pipelined_stats = {}, {}
+    lean = measure_collector(
+      env,
+      policy,
+      frames_per_batch,
+      seconds,
+      LeanCollector(env, policy, frames_per_batch),
+      lean_stats,
+    )
+    pipelined = None
+    if num_worlds >= 2 and num_worlds % 2 == 0:
+      halves = [make_env(num_worlds // 2, seed) for seed in (0, 1000)]
+      collector = LeanCollector(halves, policy, frames_per_batch)
+      pipelined = measure_collector(
+        None, policy, frames_per_batch, seconds, collector, pipelined_stats
+      )[0]
+      for half in halves:
+        half.close()
     recorded = record_workload(env, policy, REPLAY_FRAMES)
     workload_limit = measure_replay(env.model, recorded, threads, seconds)
     env.close()
@@ -368,6 +409,12 @@ def measure_batched(num_worlds, threads, seconds):
     "batched_frames_per_s": frames_per_s,
     "batched_steps_per_s": frames_per_s * steps_per_frame,
     "batched_mean_episode_frames": frames / max(episodes, 1),
+    "lean_steps_per_s": lean[0] * steps_per_frame,
+    "pipelined_steps_per_s": None if pipelined is None else pipelined * steps_per_frame,
+    # Where the lean loops' time goes: in physics.step (and, pipelined, how much of it the
+    # main thread waited for), and how fast the physics ran inside the loop.
+    "lean_time": lean_stats,
+    "pipelined_time": pipelined_stats,
     "workload_limit_steps_per_s": workload_limit,
   }
 
@@ -520,6 +567,12 @@ def run_benchmark(
   results["ratio_batched_to_workload_limit"] = _ratio(
     results["batched_steps_per_s"], results.get("workload_limit_steps_per_s")
   )
+  for path in ("lean", "pipelined"):
+    rate = results.get(f"{path}_steps_per_s")
+    results[f"ratio_{path}_to_limit"] = _ratio(rate, results["limit_steps_per_s"])
+    results[f"ratio_{path}_to_workload_limit"] = _ratio(
+      rate, results.get("workload_limit_steps_per_s")
+    )
   results["ratio_batched_to_naive"] = _ratio(
     results["batched_steps_per_s"], results["naive_steps_per_s"]
   )
@@ -565,6 +618,8 @@ def format_table(results):
   rows = [
     (f"(a) limit: mujoco.rollout, {worlds} worlds, {threads} threads", "limit_steps_per_s"),
     ("(b) batched: BatchedQuadrupedEnv + MLP (Collector)", "batched_steps_per_s"),
+    ("(b) batched, LeanCollector", "lean_steps_per_s"),
+    ("(b) batched, LeanCollector pipelined (two halves)", "pipelined_steps_per_s"),
     ("(a') limit of (b)'s own workload: its physics replayed alone", "workload_limit_steps_per_s"),
     ("(c) naive: ComposerEnvWrapper + MLP (Collector)", "naive_steps_per_s"),
     ("raw mj_step, 1 thread: our walker", "walker_raw_steps_per_s"),
@@ -600,6 +655,14 @@ def format_table(results):
   workload_ratio = results.get("ratio_batched_to_workload_limit")
   if workload_ratio is not None:
     lines.append(f"  ratio_batched_to_workload_limit {workload_ratio:.3g}  (b/a': overhead alone)")
+  for path in ("lean", "pipelined"):
+    to_limit = results.get(f"ratio_{path}_to_limit")
+    to_workload = results.get(f"ratio_{path}_to_workload_limit")
+    if to_limit is not None:
+      lines.append(
+        f"  ratio_{path}_to_limit {to_limit:.3g} (target >= 0.75), "
+        f"to workload limit {to_workload:.3g} (target >= 0.85)"
+      )
   rollout_ratio = results["ratio_suite_to_walker_rollout"]
   lines.append(f"  ratio_suite_to_walker_rollout {rollout_ratio:.3g}    (suite/walker, rollout)")
   return "\n".join(lines)
@@ -608,6 +671,17 @@ def format_table(results):
 def main(argv):
   if len(argv) > 1:
     raise app.UsageError(f"Unexpected arguments: {argv[1:]}")
+  if FLAGS.workload == "ratios":
+    from benchmarks import ratios
+
+    results = ratios.run(
+      FLAGS.seconds, FLAGS.threads, FLAGS.worlds, FLAGS.train_seconds, FLAGS.rounds
+    )
+    print(ratios.format_table(results))
+    if FLAGS.json_out:
+      utils.write_json(FLAGS.json_out, results)
+      print(f"\nwrote {FLAGS.json_out}")
+    return
   results = run_benchmark(
     seconds=FLAGS.seconds,
     threads=FLAGS.threads,
@@ -625,5 +699,31 @@ def main(argv):
     print(f"\nwrote {FLAGS.json_out}")
 
 
+def define_flags():
+  """The program's flags: defined only when it runs, so that other programs (the
+  training benchmark) can import its measurements without a clash of flag names."""
+  flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
+  flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
+  flags.DEFINE_integer("threads", None, "Physics threads. Defaults to os.cpu_count().")
+  flags.DEFINE_integer(
+    "num_worlds",
+    None,
+    "Worlds stepped together (limit and batched). Default: 64, or for --workload=tensor "
+    "population's own default batch (256).",
+  )
+  flags.DEFINE_integer("rounds", 3, "Alternating limit/population rounds (ratios, tensor).")
+  flags.DEFINE_enum(
+    "workload",
+    "ratios",
+    ["ratios", "env", "tensor"],
+    "ratios: every ratio to the physics limit at each --worlds (benchmarks/ratios.py); env: "
+    "the engine's rates at --num_worlds; tensor: the population's.",
+  )
+  flags.DEFINE_list("worlds", ["64", "256"], "--workload=ratios: the worlds counts.")
+  flags.DEFINE_float("train_seconds", 30.0, "--workload=ratios: seconds of PPO per collection.")
+  flags.DEFINE_bool("include_naive", True, "Also measure the naive Composer + Collector path.")
+
+
 if __name__ == "__main__":
+  define_flags()
   app.run(main)

@@ -38,7 +38,7 @@ def _run_benchmark(*args, timeout=120):
 def results(tmp_path_factory):
   json_out = tmp_path_factory.mktemp("throughput") / "throughput.json"
   completed = _run_benchmark(
-    "--seconds=0.2", "--num_worlds=4", "--threads=2", f"--json_out={json_out}"
+    "--workload=env", "--seconds=0.2", "--num_worlds=4", "--threads=2", f"--json_out={json_out}"
   )
   assert completed.returncode == 0, completed.stderr[-3000:]
   assert "ratio_batched_to_limit" in completed.stdout  # the printed table
@@ -114,19 +114,61 @@ def test_json_records_machine_and_config(results):
 
 @pytest.mark.skipif(
   not all(os.path.exists(checkpoint.shipped_path(m)) for m in ("trot", "canter", "jump")),
-  reason="the tensor workload runs the shipped trot, canter and jump templates",
+  reason="the population and the template policy run the shipped templates",
 )
-def test_tensor_workload_reports_population_throughput(tmp_path):
-  out = tmp_path / "tensor.json"
+def test_ratios_workload_reports_every_ratio_beside_its_limit(tmp_path):
+  """The default run: engine, training and population as ratios of the physics limit."""
+  out = tmp_path / "ratios.json"
   completed = _run_benchmark(
-    "--workload=tensor", "--seconds=0.2", "--num_worlds=4", "--rounds=2", f"--json_out={out}"
+    "--worlds=4",
+    "--seconds=0.1",
+    "--train_seconds=1.5",
+    "--rounds=2",
+    "--threads=2",
+    f"--json_out={out}",
+    timeout=240,
   )
-  assert completed.returncode == 0, completed.stderr[-2000:]
+  assert completed.returncode == 0, completed.stderr[-3000:]
   results = json.loads(out.read_text())
-  assert results["population_steps_per_s"] > 0 and results["limit_steps_per_s"] > 0
-  assert 0 < results["ratio_population_to_limit"]
-  rounds = results["rounds"]["ratio_population_to_limit"]
-  assert len(rounds) == 2 and results["ratio_population_to_limit"] in rounds
+  names = {"batched_to_limit", "batched_to_workload_limit", "training_to_limit"}
+  names.add("population_to_limit")
+  rows = results["summary"]["4"]
+  assert set(rows) == names
+  for name in names:
+    assert rows[name]["value"] > 0, name
+    assert rows[name]["meets_target"] == (rows[name]["value"] >= ratios_targets()[name])
+    assert name in completed.stdout
+  measured = results["by_worlds"]["4"]
+  for policy in ("untrained", "template"):
+    entry = measured["engine"][policy]
+    for collection in ("torchrl", "lean", "pipelined"):
+      frames = entry[collection]["frames_per_s"]
+      assert entry[collection]["to_limit"] == pytest.approx(frames / entry["limit_frames_per_s"])
+      assert entry[collection]["to_workload_limit"] == pytest.approx(
+        frames / entry["workload_limit_frames_per_s"]
+      )
+    assert 0 < entry["lean_time"]["physics_share"] < 1
+  best = max(
+    measured["engine"][p][c]["to_limit"]
+    for p in ("untrained", "template")
+    for c in ("torchrl", "lean", "pipelined")
+  )
+  assert rows["batched_to_limit"]["value"] == best
+  for collection, run in measured["training"].items():
+    assert run["to_limit"] == pytest.approx(run["samples_per_s"] / run["limit_frames_per_s"])
+    assert run["iterations"] >= 1, collection
+  population = measured["population"]
+  assert len(population["rounds"]["ratio_population_to_limit"]) == 2
+  assert population["to_limit"] in population["rounds"]["ratio_population_to_limit"]
+
+
+def ratios_targets():
+  return {
+    "batched_to_limit": 0.75,
+    "batched_to_workload_limit": 0.85,
+    "training_to_limit": 0.5,
+    "population_to_limit": 0.85,
+  }
 
 
 def test_training_benchmark_reports_samples_per_hour(tmp_path):
@@ -142,8 +184,9 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
       "--epochs=1",
       "--minibatch=32",
       "--threads=2",
-      "--seconds=3",
-      "--modes=one_thread,sync,overlap,multiprocess",
+      "--seconds=1.5",
+      "--limit_seconds=0.2",
+      "--modes=one_thread,sync,overlap,torchrl,pipelined",
       f"--json_out={out}",
     ],
     cwd=REPO_ROOT,
@@ -155,15 +198,22 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
   assert completed.returncode == 0, completed.stderr[-2000:]
   results = json.loads(out.read_text())
   # One run per mode, one after the other: the update on one thread, on both cores,
-  # overlapped with the collection, and with two worker processes collecting.
-  modes = ["one_thread", "sync", "overlap", "multiprocess"]
+  # overlapped with the collection, collected by TorchRL's Collector, and pipelined (the
+  # worker processes' backend has a training test of its own).
+  modes = ["one_thread", "sync", "overlap", "torchrl", "pipelined"]
   assert [run["mode"] for run in results["runs"]] == modes
-  assert [run["update_threads"] for run in results["runs"]] == [1, 2, 2, 2]
+  assert [run["update_threads"] for run in results["runs"]] == [1, 2, 2, 2, 2]
+  collections = ["lean", "lean", "lean", "torchrl", "pipelined"]
+  assert [run["collection"] for run in results["runs"]] == collections
   for run in results["runs"]:
     assert run["samples"] >= 64 and run["samples_per_hour"] > 0
     assert run["collect_s_median"] > 0 and run["update_s_median"] > 0
+    # The ratio is of this run's own limit, measured just before it.
+    per_s = run["samples_per_hour_per_iteration_median"] / 3600.0
+    assert run["ratio_to_limit"] == pytest.approx(per_s / run["limit_frames_per_s"])
   assert set(results["samples_per_hour_by_mode"]) == set(modes)
-  assert set(results["ratios"]) == {"one_thread_to_sync", "overlap_to_sync", "multiprocess_to_sync"}
+  assert set(results["ratio_to_limit_by_mode"]) == set(modes)
+  assert set(results["ratios"]) == {f"{m}_to_sync" for m in modes if m != "sync"}
   assert all(ratio > 0 for ratio in results["ratios"].values())
 
 

@@ -387,15 +387,28 @@ class BatchedQuadrupedEnv(EnvBase):
     return self._xfrc
 
   def _step(self, tensordict):
-    action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
+    ctrl, pushes = self.begin_step(tensordict.get("action"))
+    sensors, diverged = self.physics.step(ctrl, pushes)
+    return self._output(*self.end_step(sensors, diverged))
+
+  def begin_step(self, action):
+    """The first half of a step: (ctrl, pushes) for `physics.step` from the (N, J) action.
+
+    `_step` is `begin_step`, `physics.step`, `end_step`; a collector that steps the
+    physics itself (`tmt_dmc.sim.collection`) calls the halves around it."""
+    action = action.detach().cpu().numpy().astype(np.float64)
     action = np.clip(action, -1.0, 1.0)
     reference = self.motion.joint_angles(self.phase, self.directive[:, 0])
     ctrl = np.zeros((self.num_worlds, self.model.nu))
     ctrl[:, self.index.actuators] = np.clip(
       reference + self.action_scale * action, self.index.ctrl_low, self.index.ctrl_high
     )
-    sensors, diverged = self.physics.step(ctrl, self._pushes())
     self.previous_action = action
+    return ctrl, self._pushes()
+
+  def end_step(self, sensors, diverged):
+    """The second half of a step, after `physics.step`: (reward, terminated, truncated),
+    numpy (N,) arrays; the clocks advance and diverged worlds restart."""
     self.episode_steps += 1
     self.phase = (self.phase + self.control_timestep / self.motion.period) % 1.0
 
@@ -423,7 +436,7 @@ class BatchedQuadrupedEnv(EnvBase):
     if np.any(diverged):
       # A diverged world restarts on its own; its `truncated` flag tells the learner.
       self.reset_worlds(np.flatnonzero(diverged))
-    return self._output(reward, fell, truncated)
+    return reward, fell, truncated
 
   def _cycle_speed_term(self):
     """(N,) exp(-k e^2), e the mean forward speed offset from the target over the last

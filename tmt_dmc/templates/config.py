@@ -15,6 +15,8 @@ from tmt_dmc.sim.env import EnvConfig
 
 Backend = typing.Literal["local", "multiprocess", "ray"]
 BACKENDS = typing.get_args(Backend)
+Collection = typing.Literal["lean", "pipelined", "torchrl"]
+COLLECTIONS = typing.get_args(Collection)
 
 # The settings of PPO itself, which `ppo.optimize` reads from any run's config (the
 # templates' and the trained baselines').
@@ -119,6 +121,12 @@ class RunConfig:
   backend: Backend = "local"
   """Collect in this process (local), in --collectors worker processes on this machine
   (multiprocess), or on a Ray cluster (ray)."""
+  collection: Collection = "lean"
+  """--backend=local: how batches are collected. lean: `sim.collection.LeanCollector`,
+  the same batches as TorchRL's `Collector` seed for seed, without its per-step machinery;
+  pipelined: the worlds in two halves, one half's physics stepping while the other's
+  policy, rewards and observations run (another random stream); torchrl: TorchRL's
+  `Collector` itself."""
   collectors: int = 2
   """--backend=multiprocess: worker processes (one per core)."""
   ray_address: str | None = dataclasses.field(default=None, metadata={"flag": "address"})

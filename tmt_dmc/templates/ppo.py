@@ -27,8 +27,9 @@ from torchrl.record.loggers import CSVLogger, TensorboardLogger
 
 from tmt_dmc import characters, motions, progress, utils
 from tmt_dmc.sim import BatchedQuadrupedEnv, observations
+from tmt_dmc.sim.collection import LeanCollector
 from tmt_dmc.templates import checkpoint, networks
-from tmt_dmc.templates.config import BACKENDS, PPO_KEYS, PPOConfig, RunConfig
+from tmt_dmc.templates.config import BACKENDS, COLLECTIONS, PPO_KEYS, PPOConfig, RunConfig
 
 
 def make_ray_collector(
@@ -159,6 +160,8 @@ def train(config, run_dir, run=None, init_from=None):
   )
   if run.backend not in BACKENDS:
     raise ValueError(f"backend must be one of {BACKENDS}; got {run.backend!r}")
+  if run.collection not in COLLECTIONS:
+    raise ValueError(f"collection must be one of {COLLECTIONS}; got {run.collection!r}")
   if config.overlap and run.backend != "local":
     raise ValueError("overlap (collection beside the update) is for the local backend")
   # Overlapped, the collector acts with its own copy, which the update does not touch.
@@ -229,12 +232,30 @@ def _collector_factory(config, run, env_kwargs, actor, collect_actor):
       return make_multiprocess_collector(
         actor, env_kwargs, worlds, seed, frames_per_batch, remaining, run.collectors
       )
-    env = BatchedQuadrupedEnv(
-      worlds, seed=seed, num_threads=run.threads or os.cpu_count(), **env_kwargs
+    return template_collector(
+      env_kwargs, worlds, seed, run, collect_actor, frames_per_batch, remaining
     )
-    return local_collector(env, collect_actor, frames_per_batch, remaining)
 
   return make_collector
+
+
+def template_collector(env_kwargs, num_worlds, seed, run, actor, frames_per_batch, total_frames):
+  """The collector of a local template run (`run.collection`): the `LeanCollector`, its
+  pipelined halves (seeds seed and seed + 1000, as the multiprocess workers'), or TorchRL's
+  `Collector` (`local_collector`), which gives the lean one's batches."""
+  threads = run.threads or os.cpu_count()
+  if run.collection == "pipelined":
+    if num_worlds % 2:
+      raise ValueError(f"collection=pipelined splits the worlds in two; got {num_worlds}")
+    envs = [
+      BatchedQuadrupedEnv(num_worlds // 2, seed=seed + 1000 * k, num_threads=threads, **env_kwargs)
+      for k in range(2)
+    ]
+    return LeanCollector(envs, actor, frames_per_batch, total_frames)
+  env = BatchedQuadrupedEnv(num_worlds, seed=seed, num_threads=threads, **env_kwargs)
+  if run.collection == "lean":
+    return LeanCollector(env, actor, frames_per_batch, total_frames)
+  return local_collector(env, actor, frames_per_batch, total_frames)
 
 
 def local_collector(env, actor, frames_per_batch, total_frames):
