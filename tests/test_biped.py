@@ -17,6 +17,7 @@ from dm_control.locomotion.arenas import corridors as corridor_arenas
 from dm_control.locomotion.arenas import floors
 from dm_control.locomotion.tasks import corridors as corridor_tasks
 from dm_control.locomotion.tasks import go_to_target
+from tensordict import TensorDict
 
 from tmt_dmc import characters, motions
 from tmt_dmc.characters import biped_legs
@@ -534,3 +535,33 @@ def test_a_biped_template_trains_and_acts_on_its_21_joints(tmp_path, tiny_templa
   assert observation.shape == (3, observations.layout(characters.get("biped")).size)
   assert template.act(observation).shape == (3, 21)
   assert template.value(observation).shape == (3,)
+
+
+def test_the_baselines_take_the_bipeds_joints_and_feet(tmp_path, tiny_template_ppo, tiny_run):
+  """Motion Imitation and the Gating Network size their observations, actions and
+  references by the vocabulary's character, not the dog's 12 joints and 4 feet."""
+  from tmt_dmc.baselines import gating, motion_imitation  # noqa: PLC0415
+  from tmt_dmc.templates import ppo  # noqa: PLC0415
+  from tmt_dmc.templates.controller import TemplateController  # noqa: PLC0415
+
+  vocabulary = ["biped_walk", "biped_stand"]
+  biped = characters.get("biped")
+  size = observations.layout(biped).size
+  config = motion_imitation.default_config(vocabulary)
+  assert config["observation_size"] == size + 2 * len(vocabulary) + 1
+  actor, _, _ = motion_imitation.make_networks(config)
+  td = TensorDict({"observation": torch.zeros(2, config["observation_size"])}, batch_size=[2])
+  assert actor(td)["action"].shape == (2, biped.num_joints)
+  stitched = motion_imitation.StitchedReference(vocabulary, num_worlds=3)
+  reference = stitched.reference()
+  assert reference["joint_angles"].shape == (3, biped.num_joints)
+  assert reference["foot_positions"].shape == (3, biped.num_feet, 3)
+  assert reference["foot_contacts"].shape == (3, biped.num_feet)
+  template = TemplateController(
+    ppo.train(tiny_template_ppo.replace(motion="biped_stand"), str(tmp_path), tiny_run(64))
+  )
+  mix = gating.ExpertMix({"biped_stand": template}, ["biped_stand"])
+  assert mix.observation_shapes() == {
+    "observation": (size + 1,),
+    "expert_targets": (1, biped.num_joints),
+  }

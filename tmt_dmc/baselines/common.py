@@ -42,9 +42,9 @@ def one_hot(ids, count):
 
 
 def nearest_phase(motion, joint_angles):
-  """The phases (n,) of `motion`'s cycle whose joint angles are nearest `joint_angles` (n, 12)."""
+  """The phases (n,) of `motion`'s cycle whose joint angles are nearest `joint_angles` (n, J)."""
   phases = np.arange(MATCH_PHASES) / MATCH_PHASES
-  table = motion.joint_angles(phases)  # (P, 12)
+  table = motion.joint_angles(phases)  # (P, J)
   distance = ((np.asarray(joint_angles)[:, None, :] - table[None]) ** 2).sum(-1)
   return phases[distance.argmin(axis=1)]
 
@@ -100,7 +100,7 @@ class PolicyController:
 
   def __init__(self, core, policy, templates=None, seed=0):
     self.core = core
-    self.policy = policy  # observation dict -> (N, 12) actions of the policy's own space
+    self.policy = policy  # observation dict -> (N, J) actions of the policy's own space
     self.templates = templates or {}
     self.rng = np.random.default_rng(seed)
     self.tracker = StepTracker()
@@ -350,7 +350,11 @@ def check_vocabulary(vocabulary):
   return vocabulary
 
 
+def character_of(vocabulary):
+  """The `Character` of a vocabulary's motions (their first's: a vocabulary has one)."""
+  return characters.get(motions.get(vocabulary[0]).character)
+
+
 def num_joints(config):
   """Joints of the character whose vocabulary `config` names: the policy's action size."""
-  character = motions.get(config["vocabulary"][0]).character
-  return characters.get(character).num_joints
+  return character_of(config["vocabulary"]).num_joints

@@ -39,6 +39,7 @@ from tensordict.nn import (
 from torch import nn
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 
+from tmt_dmc import characters
 from tmt_dmc.baselines import common
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import networks
@@ -47,7 +48,7 @@ STRATEGY = "gating"
 
 
 def mix(weights, targets):
-  """sum_i w_i target_i: weights (..., k), targets (..., k, 12) -> (..., 12)."""
+  """sum_i w_i target_i: weights (..., k), targets (..., k, J) -> (..., J)."""
   return (weights.unsqueeze(-1) * targets).sum(-2)
 
 
@@ -80,6 +81,8 @@ class ExpertMix:
     self.templates = {m: templates[m] for m in self.names}
     self.count = len(self.names)
     self.motions = tuple(self.templates[m].motion for m in self.names)
+    self.character = characters.get(self.motions[0].character)
+    self.slices = observations.layout(self.character).slices
     self.periods = np.array([m.period for m in self.motions])
     self.nominal = np.array([common.nominal_directive(m) for m in self.motions])
     self.action_scale = float(action_scale)
@@ -87,7 +90,11 @@ class ExpertMix:
     self.clocks = np.zeros((0, self.count))
 
   def observation_shapes(self):
-    return {"observation": (observation_size(self.count),), "expert_targets": (self.count, 12)}
+    joints = self.character.num_joints
+    return {
+      "observation": (observation_size(self.count, self.character),),
+      "expert_targets": (self.count, joints),
+    }
 
   def busy(self, worlds):
     return np.zeros(worlds.num_worlds, dtype=bool)
@@ -132,17 +139,16 @@ class ExpertMix:
     self.clocks[index, worlds.active[index]] = worlds.phase[index]
 
   def expert_targets(self, worlds, base):
-    """(N, k, 12): each template's absolute target as a residual over the active reference."""
+    """(N, k, J): each template's absolute target as a residual over the active reference."""
     label_reference = worlds.reference_joint_angles()
-    targets = np.zeros((worlds.num_worlds, self.count, 12), dtype=np.float32)
+    joints = self.character.num_joints
+    targets = np.zeros((worlds.num_worlds, self.count, joints), dtype=np.float32)
     angle = 2.0 * np.pi * self.clocks
     for k, name in enumerate(self.names):
       active = worlds.active == k
       rows = base.copy()
-      rows[:, observations.SLICES["phase"]] = np.stack(
-        [np.sin(angle[:, k]), np.cos(angle[:, k])], -1
-      )
-      rows[:, observations.SLICES["directive"]] = self.nominal[k]
+      rows[:, self.slices["phase"]] = np.stack([np.sin(angle[:, k]), np.cos(angle[:, k])], -1)
+      rows[:, self.slices["directive"]] = self.nominal[k]
       rows[active] = base[active]  # the active template sees the world's own observation
       action = self.templates[name].act(rows)
       absolute = self.motions[k].joint_angles(self.clocks[:, k]) + self.action_scale * action
@@ -163,8 +169,9 @@ class ExpertMix:
     return result["reward"].copy()  # the active (requested) motion's imitation reward
 
 
-def observation_size(count):
-  return observations.SIZE + count
+def observation_size(count, character=characters.DEFAULT):
+  """The gate's input: the character's observation and the requested motion's one-hot."""
+  return observations.layout(character).size + count
 
 
 def default_config(templates, vocabulary, **overrides):
@@ -175,7 +182,7 @@ def default_config(templates, vocabulary, **overrides):
     "templates": {m: templates[m].content_hash for m in vocabulary},
     "gate_prior": 3.0,
     "initial_log_std": -2.0,
-    "observation_size": observation_size(len(vocabulary)),
+    "observation_size": observation_size(len(vocabulary), common.character_of(vocabulary)),
   }
   config.update(overrides)
   return config

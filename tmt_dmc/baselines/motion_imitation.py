@@ -35,6 +35,7 @@ templates.
 
 import numpy as np
 
+from tmt_dmc import characters
 from tmt_dmc import motions as motion_library
 from tmt_dmc.baselines import common
 from tmt_dmc.sim import observations, rewards
@@ -130,6 +131,7 @@ class StitchedReference:
   def __init__(self, vocabulary, num_worlds=None, fade_s=FADE_S, action_scale=0.4):
     self.motions = tuple(motion_library.get(m) for m in vocabulary)
     self.names = tuple(vocabulary)
+    self.character = characters.get(self.motions[0].character)
     self.count = len(self.motions)
     self.periods = np.array([m.period for m in self.motions])
     self.entry = entry_phases(self.motions)
@@ -153,7 +155,7 @@ class StitchedReference:
   # ---- the core interface ---------------------------------------------------------------
 
   def observation_shapes(self):
-    return {"observation": (observation_size(self.count),)}
+    return {"observation": (observation_size(self.count, self.character),)}
 
   def fading(self):
     return np.isfinite(self.fade_elapsed)
@@ -246,13 +248,14 @@ class StitchedReference:
     """The stitched reference of worlds `index` now: a dict like `Motion.state`'s."""
     index = np.arange(self.num_worlds) if index is None else np.asarray(index)
     out = {}
+    joints, feet = self.character.num_joints, self.character.num_feet
     for key, shape in (
-      ("joint_angles", (12,)),
-      ("joint_velocities", (12,)),
-      ("foot_positions", (4, 3)),
+      ("joint_angles", (joints,)),
+      ("joint_velocities", (joints,)),
+      ("foot_positions", (feet, 3)),
       ("root_orientation", (4,)),
       ("root_height", ()),
-      ("foot_contacts", (4,)),
+      ("foot_contacts", (feet,)),
       ("speed_profile", ()),
       ("vertical_velocity", ()),
     ):
@@ -327,8 +330,9 @@ class StitchedReference:
     return sum(rewards.WEIGHTS[name] * value for name, value in terms.items())
 
 
-def observation_size(count):
-  return observations.SIZE + 2 * count + 1
+def observation_size(count, character=characters.DEFAULT):
+  """The policy's input: the character's observation, two one-hots and the blend."""
+  return observations.layout(character).size + 2 * count + 1
 
 
 def motion_hashes(vocabulary):
@@ -343,10 +347,13 @@ def default_config(vocabulary, **overrides):
     "vocabulary": list(vocabulary),
     "motion_hashes": motion_hashes(vocabulary),
     "fade_s": FADE_S,
-    "observation_size": observation_size(len(vocabulary)),
+    "observation_size": observation_size(len(vocabulary), common.character_of(vocabulary)),
   }
   config.update(overrides)
-  if config["observation_size"] != observation_size(len(config["vocabulary"])):
+  vocabulary = config["vocabulary"]
+  if config["observation_size"] != observation_size(
+    len(vocabulary), common.character_of(vocabulary)
+  ):
     raise ValueError("observation_size follows from the vocabulary; do not override it")
   return config
 
