@@ -88,3 +88,6 @@ def test_training_collects_the_same_batches_lean_as_with_torchrl(tmp_path, tiny_
     torch.testing.assert_close(value, runs["torchrl"]["actor"][key], rtol=0, atol=0, msg=key)
   with pytest.raises(ValueError, match="collection must be one of"):
     train.train(tiny_ppo, str(tmp_path / "x"), dataclasses.replace(tiny_run(256), collection="x"))
+  remote = dataclasses.replace(tiny_run(256), collection="pipelined", backend="multiprocess")
+  with pytest.raises(ValueError, match="is for the local backend"):
+    train.train(tiny_ppo, str(tmp_path / "y"), remote)

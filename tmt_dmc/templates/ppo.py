@@ -162,6 +162,11 @@ def train(config, run_dir, run=None, init_from=None):
     raise ValueError(f"backend must be one of {BACKENDS}; got {run.backend!r}")
   if run.collection not in COLLECTIONS:
     raise ValueError(f"collection must be one of {COLLECTIONS}; got {run.collection!r}")
+  if run.collection != "lean" and run.backend != "local":
+    raise ValueError(
+      f"collection={run.collection!r} is for the local backend; the {run.backend} backend's "
+      "workers collect with TorchRL's collectors"
+    )
   if config.overlap and run.backend != "local":
     raise ValueError("overlap (collection beside the update) is for the local backend")
   # Overlapped, the collector acts with its own copy, which the update does not touch.
