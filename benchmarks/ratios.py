@@ -73,39 +73,72 @@ def _limit_frames_per_s(walker, num_worlds, threads, seconds):
   return steps / throughput.PHYSICS_STEPS_PER_FRAME
 
 
-def measure_engine(walker, num_worlds, threads, seconds):
-  """Per policy, the batched engine's three collectors over their limits (frames/s)."""
+def _engine_round(walker, num_worlds, threads, seconds, policy):
+  """One round of the engine at `policy`: per collector, frames/s and its ratios to the
+  limit measured just before it and to the workload limit of the same round."""
+  per_step = throughput.PHYSICS_STEPS_PER_FRAME
+  measured = throughput.measure_batched(
+    num_worlds,
+    threads,
+    seconds,
+    policy_kind=policy,
+    env_config=training_env(),
+    limit=lambda: throughput.measure_rollout(*walker, num_worlds, threads, seconds),
+  )
+  if measured.get("batched_steps_per_s") is None:
+    return {"error": measured.get("batched_error")}
+  workload = measured["workload_limit_steps_per_s"] / per_step
+  entry = {
+    "workload_limit_frames_per_s": workload,
+    "mean_episode_frames": measured["batched_mean_episode_frames"],
+    "lean_time": measured["lean_time"],
+    "pipelined_time": measured["pipelined_time"],
+  }
+  for collection, key in zip(COLLECTIONS, ("batched", "lean", "pipelined"), strict=True):
+    rate = measured.get(f"{key}_steps_per_s")
+    limit = measured[f"{key}_limit_steps_per_s"] / per_step if rate is not None else None
+    frames = None if rate is None else rate / per_step
+    entry[collection] = {
+      "frames_per_s": frames,
+      "limit_frames_per_s": limit,
+      "to_limit": throughput._ratio(frames, limit),
+      "to_workload_limit": throughput._ratio(frames, workload),
+    }
+  return entry
+
+
+def _median_round(rounds):
+  """The rounds' entry with, per collector, each figure's median over the rounds."""
+  first = dict(rounds[0])
+  for collection in COLLECTIONS:
+    if first[collection]["frames_per_s"] is None:
+      continue
+    first[collection] = {
+      name: float(np.median([r[collection][name] for r in rounds])) for name in first[collection]
+    }
+    first[collection]["rounds"] = [r[collection]["to_limit"] for r in rounds]
+  first["workload_limit_frames_per_s"] = float(
+    np.median([r["workload_limit_frames_per_s"] for r in rounds])
+  )
+  return first
+
+
+def measure_engine(walker, num_worlds, threads, seconds, rounds):
+  """Per policy, the batched engine's three collectors over their limits: the medians of
+  `rounds` rounds, each ratio against a limit measured right before it."""
   out = {}
   for policy in POLICIES:
-    limit = _limit_frames_per_s(walker, num_worlds, threads, seconds)
-    measured = throughput.measure_batched(
-      num_worlds, threads, seconds, policy_kind=policy, env_config=training_env()
-    )
-    if measured.get("batched_steps_per_s") is None:
-      out[policy] = {"error": measured.get("batched_error")}
-      continue
-    per_step = throughput.PHYSICS_STEPS_PER_FRAME
-    workload = measured["workload_limit_steps_per_s"] / per_step
-    entry = {"limit_frames_per_s": limit, "workload_limit_frames_per_s": workload}
-    entry["mean_episode_frames"] = measured["batched_mean_episode_frames"]
-    entry["lean_time"] = measured["lean_time"]
-    entry["pipelined_time"] = measured["pipelined_time"]
-    for collection, key in zip(COLLECTIONS, ("batched", "lean", "pipelined"), strict=True):
-      rate = measured.get(f"{key}_steps_per_s")
-      frames = None if rate is None else rate / per_step
-      entry[collection] = {
-        "frames_per_s": frames,
-        "to_limit": throughput._ratio(frames, limit),
-        "to_workload_limit": throughput._ratio(frames, workload),
-      }
-    out[policy] = entry
+    measured = [_engine_round(walker, num_worlds, threads, seconds, policy) for _ in range(rounds)]
+    failed = [m for m in measured if "error" in m]
+    out[policy] = failed[0] if failed else _median_round(measured)
   return out
 
 
 def measure_worlds(num_worlds, threads, seconds, train_seconds, rounds):
   """Every ratio at one worlds count."""
   walker = throughput.walker_model()
-  result = {"engine": measure_engine(walker, num_worlds, threads, seconds), "training": {}}
+  engine = measure_engine(walker, num_worlds, threads, seconds, rounds)
+  result = {"engine": engine, "training": {}}
   for collection in COLLECTIONS:
     limit = _limit_frames_per_s(walker, num_worlds, threads, seconds)
     measured = measure_training(num_worlds, threads, train_seconds, collection)
@@ -193,20 +226,20 @@ def format_table(results):
       lines.append(
         f"  {worlds:>6}  {name:<26} {value:>7}  {row['target']:<7} {verdict:<4}  {row['by']}"
       )
-  lines += ["", "  worlds  engine (frames/s; to limit, to workload limit)"]
+  lines += ["", "  worlds  engine, medians of the rounds (frames/s; to limit, to workload limit)"]
   for worlds, result in results["by_worlds"].items():
     for policy, entry in result["engine"].items():
       if "error" in entry:
         lines.append(f"  {worlds:>6}  {policy}: unavailable: {entry['error']}")
         continue
       parts = [
-        f"{c} {entry[c]['frames_per_s']:,.0f} ({entry[c]['to_limit']:.2f}, "
-        f"{entry[c]['to_workload_limit']:.2f})"
+        f"{c} {entry[c]['frames_per_s']:,.0f} (limit {entry[c]['limit_frames_per_s']:,.0f}; "
+        f"{entry[c]['to_limit']:.2f}, {entry[c]['to_workload_limit']:.2f})"
         for c in COLLECTIONS
         if entry[c]["frames_per_s"] is not None
       ]
       lines.append(
-        f"  {worlds:>6}  {policy:<9} limit {entry['limit_frames_per_s']:,.0f}, workload "
+        f"  {worlds:>6}  {policy:<9} workload limit "
         f"{entry['workload_limit_frames_per_s']:,.0f}: " + "; ".join(parts)
       )
       lean = entry["lean_time"]

@@ -359,14 +359,18 @@ def benchmark_policy(env, kind="untrained"):
   raise ValueError(f"policy is 'untrained' or 'template', got {kind!r}")
 
 
-def measure_batched(num_worlds, threads, seconds, policy_kind="untrained", env_config=None):
+def measure_batched(
+  num_worlds, threads, seconds, policy_kind="untrained", env_config=None, limit=None
+):
   """(b): `BatchedQuadrupedEnv` + the same MLP policy, in physics steps/s, collected three
   ways: TorchRL's `Collector`, the `LeanCollector` (the same batches without TorchRL's
   per-step machinery) and the lean one pipelined (two halves, one's physics stepping while
   the other's policy, rewards and observations run). `policy_kind`: `benchmark_policy`;
   `env_config`: the env's `EnvConfig` (default: unpushed imitation).
 
-  Also replays the physics work it did, alone (`workload_limit_steps_per_s`). While the
+  `limit`: a function measuring the physics limit, called right before each of the four
+  measurements (`<path>_limit_steps_per_s`), so that each ratio has a limit of its own
+  moment. Also replays the physics work it did, alone (`workload_limit_steps_per_s`). While the
   batched env is missing or broken, records `batched_steps_per_s: None` and the error,
   so the rest of the benchmark still runs.
   """
@@ -377,12 +381,20 @@ def measure_batched(num_worlds, threads, seconds, policy_kind="untrained", env_c
     def make_env(worlds, seed):
       return sim.BatchedQuadrupedEnv(worlds, "trot", env_config, num_threads=threads, seed=seed)
 
+    limits = {}
+
+    def before(path):
+      if limit is not None:
+        limits[f"{path}_limit_steps_per_s"] = limit()
+
     env = make_env(num_worlds, 0)
     policy = benchmark_policy(env, policy_kind)
     frames_per_batch = num_worlds * BATCHED_FRAMES_PER_WORLD
+    before("batched")
     frames_per_s, episodes, frames = measure_collector(env, policy, frames_per_batch, seconds)
     steps_per_frame = env.physics_steps_per_frame
     lean_stats, pipelined_stats = {}, {}
+    before("lean")
     lean = measure_collector(
       env,
       policy,
@@ -395,12 +407,14 @@ def measure_batched(num_worlds, threads, seconds, policy_kind="untrained", env_c
     if num_worlds >= 2 and num_worlds % 2 == 0:
       halves = [make_env(num_worlds // 2, seed) for seed in (0, 1000)]
       collector = LeanCollector(halves, policy, frames_per_batch)
+      before("pipelined")
       pipelined = measure_collector(
         None, policy, frames_per_batch, seconds, collector, pipelined_stats
       )[0]
       for half in halves:
         half.close()
     recorded = record_workload(env, policy, REPLAY_FRAMES)
+    before("workload")
     workload_limit = measure_replay(env.model, recorded, threads, seconds)
     env.close()
   except Exception as error:  # reported in the results and the table, not hidden
@@ -416,6 +430,7 @@ def measure_batched(num_worlds, threads, seconds, policy_kind="untrained", env_c
     "lean_time": lean_stats,
     "pipelined_time": pipelined_stats,
     "workload_limit_steps_per_s": workload_limit,
+    **limits,
   }
 
 

@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from tmt_dmc.templates import checkpoint
@@ -142,11 +143,13 @@ def test_ratios_workload_reports_every_ratio_beside_its_limit(tmp_path):
   for policy in ("untrained", "template"):
     entry = measured["engine"][policy]
     for collection in ("torchrl", "lean", "pipelined"):
-      frames = entry[collection]["frames_per_s"]
-      assert entry[collection]["to_limit"] == pytest.approx(frames / entry["limit_frames_per_s"])
-      assert entry[collection]["to_workload_limit"] == pytest.approx(
-        frames / entry["workload_limit_frames_per_s"]
-      )
+      figures = entry[collection]
+      # Each round's ratio is against a limit measured just before it; the figure is the
+      # median of the rounds.
+      assert len(figures["rounds"]) == 2
+      assert figures["to_limit"] == pytest.approx(float(np.median(figures["rounds"])))
+      assert figures["frames_per_s"] > 0 and figures["limit_frames_per_s"] > 0
+      assert figures["to_workload_limit"] > 0
     assert 0 < entry["lean_time"]["physics_share"] < 1
   best = max(
     measured["engine"][p][c]["to_limit"]
