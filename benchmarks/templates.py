@@ -34,8 +34,10 @@ BARS = {
   "recovery_rate": (">=", 0.95),
   "speed_error": ("<=", 0.1),
   "train_minutes": ("<=", 45.0),
-  "samples_per_hour": (">=", 3e7),
 }
+# Samples per hour stay in the JSON without a bar: an absolute rate on this machine moves
+# from day to day; the throughput bars are ratios to the physics limit
+# (`benchmarks.throughput`).
 
 
 def meets(name, value):
@@ -88,12 +90,12 @@ def report(
 def markdown(rows):
   head = (
     "| motion | alive | recovery | recovery, every step | pose err (rad) | speed err (m/s) "
-    "| train min | samples/h |"
+    "| train min |"
   )
-  lines = [head, "|" + "---|" * 8]
+  lines = [head, "|" + "---|" * 7]
   for name, row in rows.items():
     if not row["shipped"]:
-      lines.append(f"| {name} | not trained yet | | | | | | |")
+      lines.append(f"| {name} | not trained yet | | | | | |")
       continue
 
     def cell(key, fmt, row=row):
@@ -107,7 +109,7 @@ def markdown(rows):
       f"| {name} | {cell('alive_rate', '.3f')} | {cell('recovery_rate', '.3f')} | "
       f"{cell('recovery_rate_every_step', '.3f')} | "
       f"{cell('pose_error', '.3f')} | {cell('speed_error', '.3f')} | "
-      f"{cell('train_minutes', '.1f')} | {cell('samples_per_hour', '.3g')} |"
+      f"{cell('train_minutes', '.1f')} |"
     )
   bars = ", ".join(f"{k} {op} {b:g}" for k, (op, b) in BARS.items())
   lines.append(
