@@ -319,6 +319,50 @@ def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_speed_weight=-0.1))
 
 
+def test_stance_slip_term_scores_the_stance_feet_horizontal_speed():
+  previous = np.zeros((3, 4, 3))
+  feet = previous.copy()
+  feet[1, 0, 0] = 0.0025  # 2.5 mm in a 25 ms step: 0.1 m/s
+  feet[2, :, 2] = 0.05  # lifted, not slid
+  stance = np.ones((3, 4), dtype=bool)
+  term = rewards.stance_slip_term(previous, feet, stance, 0.025)
+  np.testing.assert_allclose(term, [1.0, np.exp(-rewards.SCALES["slip"] * 0.01 / 4), 1.0])
+  # A sliding foot out of stance costs nothing; no foot down scores 1.
+  stance[1, 0] = False
+  np.testing.assert_allclose(rewards.stance_slip_term(previous, feet, stance, 0.025)[1], 1.0)
+  none = np.zeros((3, 4), dtype=bool)
+  np.testing.assert_allclose(rewards.stance_slip_term(previous, feet, none, 0.025), 1.0)
+
+
+def test_slip_weight_blends_the_stance_slip_into_the_reward():
+  """Same seed and actions: the difference is the slip share alone, a term in [0, 1] that a
+  reset does not charge for the jump from the old feet to the new."""
+  seen = {}
+  for weight in (0.0, 0.4):
+    environment = BatchedQuadrupedEnv(
+      num_worlds=4, motion="trot", config=EnvConfig(slip_weight=weight), num_threads=1, seed=0
+    )
+    td = environment.reset()
+    steps = []
+    for step in range(16):
+      if step == 8:
+        environment.reset_worlds([0])
+      td["action"] = torch.zeros((4, 12))
+      td = environment.step(td)["next"]
+      steps.append(td["reward"].squeeze(-1).numpy().copy())
+    seen[weight] = np.array(steps)
+    if weight:
+      feet = environment._world_feet()
+      np.testing.assert_allclose(environment._previous_feet, feet)
+    environment.close()
+  term = (seen[0.4] - 0.6 * seen[0.0]) / 0.4
+  assert term.min() >= -1e-5 and term.max() <= 1.0 + 1e-5
+  assert 0.0 < term.mean() < 1.0
+  assert term[8, 0] > 0.5  # the reset's step: the new feet against the reset's, not the old
+  with pytest.raises(ValueError, match="slip_weight"):
+    BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(slip_weight=2.0))
+
+
 def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
   def rewards_of(**kwargs):
     environment = BatchedQuadrupedEnv(

@@ -80,6 +80,9 @@ class EnvConfig:
   """Share of the reward for feet down when the reference's are, in [0, 1]."""
   cycle_speed_weight: float = 0.0
   """Share of the reward for the forward speed averaged over the last cycle, in [0, 1]."""
+  slip_weight: float = 0.0
+  """Share of the reward for stance feet that stay put, in [0, 1]: feet touching the ground
+  where the reference's are down, scored by their horizontal speed."""
   cycle_speed_grace: float = 0.0
   """Cycles after a reset that the cycle-mean speed term leaves unscored."""
   init_other_speeds: bool = False
@@ -104,6 +107,7 @@ class EnvConfig:
       "init_other_motions",
       "contact_weight",
       "cycle_speed_weight",
+      "slip_weight",
       "init_from_states",
       "directive_edges",
     ):
@@ -183,6 +187,10 @@ class BatchedQuadrupedEnv(EnvBase):
     # A share of the reward for feet down exactly when the reference's are: the imitation
     # terms see a foot touching 5 cm early as almost nothing, a gait's timing as all.
     self.contact_weight = float(config.contact_weight)
+    # A share for stance feet that stay where they landed: the imitation's foot-position
+    # term is relative to the root, so a foot dragged along with the body costs it nothing.
+    self.slip_weight = float(config.slip_weight)
+    self._previous_feet = None
     # A share of the reward for the forward speed averaged over the last cycle: the
     # per-step directive term is dominated by the in-cycle swing of a bounding gait and
     # barely sees a steady 0.1 m/s shortfall, which is what a speed directive is about.
@@ -255,6 +263,7 @@ class BatchedQuadrupedEnv(EnvBase):
   def set_state(self, states, worlds=None, phase=None, directive=None):
     """Sets worlds' physics states exactly (and, optionally, their phase and directive)."""
     self.physics.set_state(states, worlds)
+    self._remember_feet(slice(None) if worlds is None else worlds)
     index = np.arange(self.num_worlds) if worlds is None else worlds
     if phase is not None:
       self.phase[index] = motions.check_phase(phase)
@@ -331,6 +340,7 @@ class BatchedQuadrupedEnv(EnvBase):
             self._rng.random(len(chosen)), yaw[chosen], motion, speed
           )
     self.physics.set_state(states, worlds)
+    self._remember_feet(worlds)
 
   def _observation(self):
     return observations.observe_batched(
@@ -423,6 +433,8 @@ class BatchedQuadrupedEnv(EnvBase):
       feet_down = np.any(sensors[:, :, self.index.foot_touch] > 0.0, axis=1)
       match = rewards.contact_match(self.motion, self.phase, feet_down)
       reward = (1.0 - self.contact_weight) * reward + self.contact_weight * match
+    if self.slip_weight > 0.0:
+      reward = self._mix_slip(reward, sensors)
     if self.cycle_speed_weight > 0.0:
       term = self._cycle_speed_term()
       scored = self.episode_steps > self._cycle_speed_grace_steps
@@ -437,6 +449,32 @@ class BatchedQuadrupedEnv(EnvBase):
       # A diverged world restarts on its own; its `truncated` flag tells the learner.
       self.reset_worlds(np.flatnonzero(diverged))
     return reward, fell, truncated
+
+  def _world_feet(self, worlds=slice(None)):
+    qpos = self.physics.qpos[worlds]
+    return rewards.foot_positions_in_world(
+      qpos[:, self.index.root_qpos], qpos[:, self.index.joint_qpos], self.character.name
+    )
+
+  def _remember_feet(self, worlds=slice(None)):
+    """Where the feet are now, for the next step's slip (after a reset or a set state)."""
+    if self.slip_weight <= 0.0:
+      return
+    if self._previous_feet is None:
+      self._previous_feet = self._world_feet()
+    self._previous_feet[worlds] = self._world_feet(worlds)
+
+  def _mix_slip(self, reward, sensors):
+    """The reward with `slip_weight` of it given to `rewards.stance_slip_term`: the feet
+    touching the ground where the reference's are down."""
+    feet = self._world_feet()
+    if self._previous_feet is None:
+      self._previous_feet = feet
+    touching = np.any(sensors[:, :, self.index.foot_touch] > 0.0, axis=1)
+    stance = touching & self.motion.foot_contacts(self.phase)
+    term = rewards.stance_slip_term(self._previous_feet, feet, stance, self.control_timestep)
+    self._previous_feet = feet
+    return (1.0 - self.slip_weight) * reward + self.slip_weight * term
 
   def _cycle_speed_term(self):
     """(N,) exp(-k e^2), e the mean forward speed offset from the target over the last

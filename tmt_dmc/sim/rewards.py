@@ -16,6 +16,9 @@ SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "dir
 # The optional cycle-mean speed term (`EnvConfig(cycle_speed_weight=...)`): a
 # steady 0.1 m/s off the directive keeps 0.78 of it, against 0.98 of the directive term.
 SCALES["cycle_speed"] = 25.0
+# The optional stance-slip term (`EnvConfig(slip_weight=...)`): a stance foot sliding at
+# 0.06 m/s (1.5 cm over a 0.25 s stance, the fidelity bar) keeps 0.84 of it, 0.1 m/s 0.61.
+SCALES["slip"] = 50.0
 # (m/s)^2 of vertical root velocity error weighs like this many m^2 of height error: a
 # 1 m/s short takeoff costs the root term as much as 0.22 m of height.
 VERTICAL_VELOCITY_WEIGHT = 0.05
@@ -31,6 +34,26 @@ def foot_positions_in_heading_frame(root_qpos, joint_qpos, character=characters.
   x, y = feet[..., 0], feet[..., 1]
   out = np.stack([cos * x - sin * y, sin * x + cos * y, feet[..., 2] + root_qpos[:, 2:3]], -1)
   return out
+
+
+def foot_positions_in_world(root_qpos, joint_qpos, character=characters.DEFAULT):
+  """Foot centres (N, F, 3) in the world frame."""
+  quat = root_qpos[:, 3:7]
+  local = characters.get(character).limbs.forward_kinematics(joint_qpos)
+  return observations.quat_rotate(quat[:, None, :], local) + root_qpos[:, None, :3]
+
+
+def stance_slip_term(previous_feet, feet, stance, seconds):
+  """(N,) exp(-k v^2), v^2 the mean squared horizontal speed of the feet in `stance` (N, F)
+  between two positions (N, F, 3) `seconds` apart; 1 where no foot is in stance.
+
+  The foot centre's speed: a rolling foot's centre moves too (by its radius times the roll),
+  which the fidelity's contact-point slip does not count; at the dog's 2 cm feet that is
+  a little of the bar."""
+  step = (feet[..., :2] - previous_feet[..., :2]) / seconds
+  squared = np.sum(step**2, axis=-1) * stance
+  mean = squared.sum(axis=-1) / np.maximum(stance.sum(axis=-1), 1)
+  return np.exp(-SCALES["slip"] * mean)
 
 
 def target_forward_speed(motion, phase, directive):

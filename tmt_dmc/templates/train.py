@@ -88,6 +88,7 @@ RANGES = {
   "cycle_speed_grace": (0.0, None, False),
   "init_other_motions": FRACTION,
   "contact_weight": FRACTION,
+  "slip_weight": FRACTION,
   "cycle_speed_weight": FRACTION,
   "init_from_states": FRACTION,
   "directive_edges": FRACTION,
