@@ -61,3 +61,34 @@ def test_samples_next_to_a_contact_change_are_left_out_of_the_summary():
   left_out = result.at_contact_change
   assert left_out[changes].all() and left_out.sum() <= 3 * changes.sum()
   assert not result.infeasible()[left_out].any()
+
+
+def test_a_box_sole_pushes_through_its_corners_on_the_ground():
+  """The biped's flat soles push anywhere under them (its stand is held with no residual,
+  whose sole centres alone left 0.03 of the weight); a heel strike only through the heel."""
+  import mujoco
+
+  from tmt_dmc import characters
+  from tmt_dmc.sim.env import reference_qpos_qvel
+  from tmt_dmc.sim.physics import ModelIndex, build_model
+
+  biped = characters.get("biped")
+  stand = dynamics.reference_dynamics(motions.get("biped_stand"), samples=4)
+  np.testing.assert_allclose(stand.residual_force, 0.0, atol=1e-3 * stand.weight)
+  np.testing.assert_allclose(stand.residual_moment, 0.0, atol=1e-2)
+  physics, walker, _ = build_model(character=biped)
+  model = physics.model.ptr
+  data = mujoco.MjData(model)
+  index = ModelIndex.from_physics(physics, walker, biped)
+  left = model.geom(f"{walker.mjcf_model.model}/{biped.foot_geoms[0]}").id
+  counts = []
+  for phase in (0.0, 0.3):  # the walk's left heel strike, then its flat mid-stance
+    qpos, _ = reference_qpos_qvel(
+      motions.get("biped_walk"), phase, 0.0, index, model.qpos0, model.nv
+    )
+    data.qpos[:] = qpos[0]
+    mujoco.mj_kinematics(model, data)
+    points = dynamics._contact_points(model, data, left)
+    counts.append(len(points))
+    assert max(p[2] for p in points) - min(p[2] for p in points) <= dynamics.SOLE_TOLERANCE_M
+  assert counts == [2, 4]

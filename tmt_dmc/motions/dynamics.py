@@ -32,6 +32,8 @@ LEVER_M = 0.2
 # Ground-force regularization (relative to the body weight): picks the smallest forces
 # among the many that balance a four-foot stance.
 REGULARIZATION = 1e-3
+# A box sole's corners this close to its lowest one push on the ground (`_contact_points`).
+SOLE_TOLERANCE_M = 0.01
 JOINT_GROUPS = ("abduction", "hip", "knee")
 
 
@@ -43,7 +45,8 @@ class ReferenceDynamics:
     motion: the motion's name.
     phase: (K,) phases.
     stance: (K, F) the reference's feet on the ground, in the character's feet order.
-    ground_force: (K, F, 3) the fitted ground forces on the feet (world frame, N).
+    ground_force: (K, F, 3) the fitted ground forces on the feet (world frame, N; a box
+      sole's summed over its corners on the ground).
     residual_force: (K,) |force on the torso that no stance foot can supply|, N.
     residual_moment: (K,) |moment on the torso that no stance foot can supply|, N m.
     joint_torque: (K, J) joint torques the reference needs with those ground forces, N m.
@@ -156,12 +159,12 @@ def _supported_by_stance(model, data, stance, contact, root, joints):
   needed = data.qfrc_inverse.copy()
   down = np.flatnonzero(stance)
   jacp = np.zeros((3, model.nv))
-  jacobians = []
+  jacobians, owners = [], []
   for leg in down:
-    radius = float(model.geom_size[feet[leg], 0])
-    point = data.geom_xpos[feet[leg]] - np.array([0.0, 0.0, radius])
-    mujoco.mj_jac(model, data, jacp, None, point, foot_bodies[leg])
-    jacobians.append(jacp.copy())
+    for point in _contact_points(model, data, feet[leg]):
+      mujoco.mj_jac(model, data, jacp, None, point, foot_bodies[leg])
+      jacobians.append(jacp.copy())
+      owners.append(leg)
   scale = np.concatenate([np.ones(3), np.full(3, 1.0 / LEVER_M)])
   target = scale * needed[root]
   if down.size:
@@ -172,16 +175,31 @@ def _supported_by_stance(model, data, stance, contact, root, joints):
       np.vstack([columns, regular]),
       np.concatenate([target / weight, np.zeros(columns.shape[1])]),
     )
-    forces = (pyramid @ weights.reshape(len(down), 4).T).T * weight
+    forces = (pyramid @ weights.reshape(len(jacobians), 4).T).T * weight
     supplied = columns @ weights * weight
   else:
     forces, supplied = np.zeros((0, 3)), np.zeros(6)
   ground = np.zeros((len(feet), 3))
   joint = needed[joints].copy()
-  for leg, jac, force in zip(down, jacobians, forces, strict=True):
-    ground[leg] = force
+  for leg, jac, force in zip(owners, jacobians, forces, strict=True):
+    ground[leg] += force
     joint -= jac[:, joints].T @ force
   return ground, (target - supplied) / scale, joint
+
+
+def _contact_points(model, data, geom):
+  """Where a stance foot can push, in the world: a sphere's lowest point; a box sole's
+  corners within `SOLE_TOLERANCE_M` of its lowest (the whole sole when flat, the heel or
+  toe edge when rolling), so that the centre of pressure can move over the sole."""
+  centre = data.geom_xpos[geom]
+  if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_BOX:
+    return [centre - np.array([0.0, 0.0, float(model.geom_size[geom, 0])])]
+  half = model.geom_size[geom]
+  rotation = data.geom_xmat[geom].reshape(3, 3)
+  signs = np.array([[sx, sy, -1.0] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
+  corners = centre + (signs * half) @ rotation.T
+  lowest = corners[:, 2].min()
+  return list(corners[corners[:, 2] <= lowest + SOLE_TOLERANCE_M])
 
 
 def reference_dynamics(motion, samples=200):
