@@ -52,7 +52,6 @@ HIDDEN_SIZES = (256, 256)
 # Transition samples simulated together: `tmt_dmc.tensor.build`'s default.
 POPULATION_WORLDS = 256
 CHARACTER = characters.get("quadruped")
-STAND_ACTION = CHARACTER.nominal_pose()
 # Simulated seconds before timing: lets the suite quadruped land after its reset drop,
 # so both models are timed in steady contact with the ground.
 SETTLE_SECONDS = 1.0
@@ -101,16 +100,18 @@ def _settle(model, data, seconds=SETTLE_SECONDS):
 # ---- the two models -------------------------------------------------------------------
 
 
-def walker_model():
-  """Our walker standing on a Floor: (MjModel, settled MjData) with ctrl = standing pose."""
+def walker_model(character=CHARACTER):
+  """A character's walker (the dog by default) standing on a Floor: (MjModel, settled
+  MjData) with ctrl = its standing pose."""
   arena = floors.Floor()
-  walker = CHARACTER.walker()
+  walker = character.walker()
   frame = arena.add_free_entity(walker)
   physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
   physics.model.opt.timestep = PHYSICS_TIMESTEP  # the control stack's timestep
-  physics.bind(frame.freejoint).qpos = (0, 0, CHARACTER.standing_height, 1, 0, 0, 0)
-  physics.bind(walker.observable_joints).qpos = STAND_ACTION
-  physics.bind(walker.actuators).ctrl = STAND_ACTION
+  physics.bind(frame.freejoint).qpos = (0, 0, character.standing_height, 1, 0, 0, 0)
+  pose = character.nominal_pose()
+  physics.bind(walker.observable_joints).qpos = pose
+  physics.bind(walker.actuators).ctrl = pose
   model = physics.model.ptr
   data = mujoco.MjData(model)
   mujoco.mj_setState(model, data, _get_state(model, physics.data.ptr), FULL_PHYSICS)
@@ -204,8 +205,9 @@ class MlpPolicyNet(nn.Module):
     return self.offset + self.scale * torch.tanh(self.mlp(features))
 
 
-def make_mlp_policy(env, seed=0):
-  """The benchmark's policy for `env`: reads every floating observation, writes "action"."""
+def make_mlp_policy(env, seed=0, zero=False):
+  """The benchmark's policy for `env`: reads every floating observation, writes "action";
+  `zero`: the same network's work with an action of 0 (the reference's own PD targets)."""
   torch.manual_seed(seed)
   batch_dims = len(env.batch_size)
   specs = env.observation_spec
@@ -216,6 +218,9 @@ def make_mlp_policy(env, seed=0):
   low = env.action_spec.space.low.reshape(-1, action_dim)[0].float()
   high = env.action_spec.space.high.reshape(-1, action_dim)[0].float()
   net = MlpPolicyNet(in_features, low, high, batch_dims).requires_grad_(False)
+  if zero:
+    net.offset.zero_()
+    net.scale.zero_()
   return TensorDictModule(net, in_keys=keys, out_keys=["action"])
 
 
@@ -349,24 +354,28 @@ def benchmark_policy(env, kind="untrained"):
   """The policy in (b)'s loop: "untrained", the benchmark's MLP (falls within about 15
   frames, so resets weigh in), or "template", the shipped trot template's actor sampling
   as it does in training (episodes of 400 steps: the engine as training and population
-  use it)."""
+  use it), or "reference", the untrained MLP's work with a zero residual action (the
+  reference's PD targets, which hold any character's stand)."""
   if kind == "untrained":
     return make_mlp_policy(env)
+  if kind == "reference":
+    return make_mlp_policy(env, zero=True)
   if kind == "template":
     from tmt_dmc import templates
 
     return templates.load("trot").actor
-  raise ValueError(f"policy is 'untrained' or 'template', got {kind!r}")
+  raise ValueError(f"policy is 'untrained', 'template' or 'reference', got {kind!r}")
 
 
 def measure_batched(
-  num_worlds, threads, seconds, policy_kind="untrained", env_config=None, limit=None
+  num_worlds, threads, seconds, policy_kind="untrained", env_config=None, limit=None, motion="trot"
 ):
   """(b): `BatchedQuadrupedEnv` + the same MLP policy, in physics steps/s, collected three
   ways: TorchRL's `Collector`, the `LeanCollector` (the same batches without TorchRL's
   per-step machinery) and the lean one pipelined (two halves, one's physics stepping while
   the other's policy, rewards and observations run). `policy_kind`: `benchmark_policy`;
-  `env_config`: the env's `EnvConfig` (default: unpushed imitation).
+  `env_config`: the env's `EnvConfig` (default: unpushed imitation); `motion`: the one the
+  worlds imitate (its character's walker).
 
   `limit`: a function measuring the physics limit, called right before each of the four
   measurements (`<path>_limit_steps_per_s`), so that each ratio has a limit of its own
@@ -379,7 +388,7 @@ def measure_batched(
     from tmt_dmc.sim.collection import LeanCollector
 
     def make_env(worlds, seed):
-      return sim.BatchedQuadrupedEnv(worlds, "trot", env_config, num_threads=threads, seed=seed)
+      return sim.BatchedQuadrupedEnv(worlds, motion, env_config, num_threads=threads, seed=seed)
 
     limits = {}
 
@@ -697,6 +706,17 @@ def main(argv):
       utils.write_json(FLAGS.json_out, results)
       print(f"\nwrote {FLAGS.json_out}")
     return
+  if FLAGS.workload == "characters":
+    from benchmarks import character_ratios
+
+    results = character_ratios.run(
+      FLAGS.seconds, FLAGS.threads, FLAGS.num_worlds or 64, FLAGS.rounds
+    )
+    print(character_ratios.format_table(results))
+    if FLAGS.json_out:
+      utils.write_json(FLAGS.json_out, results)
+      print(f"\nwrote {FLAGS.json_out}")
+    return
   results = run_benchmark(
     seconds=FLAGS.seconds,
     threads=FLAGS.threads,
@@ -730,9 +750,10 @@ def define_flags():
   flags.DEFINE_enum(
     "workload",
     "ratios",
-    ["ratios", "env", "tensor"],
+    ["ratios", "env", "tensor", "characters"],
     "ratios: every ratio to the physics limit at each --worlds (benchmarks/ratios.py); env: "
-    "the engine's rates at --num_worlds; tensor: the population's.",
+    "the engine's rates at --num_worlds; tensor: the population's; characters: the biped "
+    "beside the dog, raw physics and the engine's ratio (benchmarks/character_ratios.py).",
   )
   flags.DEFINE_list("worlds", ["64", "256"], "--workload=ratios: the worlds counts.")
   flags.DEFINE_float("train_seconds", 30.0, "--workload=ratios: seconds of PPO per collection.")

@@ -174,6 +174,29 @@ def ratios_targets():
   }
 
 
+def test_characters_workload_measures_the_biped_beside_the_dog(tmp_path):
+  out = tmp_path / "characters.json"
+  completed = _run_benchmark(
+    "--workload=characters",
+    "--num_worlds=4",
+    "--seconds=0.05",
+    "--rounds=1",
+    "--threads=2",
+    f"--json_out={out}",
+    timeout=240,
+  )
+  assert completed.returncode == 0, completed.stderr[-3000:]
+  results = json.loads(out.read_text())
+  for character in ("quadruped", "biped"):
+    entry = results["medians"][character]
+    assert entry["limit_steps_per_s"] > 0, character
+    for collection in ("torchrl", "lean", "pipelined"):
+      assert entry[f"{collection}_to_limit"] > 0, (character, collection)
+  dog, biped = (results["medians"][c]["limit_steps_per_s"] for c in ("quadruped", "biped"))
+  assert results["biped_physics_to_dog"] == pytest.approx(biped / dog)
+  assert "biped physics / dog physics" in completed.stdout
+
+
 def test_training_benchmark_reports_samples_per_hour(tmp_path):
   out = tmp_path / "training.json"
   completed = subprocess.run(
