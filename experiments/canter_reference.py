@@ -9,7 +9,8 @@ can only push along the line to it, so the body must brake and speed up, and pit
 step with the beats. This program keeps the canter's footfalls (beats, duty, suspension)
 and fits the body's profiles to them: piecewise-linear relative speed knots, Hermite knots
 of height in stance with a ballistic suspension, and Hermite knots of pitch with a constant
-pitch rate in the air, minimising the residual force and moment of
+pitch rate in the air, and the front and the hind feet's footholds (ahead of or behind the
+point below the hip), minimising the residual force and moment of
 `dynamics.reference_dynamics` and the joint torques above 0.9 of their limits.
 
     python -m experiments.canter_reference --out=experiments/results/canter_reference
@@ -29,18 +30,26 @@ from tmt_dmc.motions import dynamics, gait, library
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string("out", "experiments/results/canter_reference", "Output path, no suffix.")
-flags.DEFINE_integer("samples", 60, "Phases of the cycle the fit's inverse dynamics samples.")
+flags.DEFINE_integer("samples", 100, "Phases of the cycle the fit's inverse dynamics samples.")
 flags.DEFINE_integer("evaluations", 3000, "The optimiser's budget of objective evaluations.")
 flags.DEFINE_float("speed_factor", 1.0, "The stride's speed as a factor of the canter's 1.8 m/s.")
+flags.DEFINE_float(
+  "duty", None, "Each foot's share of the cycle on the ground (default the canter's 0.32)."
+)
 
 SPEED_PHASES = np.arange(8) / 8.0
-# Shifted phases, as the built-in writes them: beats at 0.9, 0.1 and 0.3, suspension
-# from LIFTOFF to LANDING.
-LIFTOFF = library.CANTER_LIFTOFF - 0.1
+# Shifted phases, as the built-in writes them: beats at 0.9, 0.1 and 0.3, the suspension
+# from the leading foreleg's lift-off (0.3 + duty) to LANDING.
 LANDING = 0.9
 STANCE_HEIGHT_PHASES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 STANCE_PITCH_PHASES = (0.1, 0.3, 0.5)
 TORQUE_MARGIN = 0.9
+HEIGHT_BAND = 0.03
+
+
+def liftoff_phase(base):
+  """The leading foreleg's lift-off: the suspension's start."""
+  return base.touchdown_phases[0] + base.duty[0]
 
 
 def unpack(x, base):
@@ -52,18 +61,25 @@ def unpack(x, base):
   stance_rates = x[16:22]
   pitch0, pitch_rate = x[22], x[23]
   stance_pitches, stance_pitch_rates = x[24:27], x[27:30]
-  flight = gait.ballistic_knots(LIFTOFF, LANDING, base.period, lift_height, land_height)
+  front_dx, hind_dx = x[30], x[31]
+  offsets = {
+    leg: ((front_dx if leg.startswith("front") else hind_dx), dy)
+    for leg, (_, dy) in zip(gait.Gait(base).character.feet, base.foot_offsets, strict=True)
+  }
+  liftoff = liftoff_phase(base)
+  flight = gait.ballistic_knots(liftoff, LANDING, base.period, lift_height, land_height)
   heights = list(flight) + [
     (p, h, r) for p, h, r in zip(STANCE_HEIGHT_PHASES, stance_heights, stance_rates, strict=True)
   ]
-  suspension = (LANDING - LIFTOFF) * base.period
-  pitches = [(LIFTOFF, pitch0, pitch_rate), (LANDING, pitch0 + pitch_rate * suspension, pitch_rate)]
+  suspension = (LANDING - liftoff) * base.period
+  pitches = [(liftoff, pitch0, pitch_rate), (LANDING, pitch0 + pitch_rate * suspension, pitch_rate)]
   pitches += list(zip(STANCE_PITCH_PHASES, stance_pitches, stance_pitch_rates, strict=True))
   return dataclasses.replace(
     base,
     speed_knots=tuple(zip(SPEED_PHASES, speeds, strict=True)),
     height_knots=tuple(sorted(heights)),
     pitch_knots=tuple(sorted(pitches)),
+    foot_offsets=offsets,
   )
 
 
@@ -82,12 +98,22 @@ def initial_vector(base):
     (built.root_pitch(p + h) - built.root_pitch(p - h)) / (2 * h * base.period)
     for p in STANCE_PITCH_PHASES
   ]
-  lift = built.root_position(LIFTOFF)[2]
+  liftoff = liftoff_phase(base)
+  lift = built.root_position(liftoff)[2]
   land = built.root_position(LANDING)[2]
-  pitch0 = built.root_pitch(LIFTOFF)
-  pitch_rate = (built.root_pitch(LANDING) - pitch0) / ((LANDING - LIFTOFF) * base.period)
+  pitch0 = built.root_pitch(liftoff)
+  pitch_rate = (built.root_pitch(LANDING) - pitch0) / ((LANDING - liftoff) * base.period)
   return np.concatenate(
-    [np.ones(8), [lift, land], heights, rates, [pitch0, pitch_rate], pitches, pitch_rates]
+    [
+      np.ones(8),
+      [lift, land],
+      heights,
+      rates,
+      [pitch0, pitch_rate],
+      pitches,
+      pitch_rates,
+      [base.foot_offsets[0][0], base.foot_offsets[2][0]],
+    ]
   )
 
 
@@ -96,14 +122,25 @@ def measure(params, samples):
   return dynamics.reference_dynamics(gait.Gait(params).motion(), samples=samples)
 
 
-def cost(result):
+def cost(result, params):
   """Mean squared residual (force in weights, moment in weights at the lever) away from
-  contact changes, plus the squared torque excess over `TORQUE_MARGIN` of the limits."""
+  contact changes, half the squared peak of each (so that no phase is given up for the
+  mean), ten times the squared torque excess over `TORQUE_MARGIN` of the limits, and the
+  squared root height beyond `HEIGHT_BAND` of the built-in's 0.30 m (a deep crouch
+  buys support with knee torque)."""
   keep = ~result.at_contact_change
   force = result.residual_force[keep] / result.weight
   moment = result.residual_moment[keep] / (result.weight * dynamics.LEVER_M)
   excess = np.maximum(result.torque_ratio[keep] - TORQUE_MARGIN, 0.0)
-  return float(np.mean(force**2) + np.mean(moment**2) + np.mean(np.sum(excess**2, axis=-1)))
+  heights = gait.Gait(params).root_position(np.linspace(0.0, 1.0, 100, endpoint=False))[:, 2]
+  band = np.maximum(np.abs(heights - 0.30) - HEIGHT_BAND, 0.0)
+  return float(
+    np.mean(force**2)
+    + np.mean(moment**2)
+    + 0.5 * (force.max() ** 2 + moment.max() ** 2)
+    + 10.0 * np.mean(np.sum(excess**2, axis=-1))
+    + 100.0 * np.mean(band**2)
+  )
 
 
 def fit(base, samples, evaluations):
@@ -112,7 +149,8 @@ def fit(base, samples, evaluations):
 
   def objective(x):
     try:
-      return cost(measure(unpack(x, base), samples))
+      params = unpack(x, base)
+      return cost(measure(params, samples), params)
     except ValueError:  # an unreachable foot or a bad knot: out of the feasible set
       return 1e3
 
@@ -127,12 +165,15 @@ def main(argv):
   del argv
   base = library.parameters("canter")
   base = dataclasses.replace(base, speed=base.speed * FLAGS.speed_factor)
+  if FLAGS.duty is not None:
+    base = dataclasses.replace(base, duty=FLAGS.duty)
   x0, x, start, end = fit(base, FLAGS.samples, FLAGS.evaluations)
   before = measure(unpack(x0, base), 200).summary()
   after = measure(unpack(x, base), 200).summary()
   fitted = unpack(x, base)
   record = {
     "speed": base.speed,
+    "duty": base.duty[0],
     "cost_before": start,
     "cost_after": end,
     "before": before,
@@ -140,6 +181,7 @@ def main(argv):
     "speed_knots": [list(k) for k in fitted.speed_knots],
     "height_knots": [list(k) for k in fitted.height_knots],
     "pitch_knots": [list(k) for k in fitted.pitch_knots],
+    "foot_offsets": [list(k) for k in fitted.foot_offsets],
     "vector": x.tolist(),
   }
   with open(f"{FLAGS.out}.json", "w") as handle:
