@@ -1,5 +1,6 @@
 """The README's main job, at a tiny size: it writes a contact sheet and a video."""
 
+import functools
 import os
 
 import imageio.v2 as imageio
@@ -48,7 +49,7 @@ def test_demo_fails_clearly_without_gl(monkeypatch):
 
 
 @needs_gl
-def test_demo_runs_the_hole_jump_task(tmp_path):
+def test_demo_runs_the_hole_jump_task(tmp_path, monkeypatch):
   """The README's main job: the task episode, its video, timeline and JSON outcome."""
   import json
 
@@ -56,6 +57,13 @@ def test_demo_runs_the_hole_jump_task(tmp_path):
 
   flags.FLAGS.mark_as_parsed()
   out = tmp_path / "outcome.json"
+  # The planner measures each footprint with 512 worlds (26 s each here); the demo's
+  # pipeline is what this test is about, and 64 worlds plan a 0.2 m hole as well.
+  from tmt_dmc.tasks.planners import hole_jump
+
+  monkeypatch.setattr(
+    hole_jump, "footprint_of", functools.partial(hole_jump.footprint_of, worlds=64)
+  )
   with flagsaver.flagsaver(
     task="hole_jump",
     hole_width=0.2,

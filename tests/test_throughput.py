@@ -123,7 +123,7 @@ def test_ratios_workload_reports_every_ratio_beside_its_limit(tmp_path):
   completed = _run_benchmark(
     "--worlds=4",
     "--seconds=0.1",
-    "--train_seconds=1.5",
+    "--train_seconds=0.5",
     "--rounds=2",
     "--threads=2",
     f"--json_out={out}",
@@ -210,7 +210,7 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
       "--epochs=1",
       "--minibatch=32",
       "--threads=2",
-      "--seconds=1.5",
+      "--seconds=0.5",
       "--limit_seconds=0.2",
       "--modes=one_thread,sync,overlap,torchrl,pipelined",
       f"--json_out={out}",

@@ -194,7 +194,8 @@ def _run_trials(worlds, controller, vocabulary, source, destination, steady, tim
   warmup = int(np.ceil(max(timing.warmup_s, 2.0 * worlds.periods[source].max()) / dt))
   bad = np.zeros(num_worlds, dtype=bool)
   for _ in range(warmup):
-    result = worlds.step(controller.act(worlds))
+    # Falls alone count here, and below the pose error and contacts: no imitation reward.
+    result = worlds.step(controller.act(worlds), measure="none")
     bad |= result["fell"] | result["diverged"]
   for k, name in enumerate(vocabulary):
     chosen = all_worlds[destination == k]
@@ -242,7 +243,7 @@ def _watch(worlds, controller, destination, steps):
   reference = np.zeros((steps, num_worlds, 4), dtype=bool)
   speed_by_step = np.full((steps, num_worlds), np.nan)
   for step in range(steps):
-    result = worlds.step(controller.act(worlds))
+    result = worlds.step(controller.act(worlds), measure="transition")
     alive &= ~(result["fell"] | result["diverged"])
     arrived = (worlds.active == destination) & alive
     pose_error[step, arrived] = result["pose_error"][arrived]
