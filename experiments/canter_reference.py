@@ -26,6 +26,7 @@ import numpy as np
 from absl import app, flags
 from scipy import optimize
 
+from tmt_dmc import characters
 from tmt_dmc.motions import dynamics, gait, library
 
 FLAGS = flags.FLAGS
@@ -35,6 +36,12 @@ flags.DEFINE_integer("evaluations", 3000, "The optimiser's budget of objective e
 flags.DEFINE_float("speed_factor", 1.0, "The stride's speed as a factor of the canter's 1.8 m/s.")
 flags.DEFINE_float(
   "duty", None, "Each foot's share of the cycle on the ground (default the canter's 0.32)."
+)
+flags.DEFINE_bool(
+  "balance_com",
+  False,
+  "Move the torso against the legs so that the whole body's centre of mass follows the "
+  "planned path (`GaitParameters.balance_com`): the suspension's arc is the centre of mass's.",
 )
 
 SPEED_PHASES = np.arange(8) / 8.0
@@ -64,7 +71,7 @@ def unpack(x, base):
   front_dx, hind_dx = x[30], x[31]
   offsets = {
     leg: ((front_dx if leg.startswith("front") else hind_dx), dy)
-    for leg, (_, dy) in zip(gait.Gait(base).character.feet, base.foot_offsets, strict=True)
+    for leg, (_, dy) in zip(characters.get(base.character).feet, base.foot_offsets, strict=True)
   }
   liftoff = liftoff_phase(base)
   flight = gait.ballistic_knots(liftoff, LANDING, base.period, lift_height, land_height)
@@ -86,7 +93,7 @@ def unpack(x, base):
 def initial_vector(base):
   """The built-in's profiles in this parameterisation: a constant speed, its heights and
   pitches read off its own splines."""
-  built = gait.Gait(base)
+  built = gait.Gait(dataclasses.replace(base, balance_com=False))  # the planned profiles
   heights = built.root_position(np.array(STANCE_HEIGHT_PHASES))[:, 2]
   h = 1e-4
   rates = [
@@ -117,9 +124,11 @@ def initial_vector(base):
   )
 
 
-def measure(params, samples):
-  """The reference dynamics of `params`, as the feasibility check computes them."""
-  return dynamics.reference_dynamics(gait.Gait(params).motion(), samples=samples)
+def measure(params, samples, balance_samples=600):
+  """The reference dynamics of `params`, as the feasibility check computes them (the fit's
+  search fits `balance_com`'s correction on fewer phases)."""
+  cycle = gait.Gait(params, balance_samples=balance_samples)
+  return dynamics.reference_dynamics(cycle.motion(), samples=samples)
 
 
 def cost(result, params):
@@ -132,7 +141,8 @@ def cost(result, params):
   force = result.residual_force[keep] / result.weight
   moment = result.residual_moment[keep] / (result.weight * dynamics.LEVER_M)
   excess = np.maximum(result.torque_ratio[keep] - TORQUE_MARGIN, 0.0)
-  heights = gait.Gait(params).root_position(np.linspace(0.0, 1.0, 100, endpoint=False))[:, 2]
+  planned = gait.Gait(dataclasses.replace(params, balance_com=False))
+  heights = planned.root_position(np.linspace(0.0, 1.0, 100, endpoint=False))[:, 2]
   band = np.maximum(np.abs(heights - 0.30) - HEIGHT_BAND, 0.0)
   return float(
     np.mean(force**2)
@@ -150,7 +160,7 @@ def fit(base, samples, evaluations):
   def objective(x):
     try:
       params = unpack(x, base)
-      return cost(measure(params, samples), params)
+      return cost(measure(params, samples, balance_samples=150), params)
     except ValueError:  # an unreachable foot or a bad knot: out of the feasible set
       return 1e3
 
@@ -167,6 +177,7 @@ def main(argv):
   base = dataclasses.replace(base, speed=base.speed * FLAGS.speed_factor)
   if FLAGS.duty is not None:
     base = dataclasses.replace(base, duty=FLAGS.duty)
+  base = dataclasses.replace(base, balance_com=FLAGS.balance_com)
   x0, x, start, end = fit(base, FLAGS.samples, FLAGS.evaluations)
   before = measure(unpack(x0, base), 200).summary()
   after = measure(unpack(x, base), 200).summary()
@@ -174,6 +185,7 @@ def main(argv):
   record = {
     "speed": base.speed,
     "duty": base.duty[0],
+    "balance_com": base.balance_com,
     "cost_before": start,
     "cost_after": end,
     "before": before,

@@ -5,6 +5,9 @@ takes its `env` fields by name too) or `dataclasses.replace`.
 """
 
 import dataclasses
+import fcntl
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +73,21 @@ def tiny_run():
 @pytest.fixture(scope="session")
 def tiny_population():
   return TINY_POPULATION
+
+
+@pytest.fixture
+def local_ray(monkeypatch):
+  """A local Ray instance of 2 CPUs, one at a time across pytest-xdist's workers: two
+  instances started together on one machine compete for its ports and cores."""
+  ray = pytest.importorskip("ray")
+  # Ray starts its workers at niceness 15: beside the other test worker (at 0) they would
+  # get almost no CPU.
+  monkeypatch.setenv("RAY_worker_niceness", "0")
+  lock_path = Path(tempfile.gettempdir()) / "tmt_dmc_tests_ray.lock"
+  with open(lock_path, "w") as lock:
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+      yield ray
+    finally:
+      ray.shutdown()

@@ -92,3 +92,26 @@ def test_a_box_sole_pushes_through_its_corners_on_the_ground():
     counts.append(len(points))
     assert max(p[2] for p in points) - min(p[2] for p in points) <= dynamics.SOLE_TOLERANCE_M
   assert counts == [2, 4]
+
+
+def test_a_balanced_canter_flies_its_centre_of_mass_on_the_ballistic_arc():
+  """`balance_com`: the torso moves against the swinging legs, so that in the suspension the
+  whole body's centre of mass, not the torso, follows the ballistic arc the air allows."""
+  import dataclasses
+
+  from tmt_dmc.motions import gait, library
+
+  canter = library.parameters("canter")
+  planned = gait.Gait(canter)
+  balanced = gait.Gait(dataclasses.replace(canter, balance_com=True))
+  flight = {}
+  for name, cycle in (("planned", planned), ("balanced", balanced)):
+    result = dynamics.reference_dynamics(cycle.motion(), samples=60)
+    flight[name] = result.summary()["flight_residual_force_per_weight"]["mean"]
+  assert flight["planned"] > 0.1  # the legs' swing asks the air for a tenth of the weight
+  assert flight["balanced"] < 0.01
+  # The feet keep the footfalls, and the correction is a centimetre, not a new gait.
+  phase = np.linspace(0.0, 1.0, 50, endpoint=False)
+  np.testing.assert_array_equal(balanced.foot_contacts(phase), planned.foot_contacts(phase))
+  shift = balanced.root_position(phase) - planned.root_position(phase)
+  assert 1e-3 < np.abs(shift).max() < 0.02

@@ -367,16 +367,13 @@ def test_alive_threshold_picks_only_cells_whose_neighbourhood_is_alive_enough(te
   assert picks[0.96] == (20, 0.5)
 
 
-def test_ray_population_survives_a_dying_worker_and_matches_local(templates, tmp_path, populate):
+def test_ray_population_survives_a_dying_worker_and_matches_local(
+  templates, tmp_path, populate, local_ray
+):
   """Shards on a local 2-CPU Ray instance; the first worker dies mid-shard and is retried."""
-  ray = pytest.importorskip("ray")
   local = populate(templates)
-  ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-  try:
-    marker = tmp_path / "worker_died"
-    remote = populate(templates, backend="ray", _fail_once=str(marker))
-  finally:
-    ray.shutdown()
+  marker = tmp_path / "worker_died"
+  remote = populate(templates, backend="ray", _fail_once=str(marker))
   assert marker.exists()  # a worker did die
   for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
     np.testing.assert_array_equal(getattr(remote, field), getattr(local, field), err_msg=field)

@@ -28,6 +28,7 @@ import dataclasses
 import numpy as np
 
 from tmt_dmc import characters
+from tmt_dmc.motions.balance import CentreOfMassBalance
 from tmt_dmc.motions.motion import Motion
 
 GRAVITY = 9.81
@@ -110,6 +111,9 @@ class GaitParameters:
       at mid-stance (dy from the leg's plane, the limbs' `abduction_offset` outboard of
       the hip); None puts every foothold at (0, 0).
     character: the registered `Character` whose legs walk the gait (three-joint legs).
+    balance_com: move the root against the legs so that the whole body's centre of mass,
+      rather than the root, follows the planned path (`motions.balance`): in a flight
+      the centre of mass flies the ballistic arc, as nothing can push it off.
   """
 
   name: str
@@ -131,6 +135,7 @@ class GaitParameters:
   speed_knots: object = None
   foot_offsets: object = None
   character: str = characters.DEFAULT
+  balance_com: bool = False
 
   def __post_init__(self):
     # Frozen: normalise the flexible inputs in place, once.
@@ -283,7 +288,9 @@ def _lift(s):
 class Gait:
   """Evaluates a `GaitParameters` cycle at any real phase (vectorized)."""
 
-  def __init__(self, params):
+  def __init__(self, params, balance_samples=600):
+    """`balance_samples`: the phases at which `balance_com`'s correction is fitted (fewer
+    are faster and coarser: a search over parameters can use 150)."""
     self.params = params
     self.name = params.name
     self.period = params.period
@@ -304,6 +311,18 @@ class Gait:
     offsets = np.array(params.foot_offsets)
     self._foothold_y = self._hips[:, 1] + sides * limbs.abduction_offset + offsets[:, 1]
     self._foothold_dx = offsets[:, 0]
+    self._balance = None
+    if params.balance_com:
+      balance = CentreOfMassBalance()
+      self._balance = balance  # zero until fitted: the first round sees the planned root
+      balance.fit(
+        self.character.name,
+        self.joint_angles,
+        self.root_pitch,
+        samples=balance_samples,
+        harmonics=min(80, balance_samples // 6),
+        iterations=5 if balance_samples >= 600 else 3,
+      )
 
   # ---- root ------------------------------------------------------------------------
 
@@ -318,9 +337,11 @@ class Gait:
     return p.body_pitch + p.pitch_oscillation * np.cos(angle)
 
   def root_position(self, phase):
-    """(..., 3) root position in the world; x is 0 at phase 0, y is 0."""
+    """(..., 3) root position in the world; x is 0 at phase 0, y is 0 (both about 0 with
+    `balance_com`)."""
     phase = np.asarray(phase, dtype=np.float64)
-    return np.stack([self._progress(phase), np.zeros_like(phase), self._height(phase)], -1)
+    planned = np.stack([self._progress(phase), np.zeros_like(phase), self._height(phase)], -1)
+    return planned if self._balance is None else planned - self._balance(phase)
 
   def root_pitch(self, phase):
     """(...) pitch about the torso's +y axis, radians (positive nose down)."""
