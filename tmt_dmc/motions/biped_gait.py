@@ -37,13 +37,12 @@ import dataclasses
 import functools
 import os
 
-import mujoco
 import numpy as np
-from dm_control import mjcf
 
 from tmt_dmc import characters
 from tmt_dmc.characters.biped_legs import rotation_y
 from tmt_dmc.motions import clip
+from tmt_dmc.motions.balance import CentreOfMassBalance
 from tmt_dmc.motions.motion import Motion
 from tmt_dmc.motions.registry import register
 from tmt_dmc.walkers import biped as biped_walker
@@ -172,18 +171,6 @@ def _lift(u, peak):
   return u**rise * (1.0 - u) ** fall / scale
 
 
-@functools.cache
-def _mass_model():
-  """(MjModel, MjData, joint qpos addresses, torso id) of the biped alone, its pelvis
-  fixed at the origin: for the centre of mass of a pose."""
-  walker = characters.get(CHARACTER).walker()
-  physics = mjcf.Physics.from_mjcf_model(walker.mjcf_model)
-  addresses = np.asarray(physics.bind(walker.observable_joints).qposadr)
-  torso = int(physics.bind(walker.root_body).element_id)
-  model = physics.model.ptr
-  return model, mujoco.MjData(model), addresses, torso
-
-
 class BipedGait:
   """Evaluates a `BipedGaitParameters` cycle at any real phase (vectorized)."""
 
@@ -194,12 +181,15 @@ class BipedGait:
     self.character = characters.get(CHARACTER)
     self._half_length = biped_walker.FOOT_HALF_SIZE[0]
     self._half_height = biped_walker.FOOT_HALF_SIZE[2]
-    self._balance = None  # the pelvis's centre-of-mass correction, tabulated over phase
+    self._balance = None  # the pelvis's centre-of-mass correction over phase
     self._arm_phase = 0.0
     if params.speed > 0.0:
       self._arm_phase = self._thigh_forward_phase()
     if params.balance_com:
-      self._balance = self._centre_of_mass_balance()
+      # The planned trajectory (forward at constant speed, the height model, the sway)
+      # is the whole body's centre of mass, less its mean offset from the pelvis.
+      self._balance = CentreOfMassBalance()  # zero until fitted
+      self._balance.fit(CHARACTER, self.joint_angles, self.pelvis_pitch)
 
   def _thigh_forward_phase(self, samples=240):
     """The phase at which the left thigh swings furthest forward (its hip pitch's
@@ -208,62 +198,6 @@ class BipedGait:
     left_hip = self.joint_angles(phase)[:, self.character.joint_names.index("left_hip_pitch")]
     fundamental = np.mean(left_hip * np.exp(-2j * np.pi * phase))
     return float(np.mod(-np.angle(fundamental) / (2.0 * np.pi) + 0.5, 1.0))
-
-  def _centre_of_mass_balance(self, samples=600, harmonics=80, iterations=5, table=2048):
-    """(values, slopes), each (table, 3): the pelvis's correction on a periodic grid.
-
-    The planned trajectory (forward at constant speed, the height model, the sway) is
-    the whole body's centre of mass, less its mean offset from the pelvis: the pelvis
-    moves against the swinging limbs, so that in a flight the centre of mass, not the
-    pelvis, follows the ballistic arc. The offset depends on the pose, which depends on
-    the pelvis: a few fixed-point rounds converge to a millimetre. The offset is kept
-    as a Fourier series of `harmonics` terms, fitted to `samples` phases.
-    """
-    model, data, addresses, torso = _mass_model()
-    phase = np.arange(samples) / samples
-    order = np.arange(1, harmonics + 1)
-    grid = np.arange(table) / table
-    for _ in range(iterations):
-      poses = self.joint_angles(phase)
-      offsets = np.empty((samples, 3))
-      for k, pose in enumerate(poses):
-        data.qpos[addresses] = pose
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        offsets[k] = data.subtree_com[torso]
-      world = np.einsum("kij,kj->ki", rotation_y(self.pelvis_pitch(phase)), offsets)
-      deviation = world - world.mean(axis=0)
-      angle = 2.0 * np.pi * order[:, None] * phase[None, :]  # (H, K)
-      cosine = 2.0 / samples * np.cos(angle) @ deviation
-      sine = 2.0 / samples * np.sin(angle) @ deviation
-      at = 2.0 * np.pi * grid[:, None] * order[None, :]  # (table, H)
-      rate = 2.0 * np.pi * order[None, :]
-      values = np.cos(at) @ cosine + np.sin(at) @ sine
-      slopes = (rate * -np.sin(at)) @ cosine + (rate * np.cos(at)) @ sine
-      self._balance = (values, slopes)
-    return self._balance
-
-  def _correction(self, phase):
-    """(..., 3) the centre of mass's offset from the pelvis, less its mean, in the world."""
-    phase = np.asarray(phase, dtype=np.float64)
-    if self._balance is None:
-      return np.zeros(phase.shape + (3,))
-    values, slopes = self._balance
-    count = len(values)
-    # Cubic Hermite between the series' exact values and slopes on a fine periodic grid:
-    # the series itself costs 80 sines and cosines a phase.
-    where = np.mod(phase, 1.0) * count
-    index = np.minimum(np.floor(where).astype(np.int64), count - 1)
-    t = (where - index)[..., None]
-    after = (index + 1) % count
-    t2, t3 = t * t, t * t * t
-    width = 1.0 / count
-    return (
-      (2 * t3 - 3 * t2 + 1) * values[index]
-      + (t3 - 2 * t2 + t) * width * slopes[index]
-      + (-2 * t3 + 3 * t2) * values[after]
-      + (t3 - t2) * width * slopes[after]
-    )
 
   # ---- pelvis --------------------------------------------------------------------
 
@@ -298,7 +232,7 @@ class BipedGait:
     phase = np.asarray(phase, dtype=np.float64)
     sway = p.lateral_sway * np.cos(2.0 * np.pi * (phase - 0.5 * p.duty))
     planned = np.stack([p.stride_length * phase, sway, self.pelvis_height(phase)], -1)
-    return planned - self._correction(phase)
+    return planned if self._balance is None else planned - self._balance(phase)
 
   def pelvis_pitch(self, phase):
     return np.full_like(np.asarray(phase, dtype=np.float64), self.params.pelvis_pitch)
