@@ -115,3 +115,42 @@ def test_a_balanced_canter_flies_its_centre_of_mass_on_the_ballistic_arc():
   np.testing.assert_array_equal(balanced.foot_contacts(phase), planned.foot_contacts(phase))
   shift = balanced.root_position(phase) - planned.root_position(phase)
   assert 1e-3 < np.abs(shift).max() < 0.02
+
+
+def test_a_pitch_balanced_jump_keeps_its_angular_momentum_through_the_flight():
+  """`balance_pitch`: the torso turns against the swinging legs, so that in the air the whole
+  body's angular momentum stays constant, as no moment can act on it there."""
+  import dataclasses
+
+  from tmt_dmc.motions import gait, library
+
+  jump = library.parameters("jump")
+  planned = gait.Gait(jump)
+  balanced = gait.Gait(
+    dataclasses.replace(jump, balance_com=True, balance_pitch=True), balance_samples=300
+  )
+  moment = {}
+  for name, cycle in (("planned", planned), ("balanced", balanced)):
+    result = dynamics.reference_dynamics(cycle.motion(), samples=60)
+    moment[name] = result.summary()["flight_residual_moment_nm"]["mean"]
+  assert moment["planned"] > 3.0  # N m: the legs' swing asks the air to turn the body
+  assert moment["balanced"] < 0.1 * moment["planned"]
+  # The footfalls stay, the flight lands at the planned pitch, the turn is a few degrees.
+  phase = np.linspace(0.0, 1.0, 300, endpoint=False)
+  np.testing.assert_array_equal(balanced.foot_contacts(phase), planned.foot_contacts(phase))
+  turn = np.degrees(balanced.root_pitch(phase) - planned.root_pitch(phase))
+  assert 1.0 < np.abs(turn).max() < 10.0
+  stance = planned.foot_contacts(phase).any(axis=-1)
+  landing = np.flatnonzero(stance & ~np.roll(stance, 1))
+  np.testing.assert_allclose(turn[landing], 0.0, atol=0.3)
+
+
+def test_a_cycle_without_a_flight_gets_no_pitch_correction():
+  import dataclasses
+
+  from tmt_dmc.motions import gait, library
+
+  trot = library.parameters("trot")
+  balanced = gait.Gait(dataclasses.replace(trot, balance_pitch=True))
+  phase = np.linspace(0.0, 1.0, 50, endpoint=False)
+  np.testing.assert_array_equal(balanced.root_pitch(phase), gait.Gait(trot).root_pitch(phase))

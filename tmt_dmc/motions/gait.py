@@ -28,7 +28,7 @@ import dataclasses
 import numpy as np
 
 from tmt_dmc import characters
-from tmt_dmc.motions.balance import CentreOfMassBalance
+from tmt_dmc.motions.balance import CentreOfMassBalance, PitchBalance
 from tmt_dmc.motions.motion import Motion
 
 GRAVITY = 9.81
@@ -114,6 +114,9 @@ class GaitParameters:
     balance_com: move the root against the legs so that the whole body's centre of mass,
       rather than the root, follows the planned path (`motions.balance`): in a flight
       the centre of mass flies the ballistic arc, as nothing can push it off.
+    balance_pitch: turn the root against the legs so that through each flight the whole
+      body's angular momentum stays constant (`motions.balance.PitchBalance`), as nothing
+      in the air can apply a moment; the flight still ends at the planned pitch.
   """
 
   name: str
@@ -136,6 +139,7 @@ class GaitParameters:
   foot_offsets: object = None
   character: str = characters.DEFAULT
   balance_com: bool = False
+  balance_pitch: bool = False
 
   def __post_init__(self):
     # Frozen: normalise the flexible inputs in place, once.
@@ -311,18 +315,29 @@ class Gait:
     offsets = np.array(params.foot_offsets)
     self._foothold_y = self._hips[:, 1] + sides * limbs.abduction_offset + offsets[:, 1]
     self._foothold_dx = offsets[:, 0]
-    self._balance = None
+    self._balance = None  # both zero until fitted: the first round sees the planned root
+    self._pitch_balance = None
+    if params.balance_pitch:
+      self._pitch_balance = PitchBalance()
     if params.balance_com:
-      balance = CentreOfMassBalance()
-      self._balance = balance  # zero until fitted: the first round sees the planned root
-      balance.fit(
-        self.character.name,
-        self.joint_angles,
-        self.root_pitch,
-        samples=balance_samples,
-        harmonics=min(80, balance_samples // 6),
-        iterations=5 if balance_samples >= 600 else 3,
+      self._balance = CentreOfMassBalance()
+      self._fit_centre_of_mass(balance_samples)
+    if params.balance_pitch:
+      self._pitch_balance.fit(
+        self, samples=balance_samples, harmonics=min(80, balance_samples // 6)
       )
+      if params.balance_com:  # the centre of mass's offset depends on the pitch
+        self._fit_centre_of_mass(balance_samples)
+
+  def _fit_centre_of_mass(self, samples):
+    self._balance.fit(
+      self.character.name,
+      self.joint_angles,
+      self.root_pitch,
+      samples=samples,
+      harmonics=min(80, samples // 6),
+      iterations=5 if samples >= 600 else 3,
+    )
 
   # ---- root ------------------------------------------------------------------------
 
@@ -345,7 +360,8 @@ class Gait:
 
   def root_pitch(self, phase):
     """(...) pitch about the torso's +y axis, radians (positive nose down)."""
-    return self._pitch(np.asarray(phase, dtype=np.float64))
+    pitch = self._pitch(np.asarray(phase, dtype=np.float64))
+    return pitch if self._pitch_balance is None else pitch + self._pitch_balance(phase)[..., 0]
 
   def root_orientation(self, phase):
     """(..., 4) wxyz quaternion of the root: a pure pitch."""
