@@ -191,6 +191,7 @@ PINNED = {
     "init_noise": 0.03,
     "contact_weight": 0.0,
     "slip_weight": 0.0,
+    "smooth_weight": 0.0,
     "cycle_speed_weight": 0.0,
     "cycle_speed_grace": 0.0,
     "init_other_speeds": False,

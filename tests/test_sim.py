@@ -363,6 +363,37 @@ def test_slip_weight_blends_the_stance_slip_into_the_reward():
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(slip_weight=2.0))
 
 
+def test_smooth_weight_scores_the_change_of_the_actions_between_steps():
+  """Same seed and actions: the difference is the smoothness share alone, exp(-25 c^2) of the
+  actions' mean squared change, counted from a zero action after a reset."""
+  seen = {}
+  actions = [0.2 * (-1.0) ** step * torch.ones((3, 12)) for step in range(6)]
+  actions[3] = actions[2].clone()  # two steps without a change
+  for weight in (0.0, 0.5):
+    environment = BatchedQuadrupedEnv(
+      num_worlds=3, motion="trot", config=EnvConfig(smooth_weight=weight), num_threads=1, seed=0
+    )
+    td = environment.reset()
+    steps = []
+    for step, action in enumerate(actions):
+      if step == 4:
+        environment.reset_worlds([1])
+      td["action"] = action
+      td = environment.step(td)["next"]
+      steps.append(td["reward"].squeeze(-1).numpy().copy())
+    seen[weight] = np.array(steps, dtype=np.float64)
+    environment.close()
+  term = (seen[0.5] - 0.5 * seen[0.0]) / 0.5
+  flip, first = np.exp(-25.0 * 0.4**2), np.exp(-25.0 * 0.2**2)
+  np.testing.assert_allclose(term[0], first, atol=1e-5)  # from the reset's zero action
+  np.testing.assert_allclose(term[1:3], flip, atol=1e-5)
+  np.testing.assert_allclose(term[3], 1.0, atol=1e-5)
+  np.testing.assert_allclose(term[4], [1.0, first, 1.0], atol=1e-5)  # world 1 was reset
+  np.testing.assert_allclose(term[5], flip, atol=1e-5)
+  with pytest.raises(ValueError, match="smooth_weight"):
+    BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(smooth_weight=-0.1))
+
+
 def test_cycle_speed_grace_leaves_the_first_cycles_after_a_reset_unscored():
   def rewards_of(**kwargs):
     environment = BatchedQuadrupedEnv(

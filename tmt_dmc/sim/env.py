@@ -83,6 +83,9 @@ class EnvConfig:
   slip_weight: float = 0.0
   """Share of the reward for stance feet that stay put, in [0, 1]: feet touching the ground
   where the reference's are down, scored by their horizontal speed."""
+  smooth_weight: float = 0.0
+  """Share of the reward for actions that change little from one control step to the next,
+  in [0, 1]: against chatter (a foot vibrating in place on the ground)."""
   cycle_speed_grace: float = 0.0
   """Cycles after a reset that the cycle-mean speed term leaves unscored."""
   init_other_speeds: bool = False
@@ -108,6 +111,7 @@ class EnvConfig:
       "contact_weight",
       "cycle_speed_weight",
       "slip_weight",
+      "smooth_weight",
       "init_from_states",
       "directive_edges",
     ):
@@ -191,6 +195,10 @@ class BatchedQuadrupedEnv(EnvBase):
     # term is relative to the root, so a foot dragged along with the body costs it nothing.
     self.slip_weight = float(config.slip_weight)
     self._previous_feet = None
+    # A share for actions that change little between steps: a policy that alternates its
+    # targets every step vibrates the feet in place, which no imitation term sees.
+    self.smooth_weight = float(config.smooth_weight)
+    self._action_change = None
     # A share of the reward for the forward speed averaged over the last cycle: the
     # per-step directive term is dominated by the in-cycle swing of a bounding gait and
     # barely sees a steady 0.1 m/s shortfall, which is what a speed directive is about.
@@ -413,6 +421,8 @@ class BatchedQuadrupedEnv(EnvBase):
     ctrl[:, self.index.actuators] = np.clip(
       reference + self.action_scale * action, self.index.ctrl_low, self.index.ctrl_high
     )
+    if self.smooth_weight > 0.0:
+      self._action_change = action - self.previous_action
     self.previous_action = action
     return ctrl, self._pushes()
 
@@ -435,6 +445,9 @@ class BatchedQuadrupedEnv(EnvBase):
       reward = (1.0 - self.contact_weight) * reward + self.contact_weight * match
     if self.slip_weight > 0.0:
       reward = self._mix_slip(reward, sensors)
+    if self.smooth_weight > 0.0:
+      term = rewards.action_smoothness_term(self._action_change)
+      reward = (1.0 - self.smooth_weight) * reward + self.smooth_weight * term
     if self.cycle_speed_weight > 0.0:
       term = self._cycle_speed_term()
       scored = self.episode_steps > self._cycle_speed_grace_steps

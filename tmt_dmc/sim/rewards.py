@@ -19,6 +19,9 @@ SCALES["cycle_speed"] = 25.0
 # The optional stance-slip term (`EnvConfig(slip_weight=...)`): a stance foot sliding at
 # 0.06 m/s (1.5 cm over a 0.25 s stance, the fidelity bar) keeps 0.84 of it, 0.1 m/s 0.61.
 SCALES["slip"] = 50.0
+# The optional smoothness term (`EnvConfig(smooth_weight=...)`): actions changing by 0.1
+# (rms over the joints, of the [-1, 1] range) between control steps keep 0.78 of it.
+SCALES["smooth"] = 25.0
 # (m/s)^2 of vertical root velocity error weighs like this many m^2 of height error: a
 # 1 m/s short takeoff costs the root term as much as 0.22 m of height.
 VERTICAL_VELOCITY_WEIGHT = 0.05
@@ -54,6 +57,12 @@ def stance_slip_term(previous_feet, feet, stance, seconds):
   squared = np.sum(step**2, axis=-1) * stance
   mean = squared.sum(axis=-1) / np.maximum(stance.sum(axis=-1), 1)
   return np.exp(-SCALES["slip"] * mean)
+
+
+def action_smoothness_term(change):
+  """(N,) exp(-k c^2), c^2 the mean over the joints of the squared change (N, J) of the
+  actions since the last control step (a reset's worlds count from a zero action)."""
+  return np.exp(-SCALES["smooth"] * np.mean(np.square(change), axis=-1))
 
 
 def target_forward_speed(motion, phase, directive):

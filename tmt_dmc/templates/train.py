@@ -89,6 +89,7 @@ RANGES = {
   "init_other_motions": FRACTION,
   "contact_weight": FRACTION,
   "slip_weight": FRACTION,
+  "smooth_weight": FRACTION,
   "cycle_speed_weight": FRACTION,
   "init_from_states": FRACTION,
   "directive_edges": FRACTION,
