@@ -133,6 +133,12 @@ def test_a_pitch_balanced_jump_keeps_its_angular_momentum_through_the_flight():
   for name, cycle in (("planned", planned), ("balanced", balanced)):
     result = dynamics.reference_dynamics(cycle.motion(), samples=60)
     moment[name] = result.summary()["flight_residual_moment_nm"]["mean"]
+    np.testing.assert_allclose(
+      np.linalg.norm(result.residual_moment_axes, axis=-1), result.residual_moment
+    )
+    if name == "planned":  # the jump's legs swing in pairs: the moment is all pitch
+      axes = result.summary()["flight_residual_moment_by_axis_nm"]
+      assert axes["pitch"] > 3.0 and axes["roll"] < 0.05 and axes["yaw"] < 0.05
   assert moment["planned"] > 3.0  # N m: the legs' swing asks the air to turn the body
   assert moment["balanced"] < 0.1 * moment["planned"]
   # The footfalls stay, the flight lands at the planned pitch, the turn is a few degrees.

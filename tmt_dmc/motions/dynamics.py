@@ -35,6 +35,8 @@ REGULARIZATION = 1e-3
 # A box sole's corners this close to its lowest one push on the ground (`_contact_points`).
 SOLE_TOLERANCE_M = 0.01
 JOINT_GROUPS = ("abduction", "hip", "knee")
+# The torso's own axes, in the order of the free joint's rotational dofs.
+AXES = ("roll", "pitch", "yaw")
 
 
 @dataclasses.dataclass
@@ -53,6 +55,8 @@ class ReferenceDynamics:
     torque_limit: (J,) the actuators' limits, N m.
     weight: the walker's weight, N.
     joint_names: (J,) the character's joints, for the summary's peaks.
+    residual_moment_axes: (K, 3) that moment about the torso's own axes (x forward: roll,
+      y left: pitch, z up: yaw), N m; its norm is `residual_moment`.
   """
 
   motion: str
@@ -65,6 +69,7 @@ class ReferenceDynamics:
   torque_limit: np.ndarray
   weight: float
   joint_names: tuple = ()
+  residual_moment_axes: np.ndarray = None
 
   @property
   def torque_ratio(self):
@@ -121,6 +126,9 @@ class ReferenceDynamics:
         "mean": float(self.residual_moment[chosen].mean()),
         "peak": float(self.residual_moment[chosen].max()),
       }
+      if self.residual_moment_axes is not None:
+        axes = np.abs(self.residual_moment_axes[chosen]).mean(axis=0)
+        out[f"{part}_residual_moment_by_axis_nm"] = dict(zip(AXES, map(float, axes), strict=True))
     bad = self.infeasible()
     out.update(
       peak_torque_ratio=peaks,
@@ -240,14 +248,14 @@ def reference_dynamics(motion, samples=200):
 
   ground = np.zeros((samples, len(feet), 3))
   residual_force = np.zeros(samples)
-  residual_moment = np.zeros(samples)
+  residual_moment = np.zeros((samples, 3))
   torque = np.zeros((samples, len(joints)))
   contact = (feet, foot_bodies, pyramid, weight)
   for k in range(samples):
     data.qpos[:], data.qvel[:], data.qacc[:] = qpos[k], qvel[k], qacc[k]
     ground[k], miss, torque[k] = _supported_by_stance(model, data, stance[k], contact, root, joints)
     residual_force[k] = np.linalg.norm(miss[:3])
-    residual_moment[k] = np.linalg.norm(miss[3:])
+    residual_moment[k] = miss[3:]  # the free joint's rotational dofs: the torso's axes
   limit = np.abs(model.actuator_forcerange[index.actuators, 1])
   return ReferenceDynamics(
     motion=motion.name,
@@ -255,7 +263,8 @@ def reference_dynamics(motion, samples=200):
     stance=stance,
     ground_force=ground,
     residual_force=residual_force,
-    residual_moment=residual_moment,
+    residual_moment=np.linalg.norm(residual_moment, axis=-1),
+    residual_moment_axes=residual_moment,
     joint_torque=torque,
     torque_limit=limit,
     weight=weight,
