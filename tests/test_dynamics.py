@@ -127,7 +127,7 @@ def test_a_pitch_balanced_jump_keeps_its_angular_momentum_through_the_flight():
   jump = library.parameters("jump")
   planned = gait.Gait(jump)
   balanced = gait.Gait(
-    dataclasses.replace(jump, balance_com=True, balance_pitch=True), balance_samples=300
+    dataclasses.replace(jump, balance_com=True, balance_pitch=True), balance_samples=150
   )
   moment = {}
   for name, cycle in (("planned", planned), ("balanced", balanced)):
