@@ -160,3 +160,28 @@ def test_a_cycle_without_a_flight_gets_no_pitch_correction():
   balanced = gait.Gait(dataclasses.replace(trot, balance_pitch=True))
   phase = np.linspace(0.0, 1.0, 50, endpoint=False)
   np.testing.assert_array_equal(balanced.root_pitch(phase), gait.Gait(trot).root_pitch(phase))
+
+
+def test_a_pitch_balanced_biped_jog_keeps_its_angular_momentum_through_the_flight():
+  """The biped's pelvis turns against the legs too: its heavy legs keep their feet's paths
+  in the world, so the fit takes more rounds, and the flight's pitch moment all but goes
+  (roll and yaw, the legs' and arms' asymmetric swing, are not the pitch balance's)."""
+  import dataclasses
+
+  from tmt_dmc.motions import biped_gait
+
+  # Lowered 4 cm and its swing's lift earlier: the built-in jog's legs, nearly straight,
+  # cannot reach the footholds of a turned pelvis.
+  jog = dataclasses.replace(biped_gait.parameters("biped_jog"), pelvis_height=0.84, swing_peak=0.3)
+  planned = biped_gait.BipedGait(jog, balance_samples=150)
+  balanced = biped_gait.BipedGait(dataclasses.replace(jog, balance_pitch=True), balance_samples=150)
+  pitch = {}
+  for name, cycle in (("planned", planned), ("balanced", balanced)):
+    result = dynamics.reference_dynamics(cycle.motion(120), samples=60)
+    pitch[name] = result.summary()["flight_residual_moment_by_axis_nm"]["pitch"]
+  assert pitch["planned"] > 50.0  # N m
+  assert pitch["balanced"] < 0.15 * pitch["planned"]
+  phase = np.linspace(0.0, 1.0, 300, endpoint=False)
+  np.testing.assert_array_equal(balanced.foot_contacts(phase), planned.foot_contacts(phase))
+  turn = np.degrees(balanced.pelvis_pitch(phase) - planned.pelvis_pitch(phase))
+  assert 1.0 < np.abs(turn).max() < 15.0

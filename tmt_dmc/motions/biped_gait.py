@@ -42,7 +42,7 @@ import numpy as np
 from tmt_dmc import characters
 from tmt_dmc.characters.biped_legs import rotation_y
 from tmt_dmc.motions import clip
-from tmt_dmc.motions.balance import CentreOfMassBalance
+from tmt_dmc.motions.balance import CentreOfMassBalance, PitchBalance
 from tmt_dmc.motions.motion import Motion
 from tmt_dmc.motions.registry import register
 from tmt_dmc.walkers import biped as biped_walker
@@ -53,6 +53,12 @@ DEFAULT_SAMPLES = 240
 TOUCHDOWN_PHASES = (0.0, 0.5)  # left, right
 # Phase step of the central differences that give velocities (as the quadruped's).
 _DERIVATIVE_STEP = 1e-6
+# The pitch balance's fixed point converges slowly on the biped: its feet keep their planned
+# paths in the world, so the heavy legs turn back against a turning pelvis and only about
+# half of a correction's momentum stays (the dog's light legs keep nearly all of it).
+PITCH_BALANCE_ITERATIONS = 16
+# Rounds of the pitch and the centre-of-mass fits in turn: each moves the other's pose.
+PITCH_BALANCE_ROUNDS = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +105,10 @@ class BipedGaitParameters:
       mass (rather than the pelvis) follows the planned path: at constant speed, on the
       ballistic arc in a flight. Gaits with a flight need it (without it, the swinging
       legs would ask the centre of mass to accelerate at a g in the air).
+    balance_pitch: turn the pelvis against the limbs so that through each flight the whole
+      body's angular momentum about the pitch axis stays constant
+      (`motions.balance.PitchBalance`), as nothing in the air can apply a moment; the
+      flight still ends at the planned pitch.
   """
 
   name: str
@@ -128,6 +138,7 @@ class BipedGaitParameters:
   elbow: float = -0.25
   elbow_swing: float = 0.0
   balance_com: bool = False
+  balance_pitch: bool = False
 
   def __post_init__(self):
     where = f"biped gait {self.name!r}"
@@ -174,7 +185,8 @@ def _lift(u, peak):
 class BipedGait:
   """Evaluates a `BipedGaitParameters` cycle at any real phase (vectorized)."""
 
-  def __init__(self, params):
+  def __init__(self, params, balance_samples=600):
+    """`balance_samples`: the phases the balances' corrections are fitted on."""
     self.params = params
     self.name = params.name
     self.period = params.period
@@ -182,14 +194,22 @@ class BipedGait:
     self._half_length = biped_walker.FOOT_HALF_SIZE[0]
     self._half_height = biped_walker.FOOT_HALF_SIZE[2]
     self._balance = None  # the pelvis's centre-of-mass correction over phase
+    self._pitch_balance = None  # and its pitch correction
     self._arm_phase = 0.0
     if params.speed > 0.0:
       self._arm_phase = self._thigh_forward_phase()
+    fit = {"samples": balance_samples, "harmonics": min(80, balance_samples // 6)}
     if params.balance_com:
       # The planned trajectory (forward at constant speed, the height model, the sway)
       # is the whole body's centre of mass, less its mean offset from the pelvis.
       self._balance = CentreOfMassBalance()  # zero until fitted
-      self._balance.fit(CHARACTER, self.joint_angles, self.pelvis_pitch)
+      self._balance.fit(CHARACTER, self.joint_angles, self.pelvis_pitch, **fit)
+    if params.balance_pitch:
+      self._pitch_balance = PitchBalance()
+      for _ in range(PITCH_BALANCE_ROUNDS):
+        self._pitch_balance.fit(self, iterations=PITCH_BALANCE_ITERATIONS, **fit)
+        if params.balance_com:  # the centre of mass's offset depends on the pitch
+          self._balance.fit(CHARACTER, self.joint_angles, self.pelvis_pitch, **fit)
 
   def _thigh_forward_phase(self, samples=240):
     """The phase at which the left thigh swings furthest forward (its hip pitch's
@@ -235,7 +255,11 @@ class BipedGait:
     return planned if self._balance is None else planned - self._balance(phase)
 
   def pelvis_pitch(self, phase):
-    return np.full_like(np.asarray(phase, dtype=np.float64), self.params.pelvis_pitch)
+    """(...) the pelvis's forward tilt, radians: the planned one, then the pitch balance's."""
+    planned = np.full_like(np.asarray(phase, dtype=np.float64), self.params.pelvis_pitch)
+    return planned if self._pitch_balance is None else planned + self._pitch_balance(phase)[..., 0]
+
+  root_pitch = pelvis_pitch  # the name `PitchBalance` reads
 
   def pelvis_orientation(self, phase):
     half = 0.5 * self.pelvis_pitch(phase)
