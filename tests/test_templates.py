@@ -84,6 +84,29 @@ def test_training_improves_the_reward(tmp_path, overlap, tiny_ppo, tiny_run):
   assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.03, rewards
 
 
+def test_a_template_of_another_architecture_round_trips(tmp_path, tiny_ppo, tiny_run):
+  """`hidden` and `activation` shape the networks; the checkpoint rebuilds them, and the
+  controller's fast deterministic action is still the actor's own."""
+  from torch import nn
+  from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+  config = tiny_ppo.replace(hidden=(48, 32, 16), activation="tanh")
+  template = TemplateController(train.train(config, str(tmp_path), tiny_run()))
+  assert template.config.activation == "tanh" and template.config.hidden == (48, 32, 16)
+  for network in (template.actor, template.critic):
+    layers = [m for m in network.modules() if isinstance(m, (nn.Linear, nn.Tanh, nn.ELU))]
+    assert [type(m) for m in layers[1::2]] == [nn.Tanh] * 3
+    assert [m.out_features for m in layers[0:6:2]] == [48, 32, 16]
+  obs = torch.as_tensor(
+    np.random.default_rng(1).normal(size=(8, observations.SIZE)), dtype=torch.float32
+  )
+  with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    expected = template.actor(TensorDict({"observation": obs}, batch_size=[8]))["action"]
+  np.testing.assert_array_equal(template.act(obs.numpy()), expected.numpy())
+  with pytest.raises(ValueError, match="activation"):
+    tiny_ppo.replace(activation="swish")
+
+
 def test_fast_deterministic_action_is_the_actors_own():
   # act() skips TorchRL's TensorDict plumbing for deterministic actions: it must give
   # the ProbabilisticActor's deterministic sample exactly, on a trained template with

@@ -16,6 +16,7 @@ from tmt_dmc.sim.env import EnvConfig
 Backend = typing.Literal["local", "multiprocess", "ray"]
 BACKENDS = typing.get_args(Backend)
 Collection = typing.Literal["lean", "pipelined", "torchrl"]
+Activation = typing.Literal["elu", "tanh", "relu"]  # `networks.ACTIVATIONS`
 COLLECTIONS = typing.get_args(Collection)
 
 # The settings of PPO itself, which `ppo.optimize` reads from any run's config (the
@@ -82,10 +83,20 @@ class PPOConfig:
   overlap: bool = False
   """Collect the next batch while the PPO update runs (policy one update behind; more samples
   per hour on few cores)."""
-  hidden: tuple[int, ...] = dataclasses.field(default=(256, 256), metadata={"flag": None})
+  hidden: tuple[int, ...] = (256, 256)
   """Hidden layer widths of the actor's and the critic's MLPs."""
+  activation: Activation = "elu"
+  """The nonlinearity between the hidden layers of the actor and the critic."""
   observation_size: int = dataclasses.field(default=observations.SIZE, metadata={"flag": None})
   """Size of the observation vector the networks take (recorded, not chosen)."""
+
+  def __post_init__(self):
+    if self.activation not in typing.get_args(Activation):
+      raise ValueError(
+        f"activation must be one of {list(typing.get_args(Activation))}; got {self.activation!r}"
+      )
+    if not self.hidden or any(int(width) < 1 for width in self.hidden):
+      raise ValueError(f"hidden must be one or more positive layer widths; got {self.hidden!r}")
 
   @classmethod
   def from_dict(cls, config, where="checkpoint"):

@@ -78,7 +78,10 @@ class TemplateController:
     self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
     self.action_scale = config.env.action_scale
     self.actor, self.critic, self.normalizer = networks.make_networks(
-      config.observation_size, action_size=self.character.num_joints, hidden=config.hidden
+      config.observation_size,
+      action_size=self.character.num_joints,
+      hidden=config.hidden,
+      activation=config.activation,
     )
     try:
       self.actor.load_state_dict(payload["actor"])
@@ -86,7 +89,7 @@ class TemplateController:
     except (RuntimeError, KeyError, TypeError) as error:
       raise ValueError(
         f"{where}: its weights do not fit the networks its config describes (hidden "
-        f"{config.hidden}, observations {config.observation_size}): {error}"
+        f"{config.hidden}, {config.activation}, observations {config.observation_size}): {error}"
       ) from error
     self.actor.eval()
     self.critic.eval()

@@ -52,14 +52,28 @@ class _Normalized(nn.Module):
     return self.body(self.normalizer(observation))
 
 
-def make_networks(observation_size, action_size, hidden=(256, 256), initial_log_std=-1.0):
-  """(actor, critic, normalizer) for one template controller."""
+# The hidden layers' nonlinearities a template may be built with (`PPOConfig.activation`).
+ACTIVATIONS = {"elu": nn.ELU, "tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def activation_class(name):
+  """The `torch.nn` module class of an activation named in `ACTIVATIONS`."""
+  if name not in ACTIVATIONS:
+    raise ValueError(f"unknown activation {name!r}; expected one of {sorted(ACTIVATIONS)}")
+  return ACTIVATIONS[name]
+
+
+def make_networks(
+  observation_size, action_size, hidden=(256, 256), initial_log_std=-1.0, activation="elu"
+):
+  """(actor, critic, normalizer) for one template controller: MLPs of `hidden` widths with
+  the named `activation` between their layers."""
   normalizer = ObservationNormalizer(observation_size)
   policy_body = MLP(
     in_features=observation_size,
     out_features=action_size,
     num_cells=list(hidden),
-    activation_class=nn.ELU,
+    activation_class=activation_class(activation),
   )
   # Small last layer: the policy starts as the reference motion plus a little noise.
   with torch.no_grad():
@@ -80,7 +94,7 @@ def make_networks(observation_size, action_size, hidden=(256, 256), initial_log_
     in_features=observation_size,
     out_features=1,
     num_cells=list(hidden),
-    activation_class=nn.ELU,
+    activation_class=activation_class(activation),
   )
   critic = ValueOperator(_Normalized(normalizer, value_body), in_keys=["observation"])
   return actor, critic, normalizer

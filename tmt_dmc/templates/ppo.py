@@ -157,6 +157,7 @@ def train(config, run_dir, run=None, init_from=None):
     config.observation_size,
     action_size=characters.get(motion.character).num_joints,
     hidden=config.hidden,
+    activation=config.activation,
   )
   if run.backend not in BACKENDS:
     raise ValueError(f"backend must be one of {BACKENDS}; got {run.backend!r}")
@@ -512,7 +513,7 @@ def _warm_start(learner, state, given, init_from):
   hours count as this run's; its networks must have this run's shapes."""
   config = learner.config
   start = _stored_config(given, init_from["config"], "init_from")
-  for key in ("observation_size", "hidden", "action_scale"):
+  for key in ("observation_size", "hidden", "activation", "action_scale"):
     if start.get(key) != config.get(key):
       raise ValueError(
         f"init_from: the checkpoint has {key}={start.get(key)!r}, this run {config.get(key)!r}"
