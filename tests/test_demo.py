@@ -104,3 +104,28 @@ def test_demo_refuses_an_unknown_camera_before_the_episode(tmp_path):
     with pytest.raises(app.UsageError, match="no camera 'walker/front'.*top_camera"):
       demo.main([])
   assert not list(out.iterdir()) and not list(cache.iterdir())
+
+
+def test_demo_takes_a_character():
+  """--character: the task's vocabulary becomes that character's motions; one without
+  shipped templates, or an unknown character, is refused before any work."""
+  from absl import app, flags
+
+  from tmt_dmc.tasks import episodes
+
+  entry = episodes.planned_task("goal_reach")
+  assert demo.task_vocabulary(entry) == entry.vocabulary
+  assert demo.task_vocabulary(entry, "quadruped") == entry.vocabulary
+  biped = demo.task_vocabulary(entry, "biped")
+  assert set(biped) == {"biped_walk", "biped_jog", "biped_run", "biped_stand"}
+  flags.FLAGS.mark_as_parsed()
+  with flagsaver.flagsaver(task="motions", character="biped"):
+    assert demo.played_motions() == biped
+  with flagsaver.flagsaver(task="motions", character="biped", play=["biped_stand"]):
+    assert list(demo.played_motions()) == ["biped_stand"]
+  with flagsaver.flagsaver(task="motions", character="robot"):
+    with pytest.raises(app.UsageError, match="unknown character 'robot'.*biped, quadruped"):
+      demo.check_flags()
+  with flagsaver.flagsaver(task="goal_reach", character="biped"):
+    with pytest.raises(app.UsageError, match="no shipped template of biped_walk.*--controller"):
+      demo.check_flags()

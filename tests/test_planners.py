@@ -230,6 +230,7 @@ def test_goal_reach_walks_back_on_after_resting_off_the_target():
   )
   task = types.SimpleNamespace(
     radius=0.5,
+    resting=("stand", "sit"),
     motion=types.SimpleNamespace(name="stand"),
     _index=types.SimpleNamespace(root_qvel=slice(0, 6)),
   )
@@ -296,3 +297,27 @@ def test_make_controller_passes_options_and_refuses_a_missing_tensor(tmp_path):
   assert not make_controller(("trot", "canter")).route  # the paper's default
   with pytest.raises(FileNotFoundError, match="tmt_dmc.tensor.build --vocab=trot,canter"):
     make_controller(("trot", "canter"), tensor_path=str(tmp_path / "none.npz"))
+
+
+def test_goal_reach_picks_its_motions_by_their_speeds():
+  """Far, near and rest come from the vocabulary's nominal speeds, for either character."""
+  from tmt_dmc.tasks import goal_reach
+
+  assert goal_reach.motion_roles(goal_reach.VOCABULARY) == ("canter", "trot", "stand")
+  biped = ("biped_stand", "biped_jog", "biped_walk")
+  assert goal_reach.motion_roles(biped) == ("biped_jog", "biped_walk", "biped_stand")
+  assert goal_reach.resting_motions(("sit", "trot", "stand")) == ("sit", "stand")
+  with pytest.raises(ValueError, match="stays in place"):
+    goal_reach.motion_roles(("trot", "canter"))
+  with pytest.raises(ValueError, match="moving motion"):
+    goal_reach.motion_roles(("stand", "sit"))
+
+
+def test_goal_reach_puts_the_vocabularys_character_on_the_floor():
+  from tmt_dmc import characters
+
+  env = tasks.load("goal_reach", vocabulary=("biped_walk", "biped_stand"), random_state=0)
+  assert type(env.task.walker) is type(characters.get("biped").walker())
+  assert env.task.resting == ("biped_stand",)
+  env.reset()
+  env.close()

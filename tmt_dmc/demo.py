@@ -3,6 +3,7 @@
     MUJOCO_GL=osmesa python -m tmt_dmc.demo --out=out/demo                  # hole jump
     MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=goal_reach --out=out/demo
     MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=motions --out=out/demo   # the motions
+    MUJOCO_GL=osmesa python -m tmt_dmc.demo --task=motions --character=biped --out=out/demo
 
 `--task=motions` writes `motions.png`, a contact sheet of each motion's key poses (one
 row a motion, one column a phase), and `motions.mp4`, two cycles of each motion played on
@@ -15,6 +16,10 @@ and writes `<task>.mp4` (from `--camera`, at `--fps` in real time), `<task>_time
 (the active motion, its phase and the switch points) and the outcome as JSON
 (`--json_out`). The task's options (`--hole_width`, ...) are flags, their defaults the
 task's own.
+
+`--character` picks the walker: the motions played are that character's, and a task runs on
+the vocabulary of every motion registered for it (`--task=goal_reach --character=biped`:
+walk, jog, run and stand), with that vocabulary's shipped templates and tensor.
 
 Each stage is printed as it starts, with the seconds elapsed; the planner's measurements
 of the templates (the hole jump's footprints, a minute or two) show a bar and are kept in
@@ -45,6 +50,12 @@ flags.DEFINE_integer("seed", 0, "Seed of the task episode.")
 flags.DEFINE_string("json_out", None, "Where to write the task's outcome as JSON.")
 flags.DEFINE_list(
   "play", list(motions.MOTIONS), "--task=motions: motions to play (names or .npz clip paths)."
+)
+flags.DEFINE_string(
+  "character",
+  None,
+  "The walker (a registered character): --task=motions plays its motions unless --play is "
+  "given, a task runs on the vocabulary of its registered motions (default: the task's own).",
 )
 flags.DEFINE_integer("key_poses", 6, "Key poses per motion in the contact sheet.")
 flags.DEFINE_integer("cycles", 2, "Cycles of each motion in the video.")
@@ -151,18 +162,31 @@ def timeline_plot(path, timeline, transitions, title, spans=()):
   plt.close(figure)
 
 
-def _controller(entry, stage):
-  """The unified controller of the task's vocabulary: `--controller`, or the shipped one."""
+def task_vocabulary(entry, character=None):
+  """The motions a task runs on: its own, or with `character` (a registered character's
+  name) every motion registered for that character."""
+  if character is None:
+    return entry.vocabulary
+  from tmt_dmc import characters
+
+  own = characters.get(character).name
+  if own == motions.get(entry.vocabulary[0]).character:
+    return entry.vocabulary
+  return motions.names(own)
+
+
+def _controller(vocabulary, stage):
+  """The unified controller of `vocabulary`: `--controller`, or the shipped one."""
   from tmt_dmc.unified import make_controller
 
-  vocabulary = ", ".join(entry.vocabulary)
+  listed = ", ".join(vocabulary)
   if FLAGS.controller:
     from tmt_dmc import artifact
 
-    stage(f"loading the controller {FLAGS.controller} ({vocabulary})")
-    return artifact.load_from_flag(FLAGS.controller, entry.vocabulary)
-  stage(f"loading the shipped templates and tensor ({vocabulary})")
-  return make_controller(entry.vocabulary)
+    stage(f"loading the controller {FLAGS.controller} ({listed})")
+    return artifact.load_from_flag(FLAGS.controller, vocabulary)
+  stage(f"loading the shipped templates and tensor ({listed})")
+  return make_controller(vocabulary)
 
 
 def run_task(task, stage=None):
@@ -175,10 +199,11 @@ def run_task(task, stage=None):
   stage = stage or progress.Stages()
   render.check_gl()
   entry = episodes.planned_task(task)
-  controller = _controller(entry, stage)
+  vocabulary = task_vocabulary(entry, FLAGS.character)
+  controller = _controller(vocabulary, stage)
   options = tasks.options_from_flags(entry)
   stage(f"building the task {task} (seed {FLAGS.seed})")
-  env = entry.load(random_state=FLAGS.seed, vocabulary=entry.vocabulary, **options)
+  env = entry.load(random_state=FLAGS.seed, vocabulary=vocabulary, **options)
   try:
     render.check_camera(env.physics, FLAGS.camera)
   except ValueError as error:
@@ -243,22 +268,48 @@ def run_task(task, stage=None):
     utils.write_json(FLAGS.json_out, summary)
 
 
+def _check_shipped(vocabulary):
+  """A UsageError unless every motion of `vocabulary` has a shipped template."""
+  from tmt_dmc.templates import checkpoint  # noqa: PLC0415 - the gallery needs no templates
+
+  missing = [name for name in vocabulary if not os.path.exists(checkpoint.shipped_path(name))]
+  if missing:
+    raise app.UsageError(
+      f"--task={FLAGS.task}: no shipped template of {', '.join(missing)} (the task's "
+      f"vocabulary is {', '.join(vocabulary)}); train each (python -m "
+      "tmt_dmc.templates.train --motion=NAME --templates_dir=DIR), build their tensor "
+      f"(python -m tmt_dmc.tensor.build --vocab={','.join(vocabulary)} --templates_dir=DIR), "
+      "save their unified controller (UnifiedController.save, docs/using.md) and pass it "
+      "as --controller"
+    )
+
+
 def check_flags():
   """The flags checked before any work (an episode takes minutes), naming each."""
   usage = {"error": app.UsageError}
   for name in ("key_poses", "cycles", "width", "height", "fps"):
     utils.check_count(f"--{name}", FLAGS[name].value, **usage)
   utils.check_count("--seed", FLAGS.seed, minimum=0, **usage)
+  if FLAGS.character is not None:
+    from tmt_dmc import characters
+
+    try:
+      characters.get(FLAGS.character)
+    except ValueError as error:
+      raise app.UsageError(f"--character: {error}") from error
   if FLAGS.task == "motions":
-    motions.names_from_flag(FLAGS.play, "--play")  # registered names or .npz clips
+    played_motions()  # registered names or .npz clips
   else:
     from tmt_dmc.tasks import episodes  # noqa: PLC0415 - the gallery needs no templates
 
     try:  # the task and its options (`--hole_width`, ...), before the minutes of an episode
       entry = episodes.planned_task(FLAGS.task)
-      tasks.check_options(entry, tasks.options_from_flags(entry), entry.vocabulary)
+      vocabulary = task_vocabulary(entry, FLAGS.character)
+      tasks.check_options(entry, tasks.options_from_flags(entry), vocabulary)
     except ValueError as error:
       raise app.UsageError(str(error)) from error
+    if FLAGS.controller is None:
+      _check_shipped(vocabulary)
   utils.check_writable(FLAGS.out, "--out", folder=True, **usage)
   if FLAGS.cache_dir:
     utils.check_writable(FLAGS.cache_dir, "--cache_dir", folder=True, **usage)
@@ -277,9 +328,18 @@ def main(argv):
   run_gallery(stage)
 
 
+def played_motions():
+  """The names --task=motions plays: `--play`, or `--character`'s motions when --play is
+  left at its default."""
+  if FLAGS.character is not None and list(FLAGS.play) == list(FLAGS["play"].default):
+    return motions.names(FLAGS.character)
+  return motions.names_from_flag(FLAGS.play, "--play")
+
+
 def run_gallery(stage):
-  """--task=motions: the contact sheet and the video of the motions of `--play`."""
-  chosen = [motions.get(name) for name in motions.names_from_flag(FLAGS.play, "--play")]
+  """--task=motions: the contact sheet and the video of the motions played."""
+  names = played_motions()
+  chosen = [motions.get(name) for name in names]
   os.makedirs(FLAGS.out, exist_ok=True)
   player = MotionPlayer(FLAGS.width, FLAGS.height, FLAGS.camera)
   try:
@@ -310,7 +370,7 @@ def run_gallery(stage):
   summary = {
     "contact_sheet": sheet_path,
     "video": video_path,
-    "motions": FLAGS.play,
+    "motions": list(names),
     "frames": len(frames),
   }
   stage("done")

@@ -2,22 +2,46 @@
 
 The target is placed at a random distance (`distance_min`..`distance_max`, m) and
 bearing from the start. The task succeeds when the torso is within `radius` of the
-target, the walker is in a resting motion (stand or sit), and it has stayed slower
-than 0.2 m/s for `rest_s` seconds. Falling ends the episode.
+target, the walker is in a resting motion (one of nominal speed 0: the dog's stand or sit,
+the biped's stand), and it has stayed slower than 0.2 m/s for `rest_s` seconds. Falling
+ends the episode. The walker is the vocabulary's character.
 """
 
 import numpy as np
 from dm_control import composer
 from dm_control.locomotion.arenas import floors
 
-from tmt_dmc import utils
+from tmt_dmc import motions, utils
 from tmt_dmc.tasks import imitation, planners
 from tmt_dmc.tasks.imitation import Imitation
 from tmt_dmc.tasks.registry import register
 
-RESTING = ("stand", "sit")
-# The motions the planner drives: canter when far, trot when near, then stand (or sit).
+# The dog's motions the planner drives: canter when far, trot when near, then stand (or sit).
 VOCABULARY = ("trot", "canter", "stand", "sit")
+
+
+def resting_motions(vocabulary):
+  """The motions of `vocabulary` that stay in place (nominal speed 0): where the task may
+  end. A vocabulary without one is a ValueError naming its motions' speeds."""
+  speeds = {name: motions.get(name).speed for name in vocabulary}
+  resting = tuple(name for name, speed in speeds.items() if speed <= 0.0)
+  if not resting:
+    raise ValueError(
+      f"goal_reach needs a motion that stays in place (speed 0) to rest on the target; "
+      f"the vocabulary's speeds are {speeds}"
+    )
+  return resting
+
+
+def motion_roles(vocabulary):
+  """(far, near, rest): the fastest and the slowest moving motion of `vocabulary` (the
+  near one turns the tightest) and its first resting one, by their nominal speeds: the
+  dog's canter, trot and stand, the biped's jog (or run), walk and stand."""
+  rest = resting_motions(vocabulary)[0]
+  moving = sorted((motions.get(n).speed, n) for n in vocabulary if motions.get(n).speed > 0.0)
+  if not moving:
+    raise ValueError(f"goal_reach needs a moving motion to reach the target; got {vocabulary}")
+  return moving[-1][1], moving[0][1], rest
 
 
 class GoalReach(Imitation):
@@ -45,6 +69,7 @@ class GoalReach(Imitation):
     super().__init__(
       walker, arena, list(vocabulary), start_position=(0.0, 0.0), start_yaw=0.0, **kwargs
     )
+    self.resting = resting_motions(vocabulary)
     self._distance = (float(distance_min), float(distance_max))
     self.radius = float(radius)
     self._rest_steps = max(1, round(rest_s / self.control_timestep))
@@ -100,7 +125,9 @@ class GoalReach(Imitation):
   def after_step(self, physics, random_state):
     super().after_step(physics, random_state)
     speed = float(np.linalg.norm(physics.data.qvel[self._index.root_qvel][:2]))
-    resting = self.motion.name in RESTING and speed < 0.2 and self.distance(physics) < self.radius
+    resting = (
+      self.motion.name in self.resting and speed < 0.2 and self.distance(physics) < self.radius
+    )
     self._resting_steps = self._resting_steps + 1 if resting else 0
     if not self.fallen and self._resting_steps >= self._rest_steps:
       self.success = True
@@ -120,9 +147,12 @@ class GoalReach(Imitation):
 
 
 def goal_reach_planner(controller, runner):
-  """The task's planner; it canters when far if the controller has a canter, else trots."""
-  far = "canter" if "canter" in controller.templates else "trot"
-  return planners.GoalReachPlanner(controller, runner, far_motion=far)
+  """The task's planner, on the controller's motions (`motion_roles`): the dog canters
+  when far if it has a canter, and trots near."""
+  far, near, rest = motion_roles(tuple(controller.templates))
+  return planners.GoalReachPlanner(
+    controller, runner, far_motion=far, near_motion=near, rest_motion=rest
+  )
 
 
 @register(

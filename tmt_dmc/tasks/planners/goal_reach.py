@@ -126,7 +126,7 @@ class GoalReachPlanner(Planner):
       # Came to rest off the target (a stand requested at speed stops where it stops):
       # once still for half a second outside the radius, walk back on and try again.
       speed = float(np.linalg.norm(physics.data.qvel[task._index.root_qvel][:2]))
-      still = task.motion.name in (self.rest_motion, "sit") and speed < 0.2
+      still = task.motion.name in task.resting and speed < 0.2
       off = still and distance > task.radius
       self._still_off_target = self._still_off_target + 1 if off else 0
       if self._still_off_target >= round(0.5 / self.runner.control_timestep):
