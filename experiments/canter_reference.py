@@ -44,6 +44,20 @@ flags.DEFINE_bool(
   "planned path (`GaitParameters.balance_com`): the suspension's arc is the centre of mass's.",
 )
 
+flags.DEFINE_bool(
+  "balance_pitch",
+  False,
+  "Turn the torso against the legs so that the whole body's angular momentum stays constant "
+  "through the suspension (`GaitParameters.balance_pitch`).",
+)
+flags.DEFINE_float(
+  "foot_inward",
+  None,
+  "Start the footholds this far (m) towards the midline and fit their widths (front and "
+  "hind pair) too; unset keeps the built-in's widths, unfitted. A single support's foot "
+  "off the midline asks for a roll moment it cannot give.",
+)
+
 SPEED_PHASES = np.arange(8) / 8.0
 # Shifted phases, as the built-in writes them: beats at 0.9, 0.1 and 0.3, the suspension
 # from the leading foreleg's lift-off (0.3 + duty) to LANDING.
@@ -73,6 +87,11 @@ def unpack(x, base):
     leg: ((front_dx if leg.startswith("front") else hind_dx), dy)
     for leg, (_, dy) in zip(characters.get(base.character).feet, base.foot_offsets, strict=True)
   }
+  if len(x) > 32:  # the footholds' widths fitted too: inward of the leg's plane, per pair
+    offsets = {
+      leg: (dx, inward_dy(leg, x[32] if leg.startswith("front") else x[33]))
+      for leg, (dx, _) in offsets.items()
+    }
   liftoff = liftoff_phase(base)
   flight = gait.ballistic_knots(liftoff, LANDING, base.period, lift_height, land_height)
   heights = list(flight) + [
@@ -90,10 +109,15 @@ def unpack(x, base):
   )
 
 
-def initial_vector(base):
+def inward_dy(leg, inward):
+  """A foothold's `foot_offsets` dy that sets it `inward` (m) towards the body's midline."""
+  return -inward if leg.endswith("left") else inward
+
+
+def initial_vector(base, inward=None):
   """The built-in's profiles in this parameterisation: a constant speed, its heights and
   pitches read off its own splines."""
-  built = gait.Gait(dataclasses.replace(base, balance_com=False))  # the planned profiles
+  built = gait.Gait(dataclasses.replace(base, balance_com=False, balance_pitch=False))  # planned
   heights = built.root_position(np.array(STANCE_HEIGHT_PHASES))[:, 2]
   h = 1e-4
   rates = [
@@ -120,6 +144,7 @@ def initial_vector(base):
       pitches,
       pitch_rates,
       [base.foot_offsets[0][0], base.foot_offsets[2][0]],
+      [] if inward is None else [inward, inward],
     ]
   )
 
@@ -141,7 +166,7 @@ def cost(result, params):
   force = result.residual_force[keep] / result.weight
   moment = result.residual_moment[keep] / (result.weight * dynamics.LEVER_M)
   excess = np.maximum(result.torque_ratio[keep] - TORQUE_MARGIN, 0.0)
-  planned = gait.Gait(dataclasses.replace(params, balance_com=False))
+  planned = gait.Gait(dataclasses.replace(params, balance_com=False, balance_pitch=False))
   heights = planned.root_position(np.linspace(0.0, 1.0, 100, endpoint=False))[:, 2]
   band = np.maximum(np.abs(heights - 0.30) - HEIGHT_BAND, 0.0)
   return float(
@@ -153,9 +178,10 @@ def cost(result, params):
   )
 
 
-def fit(base, samples, evaluations):
-  """Powell's method from the built-in's profiles; returns (x0, x, cost0, cost)."""
-  x0 = initial_vector(base)
+def fit(base, samples, evaluations, inward=None):
+  """Powell's method from the built-in's profiles (and, with `inward`, footholds that far
+  towards the midline, their widths fitted too); returns (x0, x, cost0, cost)."""
+  x0 = initial_vector(base, inward)
 
   def objective(x):
     try:
@@ -177,8 +203,8 @@ def main(argv):
   base = dataclasses.replace(base, speed=base.speed * FLAGS.speed_factor)
   if FLAGS.duty is not None:
     base = dataclasses.replace(base, duty=FLAGS.duty)
-  base = dataclasses.replace(base, balance_com=FLAGS.balance_com)
-  x0, x, start, end = fit(base, FLAGS.samples, FLAGS.evaluations)
+  base = dataclasses.replace(base, balance_com=FLAGS.balance_com, balance_pitch=FLAGS.balance_pitch)
+  x0, x, start, end = fit(base, FLAGS.samples, FLAGS.evaluations, FLAGS.foot_inward)
   before = measure(unpack(x0, base), 200).summary()
   after = measure(unpack(x, base), 200).summary()
   fitted = unpack(x, base)
@@ -186,6 +212,8 @@ def main(argv):
     "speed": base.speed,
     "duty": base.duty[0],
     "balance_com": base.balance_com,
+    "balance_pitch": base.balance_pitch,
+    "foot_inward": FLAGS.foot_inward,
     "cost_before": start,
     "cost_after": end,
     "before": before,
