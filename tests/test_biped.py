@@ -484,8 +484,34 @@ def test_gait_parameters_refuse_nonsense():
     biped_gait.BipedGaitParameters(name="x", period=1.0, speed=1.0, duty=1.0)
   with pytest.raises(ValueError, match="flat_start <= flat_end"):
     biped_gait.BipedGaitParameters(name="x", period=1.0, flat_start=0.6, flat_end=0.5)
+  with pytest.raises(ValueError, match="toe_off_rate must be in"):
+    biped_gait.BipedGaitParameters(name="x", period=1.0, toe_off_rate=4.0)
   with pytest.raises(ValueError, match="unknown biped motion 'biped_hop'"):
     biped_gait.parameters("biped_hop")
+
+
+def test_a_toe_off_with_a_rate_leaves_the_ground_rising_and_the_knee_folds():
+  """`toe_off_rate`: the toe roll ends moving, the swing carries the ankle's velocity on
+  (no jump in it at lift-off), and the trailing knee no longer straightens in the flight."""
+  import dataclasses
+
+  # 2 cm lower than the built-in: the leg straighter at lift-off reaches no further.
+  jog = dataclasses.replace(biped_gait.parameters("biped_jog"), pelvis_height=0.86)
+  knee = biped_gait.BipedGait(jog).character.joint_names.index("left_knee")
+  liftoff, h = jog.duty, 1e-4  # the left foot's lift-off; a phase step
+  for rate, folds in ((0.0, False), (2.0, True)):
+    gait = biped_gait.BipedGait(dataclasses.replace(jog, toe_off_rate=rate))
+
+    def ankle(phase, gait=gait):
+      centre, pitch = gait._foot(np.asarray(phase), 0)
+      return gait._ankle(centre, pitch)
+
+    before = (ankle(liftoff - h) - ankle(liftoff - 2 * h)) / (h * jog.period)
+    after = (ankle(liftoff + 2 * h) - ankle(liftoff + h)) / (h * jog.period)
+    np.testing.assert_allclose(before, after, atol=0.05)  # m/s: no jump at lift-off
+    assert (before[2] > 0.5) == folds  # rising as it leaves the ground
+    flight = gait.joint_angles(np.linspace(liftoff, 0.5, 20))[:, knee]
+    assert (flight.min() >= flight[0] - 1e-3) == folds  # never straighter than at lift-off
 
 
 # ---- the batched engine --------------------------------------------------------------

@@ -84,6 +84,9 @@ class BipedGaitParameters:
     touchdown_pitch: the foot's pitch at touchdown (positive toes down): negative lands
       on the heel, positive on the ball of the foot, 0 flat.
     liftoff_pitch: the foot's heel-up angle at lift-off (0: lifts flat).
+    toe_off_rate: how fast the heel is still rising at lift-off, as the roll's rate there
+      over its mean rate (0: the roll comes to rest, and the foot leaves the ground at
+      rest; a runner's ankle leaves it rising, which the swing then carries on).
     flat_start, flat_end: the fractions of the stance at which the foot comes flat
       (the landing roll ends) and the heel lifts (the roll onto the toes begins).
     swing_height: the swing's added lift of the foot's centre.
@@ -124,6 +127,7 @@ class BipedGaitParameters:
   foothold_offset: float = 0.0
   touchdown_pitch: float = 0.0
   liftoff_pitch: float = 0.0
+  toe_off_rate: float = 0.0
   flat_start: float = 0.0
   flat_end: float = 1.0
   swing_height: float = 0.0
@@ -152,6 +156,9 @@ class BipedGaitParameters:
       raise ValueError(
         f"{where}: need 0 <= flat_start <= flat_end <= 1; got {self.flat_start}, {self.flat_end}"
       )
+    if not 0.0 <= self.toe_off_rate <= 3.0:
+      # Above 3 the roll's profile overshoots its lift-off angle on the way.
+      raise ValueError(f"{where}: toe_off_rate must be in [0, 3]; got {self.toe_off_rate}")
     if self.swing_lag < 0.5:
       raise ValueError(f"{where}: swing_lag must be at least 0.5; got {self.swing_lag}")
     if not 0.0 < self.ankle_timing <= 1.0:
@@ -273,6 +280,10 @@ class BipedGait:
     phase = np.asarray(phase, dtype=np.float64)[..., None]
     return np.mod(phase - np.array(TOUCHDOWN_PHASES), 1.0) < self.params.duty
 
+  def _toe_roll(self, s):
+    """0 -> 1 over the heel's rise, from rest, ending at `toe_off_rate` (per unit s)."""
+    return _minimum_jerk(s) + self.params.toe_off_rate * (s**3 - s**2)
+
   def _stance_pose(self, sigma, foothold_x, side_y):
     """Foot centre (..., 3) and pitch (...) at stance fraction `sigma`, rolling without slip."""
     p = self.params
@@ -282,7 +293,7 @@ class BipedGait:
     pitch = np.where(
       sigma < p.flat_start,
       p.touchdown_pitch * (1.0 - _minimum_jerk(landing)),
-      np.where(sigma > p.flat_end, p.liftoff_pitch * _minimum_jerk(rising), 0.0),
+      np.where(sigma > p.flat_end, p.liftoff_pitch * self._toe_roll(rising), 0.0),
     )
     cos, sin = np.cos(pitch), np.sin(pitch)
     # The pivot edge stays put: the sole's back edge (a heel landing) or its front edge
@@ -333,6 +344,10 @@ class BipedGait:
     travel = _minimum_jerk(u**p.swing_lag)
     ankle[..., 0] = off_ankle[..., 0] + travel * (on_ankle[..., 0] - off_ankle[..., 0])
     ankle[..., 2] += p.swing_height * _lift(u, p.swing_peak)
+    if p.toe_off_rate > 0.0:
+      # The ankle leaves the ground moving as the toe roll left it, and the swing carries
+      # that velocity on, fading: u (1 - u)^3 starts at slope 1 and ends flat at 0.
+      ankle += self._toe_off_velocity(foothold, side_y) * self._swing_carry(u)[..., None]
     phase = liftoff + u * (touchdown - liftoff)
     turn = _minimum_jerk(np.minimum(u / p.ankle_timing, 1.0))
     joint = off_joint + turn * (on_joint - off_joint)
@@ -341,6 +356,17 @@ class BipedGait:
     landing = _minimum_jerk(np.clip((u - 0.6) / 0.4, 0.0, 1.0))
     pitch = (1.0 - landing) * (self._shin_pitch(ankle, phase) + joint) + landing * on_pitch
     return ankle + self._foot_offset(pitch), pitch
+
+  def _toe_off_velocity(self, foothold, side_y, step=1e-6):
+    """(..., 3) the ankle's velocity (m/s) as the stance ends: the toe roll's."""
+    p = self.params
+    ends = [self._stance_pose(np.full_like(foothold, 1.0 - d), foothold, side_y) for d in (step, 0)]
+    before, after = (self._ankle(centre, pitch) for centre, pitch in ends)
+    return (after - before) / (step * p.duty * p.period)
+
+  def _swing_carry(self, u):
+    """Seconds of the lift-off velocity carried at swing fraction `u`."""
+    return (1.0 - self.params.duty) * self.period * u * (1.0 - u) ** 3
 
   def _foot_offset(self, pitch):
     """(..., 3) the foot centre from the ankle, for a foot pitched by `pitch`."""
