@@ -220,7 +220,7 @@ def make_networks(config):
   value_body = MLP(
     in_features=size, out_features=1, num_cells=list(config["hidden"]), activation_class=nn.ELU
   )
-  critic = ValueOperator(networks._Normalized(normalizer, value_body), in_keys=["observation"])
+  critic = ValueOperator(networks.Normalized(normalizer, value_body), in_keys=["observation"])
   return actor, critic, normalizer
 
 

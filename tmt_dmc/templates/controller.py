@@ -53,8 +53,9 @@ class TemplateController:
       )
     if "motion_hash" not in payload["metadata"]:
       raise ValueError(f"{where}: not a template checkpoint: its metadata lacks 'motion_hash'")
-    # Every template checkpoint, of any version, reads through the one `PPOConfig.from_dict`.
-    config = PPOConfig.from_dict(raw, where=where)
+    # Every template checkpoint, of any version, reads through its procedure's `from_dict`
+    # (PPO for those that name none: every checkpoint from before SAC's).
+    config = _config_class(raw, where).from_dict(raw, where=where)
     self.name = config.motion
     self.motion = motion_of(payload, where)
     expected = payload["metadata"]["motion_hash"]
@@ -71,34 +72,49 @@ class TemplateController:
         f"{where}: expects observations of size {config.observation_size}, this version's "
         f"for the {self.character.name!r} character are {size}"
       )
-    self.config = config  # a PPOConfig
+    self.config = config  # a PPOConfig, or a `sac.SACConfig`
     self.path = where  # the checkpoint it was loaded from
     self.metadata = payload["metadata"]
     self.content_hash = checkpoint.content_hash(payload)
     self.payload = payload  # to rebuild this template elsewhere (e.g. on Ray workers)
     self.action_scale = config.env.action_scale
+    if isinstance(config, PPOConfig):
+      self._load_ppo(payload, where)
+    else:
+      self._load_sac(payload, where)
+
+  def _load_ppo(self, payload, where):
+    config = self.config
     self.actor, self.critic, self.normalizer = networks.make_networks(
       config.observation_size,
       action_size=self.character.num_joints,
       hidden=config.hidden,
       activation=config.activation,
     )
-    try:
-      self.actor.load_state_dict(payload["actor"])
-      self.critic.load_state_dict(payload["critic"])
-    except (RuntimeError, KeyError, TypeError) as error:
-      raise ValueError(
-        f"{where}: its weights do not fit the networks its config describes (hidden "
-        f"{config.hidden}, {config.activation}, observations {config.observation_size}): {error}"
-      ) from error
-    self.actor.eval()
-    self.critic.eval()
+    _load_weights(self, payload, where)
     # The normalized MLP that gives the TanhNormal's loc: a deterministic action is
     # tanh(loc) clamped 1e-6 inside +-1 (TorchRL's `deterministic_sample` for low=-1,
     # high=1, its safe tanh, bit for bit; the clamp binds on saturated joints), and
     # calling the plain module skips the TensorDict and distribution plumbing, which
     # costs several times the MLP at the batch sizes a population uses.
     self._loc_module = self.actor.module[0].module[0]
+    self._twin_critics = None
+
+  def _load_sac(self, payload, where):
+    from tmt_dmc.templates import sac  # noqa: PLC0415 - only SAC templates need it
+
+    self.actor, self.critic, self.normalizer = sac.make_networks(
+      self.config, self.character.num_joints
+    )
+    _load_weights(self, payload, where, critic=False)
+    try:  # the two critics' parameters, each stacked over the pair
+      self._twin_critics = TensorDict(payload["critic"], batch_size=[2]).unflatten_keys(".")
+      self._twin_critics[0].to_module(self.critic)
+    except (RuntimeError, KeyError, ValueError) as error:
+      raise ValueError(f"{where}: its critics do not fit its config's networks: {error}") from error
+    self.critic.eval()
+    parameters = sac.deterministic_loc(self.actor)
+    self._loc_module = lambda observation: parameters(observation)[0]
 
   @property
   def period(self):
@@ -125,15 +141,53 @@ class TemplateController:
 
   @torch.no_grad()
   def value(self, observation):
-    """V(s, phi) (N,) for observations (N, SIZE) or a scalar for one (SIZE,)."""
+    """V(s, phi) (N,) for observations (N, SIZE) or a scalar for one (SIZE,); a SAC
+    template's is min_i Q_i(s, mu(s)), at its deterministic action."""
     obs = self._as_tensor(observation)
     td = TensorDict({"observation": obs}, batch_size=obs.shape[:1])
-    value = self.critic(td)["state_value"].reshape(-1).numpy()
+    if self._twin_critics is None:
+      value = self.critic(td)["state_value"]
+    else:
+      td["action"] = torch.as_tensor(self.act(obs.numpy()))
+      pair = []
+      for k in range(2):
+        with self._twin_critics[k].to_module(self.critic):
+          pair.append(self.critic(td.clone())["state_action_value"])
+      value = torch.minimum(*pair)
+    value = value.reshape(-1).numpy()
     return value[0] if np.ndim(observation) == 1 else value
 
   def policy_module(self):
     """The actor as a TensorDictModule, for TorchRL collectors and `env.rollout`."""
     return self.actor
+
+
+def _config_class(raw, where):
+  """The settings type of a checkpoint's `config`: by its `algorithm` (PPO if none)."""
+  algorithm = raw.get("algorithm", "ppo")
+  if algorithm == "ppo":
+    return PPOConfig
+  if algorithm == "sac":
+    from tmt_dmc.templates import sac  # noqa: PLC0415 - only SAC templates need it
+
+    return sac.SACConfig
+  raise ValueError(f"{where}: a template trained by {algorithm!r}; known: ppo, sac")
+
+
+def _load_weights(template, payload, where, critic=True):
+  """Loads the actor's (and the critic's) weights, or a ValueError naming the networks."""
+  config = template.config
+  try:
+    template.actor.load_state_dict(payload["actor"])
+    if critic:
+      template.critic.load_state_dict(payload["critic"])
+  except (RuntimeError, KeyError, TypeError) as error:
+    raise ValueError(
+      f"{where}: its weights do not fit the networks its config describes (hidden "
+      f"{config.hidden}, {config.activation}, observations {config.observation_size}): {error}"
+    ) from error
+  template.actor.eval()
+  template.critic.eval()
 
 
 def motion_of(payload, where="checkpoint"):

@@ -42,7 +42,9 @@ class ObservationNormalizer(nn.Module):
     return normalized.clamp(-self.clip, self.clip)
 
 
-class _Normalized(nn.Module):
+class Normalized(nn.Module):
+  """`body` applied to the observations as `normalizer` scales them."""
+
   def __init__(self, normalizer, body):
     super().__init__()
     self.normalizer = normalizer
@@ -80,7 +82,7 @@ def make_networks(
     policy_body[-1].weight.mul_(0.01)
     policy_body[-1].bias.zero_()
   policy = nn.Sequential(
-    _Normalized(normalizer, policy_body),
+    Normalized(normalizer, policy_body),
     AddStateIndependentNormalScale(action_size, scale_lb=1e-3, init_value=initial_log_std),
   )
   actor = ProbabilisticActor(
@@ -96,5 +98,5 @@ def make_networks(
     num_cells=list(hidden),
     activation_class=activation_class(activation),
   )
-  critic = ValueOperator(_Normalized(normalizer, value_body), in_keys=["observation"])
+  critic = ValueOperator(Normalized(normalizer, value_body), in_keys=["observation"])
   return actor, critic, normalizer

@@ -13,9 +13,7 @@ CPU. Every `--checkpoint_every` iterations the run writes `<run_dir>/checkpoint.
 weights to `tmt_dmc/templates/checkpoints/<motion>.pt`.
 """
 
-import glob
 import os
-import shutil
 
 import torch
 from absl import app, flags
@@ -24,6 +22,7 @@ from tensordict import TensorDict
 from tmt_dmc import config as settings
 from tmt_dmc import motions, utils
 from tmt_dmc.templates import checkpoint
+from tmt_dmc.templates import run_dir as run_dir_of
 from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.templates.ppo import train
 
@@ -116,46 +115,8 @@ def check_flags():
 
 
 def prepare_run_dir(run_dir):
-  """Refuses to train over an earlier run in `run_dir` unless --resume (continue it) or
-  --overwrite (replace it) says what to do; a resumed run's CSV logs lose the rows logged
-  after its checkpoint (a kill between checkpoints), which it is about to log again."""
-  saved = os.path.join(run_dir, "checkpoint.pt")
-  logs = os.path.join(run_dir, FLAGS.motion)
-  if FLAGS.resume:
-    if os.path.exists(saved):
-      try:
-        samples = checkpoint.load(saved)["metadata"]["samples"]
-      except (ValueError, KeyError) as error:
-        raise app.UsageError(f"--resume: {error}") from error
-      trim_logs(logs, samples)
-    return
-  earlier = [path for path in (saved, logs) if os.path.exists(path)]
-  if earlier and not FLAGS.overwrite:
-    raise app.UsageError(
-      f"--run_dir={run_dir} already holds a run ({', '.join(earlier)}): continue it with "
-      "--resume, start a fresh one with another --run_dir, or replace it with --overwrite"
-    )
-  if os.path.exists(saved):
-    os.remove(saved)
-  shutil.rmtree(logs, ignore_errors=True)
-
-
-def trim_logs(logs, samples):
-  """Drops the CSV rows of steps after `samples` (and any torn last line) under `logs`."""
-
-  def kept(line):
-    try:
-      return float(line.split(",", 1)[0]) <= samples and line.endswith("\n")
-    except ValueError:
-      return False
-
-  for path in glob.glob(os.path.join(logs, "scalars", "*.csv")):
-    with open(path) as file:
-      lines = file.readlines()
-    rows = [line for line in lines if kept(line)]
-    if len(rows) != len(lines):
-      with utils.atomic_write(path, "w") as file:
-        file.writelines(rows)
+  """`run_dir.prepare` for this command's flags (--resume, --overwrite)."""
+  run_dir_of.prepare(run_dir, FLAGS.motion, FLAGS.resume, FLAGS.overwrite, error=app.UsageError)
 
 
 def main(argv):
