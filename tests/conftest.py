@@ -91,3 +91,20 @@ def local_ray(monkeypatch):
       yield ray
     finally:
       ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def logged_rewards():
+  """A function of a run folder: the reward per step its training logged, one value per
+  iteration (its CSV logger's `reward_per_step.csv`)."""
+  import csv
+  import glob
+  import os
+
+  def rewards(run_dir):
+    pattern = os.path.join(str(run_dir), "**", "reward_per_step.csv")
+    (path,) = glob.glob(pattern, recursive=True)
+    with open(path) as handle:
+      return [float(row[1]) for row in csv.reader(handle)]
+
+  return rewards

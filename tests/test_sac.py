@@ -1,9 +1,6 @@
 """Soft actor-critic templates (`tmt_dmc.templates.sac`): another training procedure and
 network behind the template interface."""
 
-import csv
-import glob
-
 import numpy as np
 import pytest
 import torch
@@ -72,7 +69,7 @@ def test_sac_settings_refuse_nonsense():
     TINY.replace(target_update=0.0)
 
 
-def test_sac_raises_the_reward_it_starts_learning_from(tmp_path):
+def test_sac_raises_the_reward_it_starts_learning_from(tmp_path, logged_rewards):
   """A small learning smoke test: on the trot, the reward dips as the entropy-seeking
   policy first explores, then climbs: the last eighth of 20k frames beats the second
   (the first after the warm-up) by more than 0.05 (seeds 0 and 1 gain 0.18 and 0.09)."""
@@ -87,9 +84,7 @@ def test_sac_raises_the_reward_it_starts_learning_from(tmp_path):
     init_noise=0.03,
   )
   sac.train(config, str(tmp_path), _run(20480, checkpoint_every=1000))
-  (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
-  with open(path) as handle:
-    rewards = [float(row[1]) for row in csv.reader(handle)]
+  rewards = logged_rewards(tmp_path)
   eighths = [np.mean(part) for part in np.array_split(rewards, 8)]
   assert len(rewards) == 160
   assert eighths[-1] > eighths[1] + 0.05, eighths

@@ -58,7 +58,7 @@ def test_training_is_deterministic_under_a_seed(tmp_path, tiny_ppo, tiny_run):
 
 
 @pytest.mark.parametrize("overlap", [False, True], ids=["sync", "overlapped"])
-def test_training_improves_the_reward(tmp_path, overlap, tiny_ppo, tiny_run):
+def test_training_improves_the_reward(tmp_path, overlap, tiny_ppo, tiny_run, logged_rewards):
   """A small learning smoke test: PPO raises the trot imitation reward within 80k frames.
 
   (40k frames raised it by 0.01-0.02 only, within what another CPU's rounding moves it.)
@@ -74,12 +74,7 @@ def test_training_improves_the_reward(tmp_path, overlap, tiny_ppo, tiny_run):
     init_other_motions=0.0,
   )
   train.train(config, str(tmp_path), tiny_run(81920, checkpoint_every=100))
-  import csv
-  import glob
-
-  (path,) = glob.glob(str(tmp_path / "**" / "reward_per_step.csv"), recursive=True)
-  with open(path) as handle:
-    rewards = [float(row[1]) for row in csv.reader(handle)]
+  rewards = logged_rewards(tmp_path)
   assert len(rewards) == 40
   assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.03, rewards
 
