@@ -124,7 +124,9 @@ def test_demo_takes_a_character():
   with flagsaver.flagsaver(task="motions", character="biped", play=["biped_stand"]):
     assert list(demo.played_motions()) == ["biped_stand"]
   with flagsaver.flagsaver(task="motions", character="robot"):
-    with pytest.raises(app.UsageError, match="unknown character 'robot'.*biped, quadruped"):
+    with pytest.raises(
+      app.UsageError, match="unknown character 'robot'; registered: .*biped.*quadruped"
+    ):
       demo.check_flags()
   with flagsaver.flagsaver(task="goal_reach", character="biped"):
     with pytest.raises(app.UsageError, match="no shipped template of biped_walk.*--controller"):
