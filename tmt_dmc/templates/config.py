@@ -12,6 +12,7 @@ import typing
 from tmt_dmc import config as settings
 from tmt_dmc.sim import observations
 from tmt_dmc.sim.env import EnvConfig
+from tmt_dmc.templates import networks
 
 Backend = typing.Literal["local", "multiprocess", "ray"]
 BACKENDS = typing.get_args(Backend)
@@ -91,10 +92,7 @@ class PPOConfig:
   """Size of the observation vector the networks take (recorded, not chosen)."""
 
   def __post_init__(self):
-    if self.activation not in typing.get_args(Activation):
-      raise ValueError(
-        f"activation must be one of {list(typing.get_args(Activation))}; got {self.activation!r}"
-      )
+    networks.activation_class(self.activation)  # a clear error for an unknown one
     if not self.hidden or any(int(width) < 1 for width in self.hidden):
       raise ValueError(f"hidden must be one or more positive layer widths; got {self.hidden!r}")
 

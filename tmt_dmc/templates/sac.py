@@ -174,16 +174,14 @@ class _Learner:
 
   config: SACConfig
   actor: nn.Module
-  normalizer: networks.ObservationNormalizer
   loss: SACLoss
   target: SoftUpdate
   optimizer: torch.optim.Optimizer
 
 
-def _make_learner(config, actor, critic, normalizer):
+def _make_learner(config, actor, critic, action_size):
   """The loss and optimizer, once the observation statistics are set (the twin critics
   are copies of `critic` and its normalizer's buffers)."""
-  action_size = actor.module[0].module[0].body[-1].out_features // 2
   loss = SACLoss(
     actor_network=actor,
     qvalue_network=critic,
@@ -195,7 +193,7 @@ def _make_learner(config, actor, critic, normalizer):
   loss.make_value_estimator(gamma=config.gamma)
   target = SoftUpdate(loss, tau=config.target_update)
   optimizer = torch.optim.Adam(loss.parameters(), lr=config.learning_rate)
-  return _Learner(config, actor, normalizer, loss, target, optimizer)
+  return _Learner(config, actor, loss, target, optimizer)
 
 
 def _payload(learner, state, metadata, extra):
@@ -291,7 +289,7 @@ def train(config, run_dir, run=None):
     batch_size=config.batch_size,
     generator=torch.Generator().manual_seed(seed),
   )
-  rounds = _Rounds(config, run, run_dir, state, saved)
+  rounds = _Rounds(config, run, run_dir, state, saved, character.num_joints)
   try:
     learner = rounds.loop(collector, buffer, actor, critic, normalizer, (metadata, extra))
   finally:
@@ -304,8 +302,9 @@ def train(config, run_dir, run=None):
 class _Rounds:
   """The collect-and-update loop of one run, with its log, bar and checkpoints."""
 
-  def __init__(self, config, run, run_dir, state, saved):
+  def __init__(self, config, run, run_dir, state, saved, action_size):
     self.config, self.run, self.state, self.saved = config, run, state, saved
+    self.action_size = action_size
     self.path = os.path.join(run_dir, "checkpoint.pt")
     self.logger = CSVLogger(exp_name=config.motion, log_dir=run_dir)
     self.warm_until = state["frames"] + config.warmup_frames
@@ -330,7 +329,7 @@ class _Rounds:
         learner = self._start_learning(buffer, actor, critic, normalizer)
       losses = _update(learner, buffer) if learner is not None else {}
       state["wall_seconds"] = time.time() - started
-      self._log(batch, losses, learner)
+      self._log(batch, losses)
       bar.update(batch.numel(), {"reward": f"{batch['next', 'reward'].mean().item():.3f}"})
       if learner is not None and state["iteration"] % run.checkpoint_every == 0:
         checkpoint.save(self.path, _payload(learner, state, *extras))
@@ -346,12 +345,12 @@ class _Rounds:
     run) or of the checkpoint (a resumed one), then the loss built on them."""
     if self.saved is None:
       normalizer.update(buffer[:]["observation"])
-    learner = _make_learner(self.config, actor, critic, normalizer)
+    learner = _make_learner(self.config, actor, critic, self.action_size)
     if self.saved is not None:
       _restore(learner, self.saved)
     return learner
 
-  def _log(self, batch, losses, learner):
+  def _log(self, batch, losses):
     frames = self.state["frames"]
     scalars = {
       "reward_per_step": batch["next", "reward"].mean().item(),

@@ -108,10 +108,6 @@ def check_flags():
       utils.check_finite(
         f"--{name}", FLAGS[name].value, low, high, low_open=low_open, error=app.UsageError
       )
-  if FLAGS.resume and FLAGS.overwrite:
-    raise app.UsageError(
-      "--resume continues the run in --run_dir, --overwrite replaces it: not both"
-    )
 
 
 def prepare_run_dir(run_dir):
