@@ -185,3 +185,65 @@ def test_a_pitch_balanced_biped_jog_keeps_its_angular_momentum_through_the_fligh
   np.testing.assert_array_equal(balanced.foot_contacts(phase), planned.foot_contacts(phase))
   turn = np.degrees(balanced.pelvis_pitch(phase) - planned.pelvis_pitch(phase))
   assert 1.0 < np.abs(turn).max() < 15.0
+
+
+def test_a_jog_balanced_through_its_stance_and_braking_asks_less_of_knee_and_ground():
+  """`balance_pitch_in_stance`: with the momentum held through the stance as well, the
+  ground's force on the foot points at the centre of mass instead of far behind the knee,
+  and the knee's stance torque falls below its limit (with the flight's balance alone the
+  legs' swing asks the stance foot for the moment, and the knee for 1.7 times its limit).
+  `stance_braking`: a force pointing at the centre of mass brakes it, then pushes it on;
+  a path that does so leaves less force unsupplied than one at constant speed."""
+  import dataclasses
+
+  from tmt_dmc.motions import biped_gait
+
+  jog = dataclasses.replace(
+    biped_gait.parameters("biped_jog"),
+    period=0.7,
+    pelvis_height=0.84,
+    toe_off_rate=2.0,
+    foothold_offset=0.0,
+    flat_end=0.65,
+    balance_pitch=True,
+  )
+  summaries = {}
+  for name, changes in (
+    ("flight", {}),
+    ("cycle", {"balance_pitch_in_stance": True}),
+    ("braking", {"balance_pitch_in_stance": True, "stance_braking": True}),
+  ):
+    cycle = biped_gait.BipedGait(dataclasses.replace(jog, **changes), balance_samples=120)
+    summaries[name] = dynamics.reference_dynamics(cycle.motion(120), samples=60).summary()
+  knee = {name: s["peak_torque_ratio"]["knee"] for name, s in summaries.items()}
+  residual = {name: s["stance_residual_force_per_weight"]["mean"] for name, s in summaries.items()}
+  assert knee["flight"] > 1.3 and knee["cycle"] < 1.0 and knee["braking"] < 1.0, knee
+  assert residual["braking"] < 0.5 * residual["cycle"], residual
+  with pytest.raises(ValueError, match="balance_pitch_in_stance needs balance_pitch"):
+    dataclasses.replace(jog, balance_pitch=False, balance_pitch_in_stance=True)
+
+
+def test_stance_braking_keeps_the_mean_speed_and_the_footholds():
+  """The braked path is slowest over the foot, fastest in the air, on the constant-speed
+  path at each mid-stance (where the footholds are placed) and a stride ahead a cycle on."""
+  import dataclasses
+
+  from tmt_dmc.motions import biped_gait
+
+  jog = dataclasses.replace(biped_gait.parameters("biped_jog"), balance_com=False)
+  plain = biped_gait.BipedGait(jog)
+  braked = biped_gait.BipedGait(dataclasses.replace(jog, stance_braking=True))
+  phase = np.linspace(0.0, 1.0, 400, endpoint=False)
+  forward = braked._rate(lambda q: braked.pelvis_position(q)[..., 0], phase)
+  middle = 0.5 * jog.duty
+  slowest = np.interp(middle, phase, forward)
+  assert slowest < 0.97 * jog.speed and forward.max() > 1.02 * jog.speed
+  assert forward.argmin() == np.abs(phase - middle).argmin()
+  np.testing.assert_allclose(braked.braking_offset([middle, middle + 0.5]), 0.0, atol=1e-4)
+  step = braked.pelvis_position(np.array([0.3, 1.3]))[:, 0]
+  np.testing.assert_allclose(step[1] - step[0], jog.speed * jog.period, rtol=1e-9)
+  stance = plain.foot_contacts(phase)
+  world, plain_world = braked.foot_poses_world(phase)[0], plain.foot_poses_world(phase)[0]
+  np.testing.assert_allclose(world[stance], plain_world[stance], atol=1e-12)
+  with pytest.raises(ValueError, match="stance_braking needs a flight"):
+    dataclasses.replace(biped_gait.parameters("biped_walk"), stance_braking=True)

@@ -164,10 +164,16 @@ class PitchBalance(PeriodicTable):
   ends at the planned pitch; over the stance that follows, a cubic brings the correction
   and its rate from the landing's to the next takeoff's (zero and that flight's rate). A
   cycle without a flight is left uncorrected.
+
+  With `whole_cycle`, the momentum is held constant over the whole cycle, stance too (at
+  the value for which the cycle ends at the planned pitch): the stance foot's force then
+  has no moment about the centre of mass to supply, so its line of action passes through
+  the centre of mass, as a runner's does, instead of far behind the knee.
   """
 
-  def __init__(self, table=2048):
+  def __init__(self, table=2048, whole_cycle=False):
     super().__init__(1, table)
+    self.whole_cycle = bool(whole_cycle)
 
   def fit(self, gait, samples=600, harmonics=80, iterations=5):
     """Fits the table to `gait` (its `character`, `period`, `foot_contacts`,
@@ -175,6 +181,8 @@ class PitchBalance(PeriodicTable):
     rounds, as the pose depends on the pitch through the feet placed in the world."""
     phase = np.arange(samples) / samples
     airborne = ~np.any(gait.foot_contacts(phase), axis=-1)
+    if self.whole_cycle:
+      airborne[:] = True  # as if in the air: no moment about the centre of mass
     if not airborne.any():
       return self
     step = 1e-4  # phase, for the central differences
@@ -200,7 +208,7 @@ def _flight_corrections(momentum, inertia, airborne, dt):
   and the next takeoff's."""
   count = len(momentum)
   angle, slope = np.zeros(count), np.zeros(count)
-  flights = _runs(airborne)
+  flights = [(0, count - 1)] if np.all(airborne) else _runs(airborne)
   for first, last in flights:
     index = np.arange(first, first + (last - first) % count + 1) % count
     weight = np.full(len(index), dt)

@@ -112,6 +112,14 @@ class BipedGaitParameters:
       body's angular momentum about the pitch axis stays constant
       (`motions.balance.PitchBalance`), as nothing in the air can apply a moment; the
       flight still ends at the planned pitch.
+    balance_pitch_in_stance: with `balance_pitch`, hold that momentum constant through
+      the stance too, so that the ground's force on the foot points at the centre of mass
+      (`PitchBalance(whole_cycle=True)`).
+    stance_braking: with a flight (duty < 0.5), the pelvis slows over the first half of
+      each stance and speeds up over the second, as a spring-mass runner's centre of mass
+      does, the ground's force pointing from the foot to it, instead of keeping its speed
+      under a vertical force (`BipedGait.braking_offset`); the flight keeps the takeoff's
+      speed and the cycle's mean speed is `speed`.
   """
 
   name: str
@@ -143,9 +151,15 @@ class BipedGaitParameters:
   elbow_swing: float = 0.0
   balance_com: bool = False
   balance_pitch: bool = False
+  balance_pitch_in_stance: bool = False
+  stance_braking: bool = False
 
   def __post_init__(self):
     where = f"biped gait {self.name!r}"
+    if self.balance_pitch_in_stance and not self.balance_pitch:
+      raise ValueError(f"{where}: balance_pitch_in_stance needs balance_pitch")
+    if self.stance_braking and not self.duty < 0.5:
+      raise ValueError(f"{where}: stance_braking needs a flight (duty < 0.5); got {self.duty}")
     if not (np.isfinite(self.period) and self.period > 0.0):
       raise ValueError(f"{where}: period must be positive; got {self.period}")
     if not 0.0 < self.duty <= 1.0:
@@ -189,6 +203,45 @@ def _lift(u, peak):
   return u**rise * (1.0 - u) ** fall / scale
 
 
+def _braking_table(params, samples=2001):
+  """(times, offsets) over one step (touchdown at 0): how far a spring-mass runner's
+  centre of mass is ahead of the constant-speed path, 0 at mid-stance.
+
+  In stance the ground's force points from the foot to the centre of mass, so its
+  distance u ahead of the foot grows as u'' = u (z'' + g) / z, with z the planned height
+  and z'' + g the half-sine force per unit mass of `BipedGait.pelvis_height`; u is odd
+  about mid-stance (passing over the foot at its slowest), and the flight keeps the
+  takeoff's speed. The speed over the foot is the one that covers a step in a step's time.
+  """
+  stance, flight = params.duty * params.period, params.flight_time
+  gait = BipedGait(dataclasses.replace(params, stance_braking=False, balance_com=False))
+  half = np.linspace(0.0, 0.5 * stance, samples)  # from mid-stance to takeoff
+  step = half[1] - half[0]
+  height = gait.pelvis_height((0.5 * stance + half) / params.period)
+  rate = _rate_of(gait.pelvis_height, (0.5 * stance + half) / params.period, params.period, 2)
+  pull = (rate + GRAVITY) / height
+  # u = v S with S'' = pull S, S(0) = 0, S'(0) = 1 (semi-implicit Euler on a fine grid).
+  ahead, speed = np.zeros(samples), np.ones(samples)
+  for k in range(1, samples):
+    speed[k] = speed[k - 1] + step * pull[k - 1] * ahead[k - 1]
+    ahead[k] = ahead[k - 1] + step * speed[k]
+  over_foot = 0.5 * params.period * params.speed / (2.0 * ahead[-1] + speed[-1] * flight)
+  times = np.concatenate([0.5 * stance - half[::-1], 0.5 * stance + half[1:]])
+  path = over_foot * np.concatenate([-ahead[::-1], ahead[1:]])
+  air = np.linspace(0.0, flight, 64)[1:]
+  times = np.concatenate([times, stance + air])
+  path = np.concatenate([path, path[-1] + over_foot * speed[-1] * air])
+  return times, path - params.speed * (times - 0.5 * stance)
+
+
+def _rate_of(function, phase, period, order, step=1e-4):
+  """The `order`-th (1 or 2) time derivative of `function` of phase, by central differences."""
+  if order == 1:
+    return (function(phase + step) - function(phase - step)) / (2.0 * step * period)
+  middle = 2.0 * function(phase)
+  return (function(phase + step) - middle + function(phase - step)) / (step * period) ** 2
+
+
 class BipedGait:
   """Evaluates a `BipedGaitParameters` cycle at any real phase (vectorized)."""
 
@@ -203,6 +256,7 @@ class BipedGait:
     self._balance = None  # the pelvis's centre-of-mass correction over phase
     self._pitch_balance = None  # and its pitch correction
     self._arm_phase = 0.0
+    self._braking = _braking_table(params) if params.stance_braking else None
     if params.speed > 0.0:
       self._arm_phase = self._thigh_forward_phase()
     fit = {"samples": balance_samples, "harmonics": min(80, balance_samples // 6)}
@@ -212,7 +266,7 @@ class BipedGait:
       self._balance = CentreOfMassBalance()  # zero until fitted
       self._balance.fit(CHARACTER, self.joint_angles, self.pelvis_pitch, **fit)
     if params.balance_pitch:
-      self._pitch_balance = PitchBalance()
+      self._pitch_balance = PitchBalance(whole_cycle=params.balance_pitch_in_stance)
       for _ in range(PITCH_BALANCE_ROUNDS):
         self._pitch_balance.fit(self, iterations=PITCH_BALANCE_ITERATIONS, **fit)
         if params.balance_com:  # the centre of mass's offset depends on the pitch
@@ -258,8 +312,18 @@ class BipedGait:
     p = self.params
     phase = np.asarray(phase, dtype=np.float64)
     sway = p.lateral_sway * np.cos(2.0 * np.pi * (phase - 0.5 * p.duty))
-    planned = np.stack([p.stride_length * phase, sway, self.pelvis_height(phase)], -1)
+    forward = p.stride_length * phase + self.braking_offset(phase)
+    planned = np.stack([forward, sway, self.pelvis_height(phase)], -1)
     return planned if self._balance is None else planned - self._balance(phase)
+
+  def braking_offset(self, phase):
+    """(...) metres the planned pelvis is ahead of the constant-speed path (`stance_braking`;
+    0 at each mid-stance, so the footholds keep their place under it), else zeros."""
+    phase = np.asarray(phase, dtype=np.float64)
+    if self._braking is None:
+      return np.zeros_like(phase)
+    times, offsets = self._braking
+    return np.interp(np.mod(phase, 0.5) * self.period, times, offsets)
 
   def pelvis_pitch(self, phase):
     """(...) the pelvis's forward tilt, radians: the planned one, then the pitch balance's."""
