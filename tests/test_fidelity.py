@@ -63,6 +63,27 @@ def test_a_break_reports_how_high_the_foot_rose():
   assert got["break_lift_mm"] == lifts
 
 
+def test_a_foot_that_unloads_in_the_ground_is_a_touch_gap_not_a_break():
+  reference = trot_schedule(cycles=4, worlds=2)
+  contacts = reference.copy()
+  contacts[34:36, 1, 2] = False  # hind left, world 1: no touch, still 1 mm in the ground
+  contacts[4, 0, 0] = False  # front left, world 0: no touch, and up 0.5 mm
+  heights = np.where(contacts, -0.002, 0.0)
+  heights[34:36, 1, 2] = -0.001
+  heights[4, 0, 0] = 0.0005
+  assert fidelity.stance_break_counts(contacts, reference).tolist() == [1, 0, 1, 0]
+  assert fidelity.stance_break_counts(contacts, reference, heights).tolist() == [1, 0, 0, 0]
+  got = fidelity.metrics(contacts, reference, still(reference), 8, PAIRS, heights=heights)
+  assert got["stance_breaks"] == [pytest.approx(1 / 8, abs=1e-4), 0.0, 0.0, 0.0]
+  assert got["touch_gaps"] == [
+    pytest.approx(1 / 8, abs=1e-4),
+    0.0,
+    pytest.approx(1 / 8, abs=1e-4),
+    0.0,
+  ]
+  assert got["break_lift_mm"] == [0.5, None, -1.0, None]
+
+
 def test_a_gap_half_in_the_reference_stance_is_a_break():
   reference = trot_schedule(cycles=2, worlds=1)
   contacts = reference.copy()

@@ -10,7 +10,10 @@ motion's character:
   and |difference|; `flight`, `reference_flight`, `flight_error` the same for no foot down.
 - `stance_breaks`: lifts and retouches inside the reference's stance, per foot per
   cycle: a gap in contact, between two contacts, with at least half its steps in the
-  reference's stance (a normal swing lies mostly in the reference's swing).
+  reference's stance (a normal swing lies mostly in the reference's swing), in which the
+  foot's lowest point rose above the ground. `touch_gaps` counts the same gaps whether
+  or not the foot rose: a loaded foot sinks about 2 mm into MuJoCo's soft contact, and a
+  foot that unloads there reads no touch while it stays in the ground (no bar: no lift).
 - `slip_cm`: horizontal travel of the foot's material contact point (the foot sphere's
   lowest point, followed as a point of the foot from one control step to the next) while
   the foot stays in contact, cm per stance. The sphere's centre would also count its
@@ -80,34 +83,39 @@ def _runs(series):
   return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
-def _breaks(contacts, reference):
+def _breaks(contacts, reference, heights=None):
   """(series, start, end) of every gap in contact between two contacts with at least half
-  its steps in the reference's stance; series index world * F + foot of `_flat`."""
+  its steps in the reference's stance and, given (T, N, F) `heights`, in which the foot's
+  lowest point rose above the ground; series index world * F + foot of `_flat`."""
   flat, ref = _flat(contacts), _flat(reference)
+  lifted = None if heights is None else np.asarray(heights, float).reshape(len(flat), -1)
   for series in range(flat.shape[1]):
     starts, ends = _runs(~flat[:, series])
     for start, end in zip(starts, ends, strict=True):
       if start == 0 or end == len(flat):
         continue  # not between two contacts: the measured window cut it
-      if 2 * ref[start:end, series].sum() >= end - start:
+      if 2 * ref[start:end, series].sum() < end - start:
+        continue
+      if lifted is None or lifted[start:end, series].max() > 0.0:
         yield series, start, end
 
 
-def stance_break_counts(contacts, reference):
+def stance_break_counts(contacts, reference, heights=None):
   """Per foot, the count over all worlds of gaps in contact (between two contacts) with
-  at least half their steps in the reference's stance."""
+  at least half their steps in the reference's stance; given (T, N, F) `heights` (m of
+  each foot's lowest point above the ground), only those in which the foot rose."""
   count = np.asarray(contacts).shape[-1]
   breaks = np.zeros(_flat(contacts).shape[1], dtype=np.int64)
-  for series, _, _ in _breaks(contacts, reference):
+  for series, _, _ in _breaks(contacts, reference, heights):
     breaks[series] += 1
   return breaks.reshape(-1, count).sum(axis=0)
 
 
 def stance_break_lift_mm(contacts, reference, heights):
-  """Per foot, the median over its stance breaks of how high the foot's lowest point rose
-  during the break, mm above the ground (None without breaks): whether a break is a lift
-  a viewer sees or a foot unloading on the ground (a loaded foot sinks about 2 mm into
-  MuJoCo's soft contact).
+  """Per foot, the median over its touch gaps in the reference's stance (breaks or not) of
+  how high the foot's lowest point rose during the gap, mm above the ground (None without
+  gaps): whether the gaps are lifts a viewer sees or a foot unloading in the ground (a
+  loaded foot sinks about 2 mm into MuJoCo's soft contact).
 
   heights: (T, N, F) metres of each foot's lowest point above the ground after each step.
   """
@@ -119,10 +127,10 @@ def stance_break_lift_mm(contacts, reference, heights):
   return [round(1e3 * float(np.median(x)), 2) if x else None for x in lifts]
 
 
-def stance_breaks(contacts, reference, cycles):
+def stance_breaks(contacts, reference, cycles, heights=None):
   """Per foot, stance breaks per cycle: `stance_break_counts` over `cycles` (the whole
   cycles all worlds measured, summed)."""
-  return stance_break_counts(contacts, reference) / max(float(cycles), 1e-9)
+  return stance_break_counts(contacts, reference, heights) / max(float(cycles), 1e-9)
 
 
 def stance_counts(contacts):
@@ -173,14 +181,16 @@ def asymmetry(values, pairs, reference=None, scale=None):
 
 def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
   """Every fidelity figure of one set of (T, N, F) contacts against the reference's
-  schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles;
-  with (T, N, F) foot heights, also `break_lift_mm` (no bar: it says what a break is)."""
+  schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles.
+  With (T, N, F) heights of the feet's lowest points, a stance break is a gap in which the
+  foot rose, and `touch_gaps` and `break_lift_mm` (no bars) say what the other gaps are;
+  without, every gap in the reference's stance is a break."""
   reference = np.asarray(reference, bool)
   per_foot = {
     "contact_iou": contact_iou(contacts, reference),
     "duty": duty(contacts),
     "reference_duty": duty(reference),
-    "stance_breaks": stance_breaks(contacts, reference, cycles),
+    "stance_breaks": stance_breaks(contacts, reference, cycles, heights),
     "slip_cm": slip_cm(displacements, contacts),
   }
   per_foot["duty_error"] = np.abs(per_foot["duty"] - per_foot["reference_duty"])
@@ -201,6 +211,8 @@ def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
     for name in ASYMMETRIC_METRICS
   }
   if heights is not None:
+    gaps = stance_breaks(contacts, reference, cycles)
+    result["touch_gaps"] = gaps.round(4).tolist()
     result["break_lift_mm"] = stance_break_lift_mm(contacts, reference, heights)
   result["cycles"] = round(float(cycles), 2)
   return result
