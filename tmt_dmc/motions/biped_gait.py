@@ -218,8 +218,8 @@ def _braking_table(params, samples=2001):
   half = np.linspace(0.0, 0.5 * stance, samples)  # from mid-stance to takeoff
   step = half[1] - half[0]
   height = gait.pelvis_height((0.5 * stance + half) / params.period)
-  rate = _rate_of(gait.pelvis_height, (0.5 * stance + half) / params.period, params.period, 2)
-  pull = (rate + GRAVITY) / height
+  rising = _acceleration(gait.pelvis_height, (0.5 * stance + half) / params.period, params.period)
+  pull = (rising + GRAVITY) / height
   # u = v S with S'' = pull S, S(0) = 0, S'(0) = 1 (semi-implicit Euler on a fine grid).
   ahead, speed = np.zeros(samples), np.ones(samples)
   for k in range(1, samples):
@@ -234,10 +234,8 @@ def _braking_table(params, samples=2001):
   return times, path - params.speed * (times - 0.5 * stance)
 
 
-def _rate_of(function, phase, period, order, step=1e-4):
-  """The `order`-th (1 or 2) time derivative of `function` of phase, by central differences."""
-  if order == 1:
-    return (function(phase + step) - function(phase - step)) / (2.0 * step * period)
+def _acceleration(function, phase, period, step=1e-4):
+  """The second time derivative of `function` of phase, by central differences."""
   middle = 2.0 * function(phase)
   return (function(phase + step) - middle + function(phase - step)) / (step * period) ** 2
 
