@@ -112,7 +112,9 @@ def test_periods_and_speeds(name, period, speed):
   motion = motions.get(name)
   assert motion.period == pytest.approx(period)
   assert motion.speed == pytest.approx(speed, abs=1e-4)
-  assert generator(name).root_position(1.0)[0] == pytest.approx(speed * period, abs=1e-12)
+  # A cycle on, the root is one stride ahead (a balanced root starts off the origin).
+  stride = generator(name).root_position(1.0)[0] - generator(name).root_position(0.0)[0]
+  assert stride == pytest.approx(speed * period, abs=1e-12)
   end = motion.root_position(np.nextafter(1.0, 0.0))
   assert end[0] == pytest.approx(motion.speed * motion.period, abs=1e-9)
 
@@ -191,7 +193,11 @@ def test_table_interpolates_the_generator(name):
   phases = (np.arange(500) + 0.37) / 500
   np.testing.assert_allclose(motion.joint_angles(phases), cycle.joint_angles(phases), atol=0.02)
   np.testing.assert_allclose(motion.foot_positions(phases), cycle.foot_positions(phases), atol=3e-3)
-  np.testing.assert_allclose(motion.root_position(phases), cycle.root_position(phases), atol=1e-4)
+  # The table's root starts at the origin in x and y; a balanced generator's a little off it.
+  start = cycle.root_position(0.0) * np.array([1.0, 1.0, 0.0])
+  np.testing.assert_allclose(
+    motion.root_position(phases), cycle.root_position(phases) - start, atol=1e-4
+  )
   grid = motion.samples["phase"]
   np.testing.assert_array_equal(motion.foot_contacts(grid), cycle.foot_contacts(grid))
 
