@@ -9,8 +9,6 @@ and resets are rare), each against a limit measured right before it. Rounds alte
 characters, so a slow moment of the machine weighs on both.
 """
 
-import os
-
 import numpy as np
 
 from benchmarks import throughput
@@ -44,7 +42,7 @@ def measure_round(character, motion, num_worlds, threads, seconds):
 
 def run(seconds, threads, num_worlds, rounds):
   """Every round of both characters, their medians and the biped's physics cost."""
-  threads = threads or os.cpu_count() or 1
+  threads = threads or utils.available_cores()
   rounds_by = {character: [] for character, _ in CASES}
   for _ in range(rounds):
     for character, motion in CASES:

@@ -83,7 +83,9 @@ def define_flags():
   flags.DEFINE_integer("minibatch", 2048, "PPO minibatch.")
   flags.DEFINE_list("hidden", ["256", "256"], "Hidden layers of the trained networks.")
   flags.DEFINE_integer("steady_worlds", 64, "Worlds measuring the templates' steady state.")
-  flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+  flags.DEFINE_integer(
+    "threads", None, "Physics threads (default: every core this process may use)."
+  )
   flags.DEFINE_bool("progress", True, "Progress bars.")
   flags.DEFINE_string(
     "replot", None, "Only redraw compare.png beside this compare.json (no training, seconds)."
@@ -300,7 +302,7 @@ def run(settings):
   torch.set_num_threads(1)
   union = tuple(dict.fromkeys(m for vocabulary in settings.schedule for m in vocabulary))
   loaded = {name: templates.load(name) for name in union}
-  threads = settings.threads or os.cpu_count()
+  threads = settings.threads or utils.available_cores()
   # One set of "stable" thresholds for every strategy: the templates' own steady state.
   steady = transitions.steady_state(
     loaded,

@@ -190,7 +190,7 @@ def summary(by_worlds):
 
 def run(seconds, threads, worlds, train_seconds, rounds):
   """The whole ratios benchmark, JSON-ready."""
-  threads = threads or os.cpu_count() or 1
+  threads = threads or utils.available_cores()
   by_worlds = {
     str(n): measure_worlds(int(n), threads, seconds, train_seconds, rounds) for n in worlds
   }

@@ -558,12 +558,12 @@ def run_benchmark(
   if workload == "tensor":
     torch.set_num_threads(1)
     return run_tensor_benchmark(
-      seconds, threads or os.cpu_count() or 1, num_worlds or POPULATION_WORLDS, rounds=rounds
+      seconds, threads or utils.available_cores(), num_worlds or POPULATION_WORLDS, rounds=rounds
     )
   num_worlds = num_worlds or 64
   if workload != "env":
     raise app.UsageError(f"Unknown --workload={workload!r}.")
-  threads = threads or os.cpu_count() or 1
+  threads = threads or utils.available_cores()
   if seconds <= 0 or num_worlds < 1 or threads < 1:
     raise app.UsageError("--seconds, --num_worlds and --threads must be positive.")
   torch.set_num_threads(1)  # the policy's matmuls must not compete with physics threads
@@ -739,7 +739,9 @@ def define_flags():
   training benchmark) can import its measurements without a clash of flag names."""
   flags.DEFINE_string("json_out", None, "Where to write the results as JSON (optional).")
   flags.DEFINE_float("seconds", 5.0, "Wall-clock seconds per measurement.")
-  flags.DEFINE_integer("threads", None, "Physics threads. Defaults to os.cpu_count().")
+  flags.DEFINE_integer(
+    "threads", None, "Physics threads. Defaults to the cores this process may use."
+  )
   flags.DEFINE_integer(
     "num_worlds",
     None,

@@ -102,7 +102,7 @@ def main(argv):
     raise app.UsageError(f"Unexpected arguments: {argv[1:]}")
   torch.set_num_threads(1)
   config = settings.from_flags(PPOConfig)
-  cores = FLAGS.threads or os.cpu_count() or 1
+  cores = FLAGS.threads or utils.available_cores()
   unknown = sorted(set(FLAGS.modes) - set(MODES))
   if unknown:
     raise app.UsageError(f"--modes: unknown {unknown}; expected some of {list(MODES)}")

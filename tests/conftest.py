@@ -6,6 +6,7 @@ takes its `env` fields by name too) or `dataclasses.replace`.
 
 import dataclasses
 import fcntl
+import os
 import tempfile
 from pathlib import Path
 
@@ -14,6 +15,22 @@ import pytest
 from tmt_dmc.sim import EnvConfig
 from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.tensor.population import PopulationConfig
+
+
+def pytest_configure(config):
+  """Each pytest-xdist worker on its own share of the cores, its subprocesses too (they
+  inherit the affinity): the physics, the PPO update and the population default to the
+  cores a process may use (`utils.available_cores`), and two workers each running two
+  torch threads on two cores spent most of their time waiting on each other."""
+  worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+  if not (worker and count and hasattr(os, "sched_setaffinity")):
+    return
+  cores = sorted(os.sched_getaffinity(0))
+  index, count = int(worker.removeprefix("gw")), int(count)
+  if len(cores) >= count:
+    share = cores[index * len(cores) // count : (index + 1) * len(cores) // count]
+    os.sched_setaffinity(0, share)
+
 
 # A template trained for a few hundred frames: 16 worlds, 16 steps a batch, 2x32 networks,
 # on the training task without pushes (short episodes, some started in other motions).
@@ -75,14 +92,16 @@ def tiny_population():
   return TINY_POPULATION
 
 
-@pytest.fixture
-def local_ray(monkeypatch):
-  """A local Ray instance of 2 CPUs, one at a time across pytest-xdist's workers: two
-  instances started together on one machine compete for its ports and cores."""
+@pytest.fixture(scope="module")
+def local_ray():
+  """A local Ray instance of 2 CPUs for a module's tests, one at a time across
+  pytest-xdist's workers: two instances started together on one machine compete for its
+  ports and cores."""
   ray = pytest.importorskip("ray")
   # Ray starts its workers at niceness 15: beside the other test worker (at 0) they would
   # get almost no CPU.
-  monkeypatch.setenv("RAY_worker_niceness", "0")
+  patch = pytest.MonkeyPatch()
+  patch.setenv("RAY_worker_niceness", "0")
   lock_path = Path(tempfile.gettempdir()) / "tmt_dmc_tests_ray.lock"
   with open(lock_path, "w") as lock:
     fcntl.flock(lock, fcntl.LOCK_EX)
@@ -91,6 +110,7 @@ def local_ray(monkeypatch):
       yield ray
     finally:
       ray.shutdown()
+      patch.undo()
 
 
 @pytest.fixture(scope="session")

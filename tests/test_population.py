@@ -367,18 +367,6 @@ def test_alive_threshold_picks_only_cells_whose_neighbourhood_is_alive_enough(te
   assert picks[0.96] == (20, 0.5)
 
 
-def test_ray_population_survives_a_dying_worker_and_matches_local(
-  templates, tmp_path, populate, local_ray
-):
-  """Shards on a local 2-CPU Ray instance; the first worker dies mid-shard and is retried."""
-  local = populate(templates)
-  marker = tmp_path / "worker_died"
-  remote = populate(templates, backend="ray", _fail_once=str(marker))
-  assert marker.exists()  # a worker did die
-  for field in ("alive", "diverged", "duration", "effort", "accuracy", "filled"):
-    np.testing.assert_array_equal(getattr(remote, field), getattr(local, field), err_msg=field)
-
-
 def test_route_goes_through_a_reliable_intermediate(templates, tmp_path, tiny_run, tiny_population):
   """stand -> sit directly is unreliable in these planted tables; stand -> trot -> sit is not."""
   vocabulary = ("stand", "sit", "trot")

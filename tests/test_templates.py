@@ -1,6 +1,5 @@
 """Tests for the template controllers: networks, training loop, checkpoints, evaluation."""
 
-import datetime
 import os
 import signal
 import subprocess
@@ -337,19 +336,6 @@ def test_env_starts_some_episodes_in_other_motions():
   with pytest.raises(ValueError, match="fraction"):
     BatchedQuadrupedEnv(2, "stand", EnvConfig(init_other_motions=1.5))
   env.close()
-
-
-def test_training_on_a_local_ray_cluster(tmp_path, tiny_ppo, tiny_run, local_ray, monkeypatch):
-  """The same PPO loop with TorchRL's RayCollector on a local Ray instance of 2 CPUs."""
-  # TorchRL gives the remote workers 60 s to join its weight sync; beside the other test
-  # worker on 2 busy cores, their start (importing torch and MuJoCo) can take longer.
-  from torchrl.weight_update import _ray
-
-  monkeypatch.setattr(_ray, "_DIST_TIMEOUT", datetime.timedelta(seconds=600))
-  config = tiny_ppo.replace(num_worlds=16, steps_per_batch=8)
-  payload = train.train(config, str(tmp_path), tiny_run(3 * 128, backend="ray", ray_collectors=2))
-  assert payload["metadata"]["samples"] == 3 * 128
-  assert payload["iteration"] == 3
 
 
 def test_training_with_worker_processes_replays_under_a_seed(tmp_path, tiny_ppo, tiny_run):

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from tmt_dmc import utils
 from tmt_dmc.templates import checkpoint
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -254,3 +255,21 @@ def test_training_benchmark_refuses_an_unknown_mode():
   )
   assert completed.returncode != 0
   assert "unknown ['async']" in completed.stderr
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity here")
+def test_default_threads_follow_the_cpu_affinity():
+  """A process pinned to one core (taskset, a pytest-xdist worker) defaults to one thread,
+  and so do the processes it starts."""
+  script = (
+    "import os, subprocess, sys\n"
+    "os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+    "from tmt_dmc import utils\n"
+    "child = 'from tmt_dmc import utils; print(utils.available_cores())'\n"
+    "inherited = subprocess.run([sys.executable, '-c', child], capture_output=True, text=True)\n"
+    "print(utils.available_cores(), inherited.stdout.strip())\n"
+  )
+  result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+  assert result.returncode == 0, result.stderr
+  assert result.stdout.split() == ["1", "1"]
+  assert utils.available_cores() == len(os.sched_getaffinity(0))

@@ -184,6 +184,16 @@ def _cpu_model():
   return platform.processor() or platform.machine()
 
 
+def available_cores():
+  """The cores this process may run on: its CPU affinity (`taskset`, a pinned pytest-xdist
+  worker), or every core where the platform has none. The default thread count of the
+  physics, the PPO update and the population: threads beyond these only wait on each other
+  (torch's spinning OpenMP threads over-subscribed ran an update two to ten times slower)."""
+  if hasattr(os, "sched_getaffinity"):
+    return max(1, len(os.sched_getaffinity(0)))
+  return os.cpu_count() or 1
+
+
 def machine_info():
   """The machine and library versions a benchmark figure was measured with."""
   import mujoco

@@ -15,7 +15,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
-from tmt_dmc import characters, motions
+from tmt_dmc import characters, motions, utils
 from tmt_dmc.sim.env import batched_specs, directive_range
 from tmt_dmc.sim.switching import SwitchingWorlds
 from tmt_dmc.templates import checkpoint, ppo
@@ -315,7 +315,7 @@ def train_policy(
       config,
       config["num_worlds"],
       seed=seed,
-      num_threads=threads or os.cpu_count(),
+      num_threads=threads or utils.available_cores(),
     )
     return ppo.local_collector(env, actor, frames_per_batch, remaining)
 

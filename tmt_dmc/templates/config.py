@@ -124,9 +124,9 @@ class RunConfig:
   resume: bool = False
   """Continue from <run_dir>/checkpoint.pt."""
   threads: int | None = None
-  """Physics threads (default: all cores)."""
+  """Physics threads (default: every core this process may use, `utils.available_cores`)."""
   update_threads: int | None = dataclasses.field(default=None, metadata={"flag": None})
-  """Torch threads for the PPO update (default: --threads, or all cores)."""
+  """Torch threads for the PPO update (default: --threads, or every core this process may use)."""
   backend: Backend = "local"
   """Collect in this process (local), in --collectors worker processes on this machine
   (multiprocess), or on a Ray cluster (ray)."""

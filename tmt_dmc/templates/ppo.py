@@ -128,7 +128,7 @@ def train(config, run_dir, run=None, init_from=None):
   in `run.collectors` worker processes on this machine (`make_multiprocess_collector`);
   "ray" runs `run.ray_collectors` TorchRL `RayCollector` workers on the Ray cluster at
   `run.ray_address` (a new local instance when None), each with its share of the worlds.
-  Its update_threads default to `run.threads`, or all cores.
+  Its update_threads default to `run.threads`, or every core this process may use.
 
   init_from: a checkpoint payload (e.g. a shipped template) to start from instead of
   random weights; its samples and hours count towards this run's (the cost of a
@@ -173,7 +173,7 @@ def train(config, run_dir, run=None, init_from=None):
   # Overlapped, the collector acts with its own copy, which the update does not touch.
   collect_actor = copy.deepcopy(actor) if config.overlap else actor
   make_collector = _collector_factory(config, run, env_kwargs, actor, collect_actor)
-  update_threads = run.update_threads or run.threads or os.cpu_count()
+  update_threads = run.update_threads or run.threads or utils.available_cores()
   return optimize(
     config,
     run_dir,
@@ -249,7 +249,7 @@ def template_collector(env_kwargs, num_worlds, seed, run, actor, frames_per_batc
   """The collector of a local template run (`run.collection`): the `LeanCollector`, its
   pipelined halves (seeds seed and seed + 1000, as the multiprocess workers'), or TorchRL's
   `Collector` (`local_collector`), which gives the lean one's batches."""
-  threads = run.threads or os.cpu_count()
+  threads = run.threads or utils.available_cores()
   if run.collection == "pipelined":
     if num_worlds % 2:
       raise ValueError(f"collection=pipelined splits the worlds in two; got {num_worlds}")

@@ -278,7 +278,7 @@ def train(config, run_dir, run=None):
   metadata = {"motion_hash": checkpoint.motion_hash(motion), "character": motion.character}
   extra = {} if config.motion in motions.MOTIONS else {"motion_clip": motions.clip_arrays(motion)}
   os.makedirs(run_dir, exist_ok=True)
-  torch.set_num_threads(run.threads or os.cpu_count())
+  torch.set_num_threads(run.threads or utils.available_cores())
   seed = config.seed + state["iteration"]  # a resumed run does not replay its episodes
   env = BatchedQuadrupedEnv(
     config.num_worlds, seed=seed, num_threads=run.threads or 1, motion=motion, config=config.env

@@ -73,7 +73,7 @@ class PopulationConfig:
   backend: typing.Literal["local", "ray"] = "local"
   """Where to simulate: here (local), or on a Ray cluster (ray)."""
   num_threads: int | None = dataclasses.field(default=None, metadata={"flag": "threads"})
-  """Physics threads (default: all cores)."""
+  """Physics threads (default: every core this process may use, `utils.available_cores`)."""
   workers: int | None = None
   """--backend=local: chunks simulated at once, on threads (default: one per core)."""
   ray_address: str | None = dataclasses.field(default=None, metadata={"flag": "address"})
@@ -258,7 +258,7 @@ def _fill(tensor, templates, vocabulary, config, path, started, fail_once, plan=
 def _outcomes(templates, chunks, todo, settings, config, fail_once):
   """(k, outcome) of every chunk index in `todo`, as `config.backend` simulates them."""
   if config.backend == "local":
-    workers = config.workers or config.num_threads or os.cpu_count() or 1
+    workers = config.workers or config.num_threads or utils.available_cores()
     workers = min(workers, max(len(todo), 1))
     local = LocalWorkers(
       settings["vocabulary"],
@@ -365,7 +365,7 @@ class LocalWorkers:
   """
 
   def __init__(self, vocabulary, num_worlds, seed=0, num_threads=None, workers=None):
-    cores = num_threads or os.cpu_count() or 1
+    cores = num_threads or utils.available_cores()
     self.workers = max(1, workers or cores)
     self._free = queue.SimpleQueue()
     for _ in range(self.workers):

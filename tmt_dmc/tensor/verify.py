@@ -40,7 +40,7 @@ flags.DEFINE_bool(
 )
 flags.DEFINE_list("preferences", None, success.PREFERENCES_HELP)
 flags.DEFINE_integer("num_worlds", 256, "Samples simulated together.")
-flags.DEFINE_integer("threads", None, "Physics threads (default: all cores).")
+flags.DEFINE_integer("threads", None, "Physics threads (default: every core this process may use).")
 flags.DEFINE_bool("resume", True, "Continue a partly made file instead of starting over.")
 flags.DEFINE_string("json_out", None, "Where to write the per-pair summary.")
 flags.DEFINE_string(
