@@ -88,6 +88,23 @@ def tiny_run():
 
 
 @pytest.fixture(scope="session")
+def make_tiny_templates(tmp_path_factory, tiny_template_ppo, tiny_run):
+  """A function of motion names: a {name: TemplateController} of barely trained stand-ins
+  (`TINY_TEMPLATE_PPO` for 64 frames each)."""
+  from tmt_dmc.templates import TemplateController, ppo
+
+  def make(names):
+    out = {}
+    for name in names:
+      config = tiny_template_ppo.replace(motion=name)
+      payload = ppo.train(config, str(tmp_path_factory.mktemp(name)), tiny_run(64))
+      out[name] = TemplateController(payload)
+    return out
+
+  return make
+
+
+@pytest.fixture(scope="session")
 def tiny_population():
   return TINY_POPULATION
 

@@ -26,13 +26,8 @@ VOCABULARY = ("stand", "sit")
 
 
 @pytest.fixture(scope="module")
-def templates(tmp_path_factory, tiny_template_ppo, tiny_run):
-  out = {}
-  for name in VOCABULARY:
-    config = tiny_template_ppo.replace(motion=name)
-    payload = ppo.train(config, str(tmp_path_factory.mktemp(name)), tiny_run(64))
-    out[name] = TemplateController(payload)
-  return out
+def templates(make_tiny_templates):
+  return make_tiny_templates(VOCABULARY)
 
 
 @pytest.fixture(scope="module")

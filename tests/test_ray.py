@@ -8,20 +8,15 @@ import datetime
 import numpy as np
 import pytest
 
-from tmt_dmc.templates import TemplateController, ppo
+from tmt_dmc.templates import ppo
 from tmt_dmc.tensor import population
 
 VOCABULARY = ("stand", "sit")
 
 
 @pytest.fixture(scope="module")
-def templates(tmp_path_factory, tiny_template_ppo, tiny_run):
-  out = {}
-  for name in VOCABULARY:
-    config = tiny_template_ppo.replace(motion=name)
-    payload = ppo.train(config, str(tmp_path_factory.mktemp(name)), tiny_run(64))
-    out[name] = TemplateController(payload)
-  return out
+def templates(make_tiny_templates):
+  return make_tiny_templates(VOCABULARY)
 
 
 def test_training_on_a_local_ray_cluster(tmp_path, tiny_ppo, tiny_run, local_ray, monkeypatch):
