@@ -54,13 +54,14 @@ TINY_TEMPLATE_PPO = PPOConfig(
 )
 # A run of a few iterations: no progress bar, no time limit to speak of.
 TINY_RUN = RunConfig(total_frames=256, max_hours=1.0, progress=False)
-# A 2x2 grid, 2 samples a cell, short warm-up and horizon.
+# A 2x2 grid, 2 samples a cell, short warm-up and horizon, 8 worlds for the steady states.
 TINY_POPULATION = PopulationConfig(
   source_cells=2,
   destination_cells=2,
   repetitions=2,
   seed=3,
   num_worlds=4,
+  steady_worlds=8,
   warmup_s=0.25,
   horizon_s=1.5,
   progress=False,

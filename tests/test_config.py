@@ -221,6 +221,7 @@ PINNED = {
     "threads": None,
     "workers": None,
     "steady_speed_bins": 4,
+    "steady_worlds": 64,
     "source_jitter": False,
     "resume": True,
     "backend": "local",

@@ -279,6 +279,7 @@ USAGE = [
   (TB, ["--cells=0"], r"--cells must be an integer >= 1"),
   (TB, ["--repetitions=-1"], r"--repetitions must be an integer >= 1"),
   (TB, ["--steady_speed_bins=0"], r"--steady_speed_bins must be an integer >= 1"),
+  (TB, ["--steady_worlds=0"], r"--steady_worlds must be an integer >= 1"),
   (TB, ["--workers=0"], r"--workers must be an integer >= 1"),
   (TB, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (TB, ["--vocab=trot"], r"--vocab takes two or more distinct motions"),
@@ -1111,7 +1112,7 @@ def _resume(c, metadata_changes=(), drop=(), **asked):
   metadata = {k: v for k, v in c.tensor.metadata.items() if k not in drop}
   tensor = TransitionTensor.empty(PAIR, 2, 2, 1, metadata={**metadata, **dict(metadata_changes)})
   settings = dict(grid=(2, 2, 1), seed=0, source_jitter=False, num_worlds=256)
-  settings.update(warmup_s=1.0, horizon_s=5.0, steady_speed_bins=4)
+  settings.update(warmup_s=1.0, horizon_s=5.0, steady_speed_bins=4, steady_worlds=64)
   population.check_resume(tensor, "t.npz", **{**settings, **asked})
 
 
@@ -1137,6 +1138,12 @@ refuse(
   "resume steady_speed_bins 4 -> 2",
   r"steady_speed_bins \(--steady_speed_bins\): the file's 4, asked 2",
   lambda c: _resume(c, steady_speed_bins=2),
+)
+refuse(
+  "resume steady_worlds 64 -> 8",
+  r"steady_worlds \(--steady_worlds\): the file's 64 \(not recorded: the default when it "
+  r"was built\), asked 8",
+  lambda c: _resume(c, steady_worlds=8),
 )
 refuse(
   "resume horizon_s", r"horizon_s: the file's 5\.0, asked 2\.0", lambda c: _resume(c, horizon_s=2.0)
@@ -1233,6 +1240,7 @@ def test_shipped_tensor_loads_and_resumes_with_the_build_defaults(vocabulary, al
     warmup_s=1.0,
     horizon_s=5.0,
     steady_speed_bins=4,
+    steady_worlds=64,
   )
 
 
@@ -1274,6 +1282,7 @@ def _populate(shipped, path=None):
     repetitions=1,
     seed=0,
     num_worlds=4,
+    steady_worlds=8,
     warmup_s=0.25,
     horizon_s=0.5,
     progress=False,

@@ -200,6 +200,7 @@ def test_protocol_reads_the_settings_of_a_file_built_before_they_were_recorded()
   settings = growth.protocol(legacy)
   assert settings["num_worlds"] == 256 and settings["source_jitter"] is False
   assert settings["steady_speed_bins"] == 1 and settings["source_cells"] == 3
+  assert settings["steady_worlds"] == 64
   with pytest.raises(ValueError, match=r"records no \['seed', 'steady_state'\]"):
     growth.protocol(TransitionTensor.empty(OLD, 2, 2, 1))
 

@@ -450,6 +450,9 @@ def test_build_command_line_writes_a_complete_tensor(tmp_path):
     "--cells=2",
     "--repetitions=1",
     "--num_worlds=8",
+    "--steady_worlds=8",
+    "--warmup_s=0.5",
+    "--horizon_s=2.0",
     f"--out={out}",
   ]
   result = subprocess.run(

@@ -67,7 +67,7 @@ def check_flags():
 
 
 def _check_counts():
-  for name in ("cells", "repetitions", "num_worlds", "steady_speed_bins"):
+  for name in ("cells", "repetitions", "num_worlds", "steady_speed_bins", "steady_worlds"):
     utils.check_count(f"--{name}", FLAGS[name].value, error=app.UsageError)
   utils.check_count("--seed", FLAGS.seed, minimum=0, error=app.UsageError)
   for name in ("threads", "workers"):

@@ -78,6 +78,9 @@ def protocol(tensor):
     "horizon_s": float(metadata.get("horizon_s", defaults.horizon_s)),
     "source_jitter": bool(metadata.get("source_jitter", False)),
     "steady_speed_bins": int(bins if bins is not None else defaults.steady_speed_bins),
+    "steady_worlds": int(
+      metadata.get("steady_worlds", population.RECORDED_BEFORE["steady_worlds"])
+    ),
   }
 
 
@@ -250,6 +253,7 @@ def _grown(base, templates, added, hashes, config, stream):
   steady = transitions.steady_state(
     templates,
     added,
+    num_worlds=config.steady_worlds,
     seed=config.seed,
     num_threads=config.num_threads,
     speed_bins=config.steady_speed_bins,

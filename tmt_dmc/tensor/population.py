@@ -65,6 +65,9 @@ class PopulationConfig:
   """Seconds the destination template is scored after the switch."""
   steady_speed_bins: int = transitions.STEADY_SPEED_BINS
   """Measure each destination's 'stable' thresholds in this many bins of its speed range."""
+  steady_worlds: int = transitions.STEADY_WORLDS
+  """Worlds measuring each destination's steady state (its effort per cycle and 'stable'
+  thresholds): fewer make a quicker, noisier normaliser."""
   source_jitter: bool = False
   """Beyond the paper: switch anywhere in each source cell (where the controller's switches
   land), not at its grid phase."""
@@ -116,7 +119,8 @@ def populate(templates, vocabulary, config=None, path=None, _fail_once=None):
 
 def _resumed(path, hashes, config):
   """The partly built tensor at `path`, checked to be of `config`'s settings (grid, seed,
-  jitter, worlds, warm-up, horizon, speed bins): `ResumeRefused` names any that differs."""
+  jitter, worlds, warm-up, horizon, speed bins, steady worlds): `ResumeRefused` names any
+  that differs."""
   try:
     tensor = storage.load(path, expected_templates=hashes)
   except ValueError as error:
@@ -131,6 +135,7 @@ def _resumed(path, hashes, config):
     warmup_s=config.warmup_s,
     horizon_s=config.horizon_s,
     steady_speed_bins=config.steady_speed_bins,
+    steady_worlds=config.steady_worlds,
   )
   return tensor
 
@@ -141,6 +146,7 @@ def _empty(templates, vocabulary, hashes, config):
   steady = transitions.steady_state(
     templates,
     vocabulary,
+    num_worlds=config.steady_worlds,
     seed=config.seed,
     num_threads=config.num_threads,
     speed_bins=config.steady_speed_bins,
@@ -162,6 +168,7 @@ def _empty(templates, vocabulary, hashes, config):
       "horizon_s": config.horizon_s,
       "num_worlds": config.num_worlds,
       "steady_speed_bins": config.steady_speed_bins,
+      "steady_worlds": config.steady_worlds,
       # What `accuracy` holds: each sample's mean control reward over its first stable
       # cycle, and that window's steps per destination, so that the paper's sum
       # (`quality(alpha="sum")`) is the mean times it.
@@ -283,13 +290,14 @@ def _outcomes(templates, chunks, todo, settings, config, fail_once):
 
 # What a tensor file built before a setting was recorded was built with (the default of
 # its time), and the tensor.build flag that sets each setting.
-RECORDED_BEFORE = {"source_jitter": False, "num_worlds": 256}
+RECORDED_BEFORE = {"source_jitter": False, "num_worlds": 256, "steady_worlds": 64}
 FLAGS_OF = {
   "grid": "--cells/--repetitions",
   "seed": "--seed",
   "source_jitter": "--source_jitter",
   "num_worlds": "--num_worlds",
   "steady_speed_bins": "--steady_speed_bins",
+  "steady_worlds": "--steady_worlds",
 }
 
 

@@ -113,12 +113,14 @@ def _window_reduce(values, length, reduce):
 # (`steady_state`). One pair for the whole range let the stride-scaled jump, which tracks
 # looser at its top speeds, fail arrivals there that are as good as its own cycle.
 STEADY_SPEED_BINS = 4
+# Worlds that measure each destination's steady state, spread over its speed bins.
+STEADY_WORLDS = 64
 
 
 def steady_state(
   templates,
   vocabulary,
-  num_worlds=64,
+  num_worlds=STEADY_WORLDS,
   seconds=3.0,
   seed=0,
   num_threads=None,
