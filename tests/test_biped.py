@@ -561,6 +561,14 @@ def test_a_biped_template_trains_and_acts_on_its_21_joints(tmp_path, tiny_templa
   assert observation.shape == (3, observations.layout(characters.get("biped")).size)
   assert template.act(observation).shape == (3, 21)
   assert template.value(observation).shape == (3,)
+  # Its video episode reads the biped's own observation layout: two feet touching or not
+  # (the dog's layout read four numbers from elsewhere, and the footfall plot showed both
+  # feet always down).
+  from tmt_dmc.templates import video  # noqa: PLC0415
+
+  episode = video.run_episode(template, seconds=0.3, push_dv=0.0, render_frames=False)
+  assert episode["contacts"].shape[1] == 2
+  assert set(np.unique(episode["contacts"])) <= {0.0, 1.0}
 
 
 def test_the_baselines_take_the_bipeds_joints_and_feet(tmp_path, tiny_template_ppo, tiny_run):

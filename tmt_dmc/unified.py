@@ -432,11 +432,13 @@ class UnifiedController:
     destinations = np.array([self.pending[w].destination for w in worlds])
     for destination in np.unique(destinations):
       chosen = np.flatnonzero(destinations == destination)
+      template = self.templates[runner.names[destination]]
+      slices = observations.layout(template.character).slices
       rows = np.repeat(observation[[worlds[k] for k in chosen]], VALUE_PHASES, axis=0)
-      rows[:, observations.SLICES["phase"]] = np.tile(phase_rows, (len(chosen), 1))
+      rows[:, slices["phase"]] = np.tile(phase_rows, (len(chosen), 1))
       directives = np.array([self.pending[worlds[k]].directive for k in chosen])
-      rows[:, observations.SLICES["directive"]] = np.repeat(directives, VALUE_PHASES, axis=0)
-      values = self.templates[runner.names[destination]].value(rows).reshape(len(chosen), -1)
+      rows[:, slices["directive"]] = np.repeat(directives, VALUE_PHASES, axis=0)
+      values = template.value(rows).reshape(len(chosen), -1)
       best[chosen] = values.max(axis=1)
       best_omega[chosen] = omegas[values.argmax(axis=1)]
     return best, best_omega
@@ -484,7 +486,9 @@ class UnifiedController:
       runner.switch([world], pending.destination, pending.destination_phase, pending.directive)
       self._arrived[world] = self.steps
       if self.speed_ramp is not None:
-        forward = float(observation[world, observations.SLICES["torso_velocity"]][0])
+        character = self.templates[runner.names[pending.destination]].character
+        slices = observations.layout(character).slices
+        forward = float(observation[world, slices["torso_velocity"]][0])
         self._start_ramp(runner, world, pending.destination, pending.directive, forward)
 
   def _start_ramp(self, runner, world, destination, directive, forward):

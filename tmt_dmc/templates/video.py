@@ -42,15 +42,17 @@ def run_episode(
   )
   time_step = env.reset()
   task = env.task
+  # The template's character's layout: the module's SLICES are the dog's.
+  slices = observations.layout(template.character).slices
   frames, contacts, phases, speeds, pushes = [], [], [], [], []
   try:
     while not time_step.last():
       action = template.act(time_step.observation["observation"])
       time_step = env.step(action)
       obs = time_step.observation["observation"]
-      contacts.append(obs[observations.SLICES["foot_contacts"]].copy())
+      contacts.append(obs[slices["foot_contacts"]].copy())
       phases.append(task.phase)
-      speeds.append(obs[observations.SLICES["torso_velocity"]][0])
+      speeds.append(obs[slices["torso_velocity"]][0])
       pushes.append(task.pushing)
       if render_frames:
         frame = env.physics.render(height, width, camera_id=camera)
