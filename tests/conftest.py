@@ -16,6 +16,29 @@ from tmt_dmc.sim import EnvConfig
 from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.tensor.population import PopulationConfig
 
+# The files that take longest, first: pytest-xdist hands out whole files (--dist=loadfile)
+# in collection order, and a long file handed out last runs alone on one pinned core while
+# the other idles (test_templates.py did so for about three minutes).
+LONGEST_FILES = (
+  "test_templates.py",
+  "test_population.py",
+  "test_sac.py",
+  "test_compare.py",
+  "test_throughput.py",
+  "test_ray.py",
+  "test_baselines.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+  """Starts the longest files first (`LONGEST_FILES`), the rest in their own order."""
+
+  def rank(item):
+    name = item.path.name
+    return LONGEST_FILES.index(name) if name in LONGEST_FILES else len(LONGEST_FILES)
+
+  items.sort(key=rank)  # stable: each file's tests keep their order
+
 
 def pytest_configure(config):
   """Each pytest-xdist worker on its own share of the cores, its subprocesses too (they
