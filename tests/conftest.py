@@ -18,7 +18,7 @@ from tmt_dmc.tensor.population import PopulationConfig
 
 # The files that take longest, first: pytest-xdist hands out whole files (--dist=loadfile)
 # in collection order, and a long file handed out last runs alone on one pinned core while
-# the other idles (test_templates.py did so for about three minutes).
+# the other idles (test_templates.py, alphabetically late, would run its three minutes so).
 LONGEST_FILES = (
   "test_templates.py",
   "test_population.py",
@@ -44,7 +44,7 @@ def pytest_configure(config):
   """Each pytest-xdist worker on its own share of the cores, its subprocesses too (they
   inherit the affinity): the physics, the PPO update and the population default to the
   cores a process may use (`utils.available_cores`), and two workers each running two
-  torch threads on two cores spent most of their time waiting on each other."""
+  torch threads on two cores lose about a third of their time waiting on each other."""
   worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
   if not (worker and count and hasattr(os, "sched_setaffinity")):
     return

@@ -34,9 +34,9 @@ def templates(make_tiny_templates):
 def populate(tiny_population):
   """`population.populate` of VOCABULARY on the tiny grid, with `changes` to its config."""
 
-  def run(templates, path=None, _fail_once=None, **changes):
+  def run(templates, path=None, **changes):
     config = dataclasses.replace(tiny_population, **changes)
-    return population.populate(templates, VOCABULARY, config, path=path, _fail_once=_fail_once)
+    return population.populate(templates, VOCABULARY, config, path=path)
 
   return run
 

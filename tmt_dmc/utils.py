@@ -188,7 +188,8 @@ def available_cores():
   """The cores this process may run on: its CPU affinity (`taskset`, a pinned pytest-xdist
   worker), or every core where the platform has none. The default thread count of the
   physics, the PPO update and the population: threads beyond these only wait on each other
-  (torch's spinning OpenMP threads over-subscribed ran an update two to ten times slower)."""
+  (torch's OpenMP threads spin while they wait: over-subscribed, two learning tests side
+  by side on two cores took 197 s, against 130 s pinned to one core each)."""
   if hasattr(os, "sched_getaffinity"):
     return max(1, len(os.sched_getaffinity(0)))
   return os.cpu_count() or 1
