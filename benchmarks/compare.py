@@ -86,6 +86,10 @@ def define_flags():
   flags.DEFINE_integer(
     "threads", None, "Physics threads (default: every core this process may use)."
   )
+  flags.DEFINE_float(
+    "settle_s", 3.0, "Success protocol: seconds the destination has to become stable."
+  )
+  flags.DEFINE_float("hold_s", 5.0, "Success protocol: seconds it must then stay up.")
   flags.DEFINE_bool("progress", True, "Progress bars.")
   flags.DEFINE_string(
     "replot", None, "Only redraw compare.png beside this compare.json (no training, seconds)."
@@ -148,7 +152,7 @@ class Settings:
   steady_worlds: int = 64
   threads: int | None = None
   progress: bool = True
-  # Evaluation protocol (evaluate_pairs' defaults; tests shorten them).
+  # Evaluation protocol (evaluate_pairs' defaults; --settle_s and --hold_s shorten it).
   warmup_s: float = 1.0
   settle_s: float = 3.0
   hold_s: float = 5.0
@@ -220,6 +224,8 @@ def check_settings(settings, prefix="", error=ValueError):
   )
   for size in settings.hidden:
     utils.check_count(prefix + "hidden", int(size), error=error)
+  for name in ("settle_s", "hold_s"):
+    utils.check_finite(prefix + name, getattr(settings, name), 0.0, low_open=True, error=error)
   utils.check_writable(settings.out, prefix + "out", folder=True, error=error)
 
 
@@ -711,6 +717,8 @@ def settings_from_flags():
     minibatch=values["minibatch"],
     hidden=tuple(int(h) for h in values["hidden"]),
     steady_worlds=values["steady_worlds"],
+    settle_s=FLAGS.settle_s,
+    hold_s=FLAGS.hold_s,
   )
   check_settings(settings, prefix="--")
   return settings

@@ -16,28 +16,56 @@ from tmt_dmc.sim import EnvConfig
 from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.tensor.population import PopulationConfig
 
-# The files that take longest, first: pytest-xdist hands out whole files (--dist=loadfile)
-# in collection order, and a long file handed out last runs alone on one pinned core while
-# the other idles (test_templates.py, alphabetically late, would run its three minutes so).
-LONGEST_FILES = (
-  "test_templates.py",
-  "test_population.py",
-  "test_sac.py",
-  "test_compare.py",
-  "test_throughput.py",
+# The test command hands out work with `--dist=loadgroup`: a test that uses a module
+# fixture runs with its file's other tests on one worker (the fixture built once), as do
+# the files whose tests depend on their order (`WHOLE_FILES`); every other test is a unit
+# of its own, so that the two workers share a long file's tests. pytest-xdist hands units
+# out in collection order (its reordering by size is turned off in `pytest_configure`), and
+# a long unit handed out last runs alone while the other worker idles: the longest go first.
+WHOLE_FILES = ("test_docs_snippets.py",)
+LONGEST_TESTS = (
   "test_ray.py",
+  "test_compare.py::test_quick_run_writes_a_traceable_table",
+  "test_sac.py::test_sac_raises_the_reward_it_starts_learning_from",
+  "test_templates.py::test_training_improves_the_reward",
+  "test_templates.py::test_training_with_worker_processes_replays_under_a_seed",
+  "test_throughput.py",
+  "test_population.py::test_build_command_line_writes_a_complete_tensor",
   "test_baselines.py",
+  "test_templates.py::test_resume_after_kill",
+  "test_demo.py",
+  "test_figure_scripts.py",
+  "test_user_motion.py",
+  "test_failure_behaviour.py",
+  "test_viewer.py",
+  "test_population.py",
 )
 
 
+def _uses_a_module_fixture(item):
+  definitions = getattr(item, "_fixtureinfo", None)
+  if definitions is None:
+    return False
+  return any(
+    d.scope in ("module", "class", "package")
+    for defs in definitions.name2fixturedefs.values()
+    for d in defs
+  )
+
+
 def pytest_collection_modifyitems(config, items):
-  """Starts the longest files first (`LONGEST_FILES`), the rest in their own order."""
+  """Groups the tests that must share a worker (see `WHOLE_FILES`) and starts the longest
+  (`LONGEST_TESTS`, a file or a test of it) first, the rest in their own order."""
+  for item in items:
+    if item.path.name in WHOLE_FILES or _uses_a_module_fixture(item):
+      item.add_marker(pytest.mark.xdist_group(item.path.name))
 
   def rank(item):
-    name = item.path.name
-    return LONGEST_FILES.index(name) if name in LONGEST_FILES else len(LONGEST_FILES)
+    name = f"{item.path.name}::{item.originalname}"
+    ranks = [i for i, prefix in enumerate(LONGEST_TESTS) if name.startswith(prefix)]
+    return ranks[0] if ranks else len(LONGEST_TESTS)
 
-  items.sort(key=rank)  # stable: each file's tests keep their order
+  items.sort(key=rank)  # stable: the rest keep their order
 
 
 def pytest_configure(config):
@@ -45,6 +73,8 @@ def pytest_configure(config):
   inherit the affinity): the physics, the PPO update and the population default to the
   cores a process may use (`utils.available_cores`), and two workers each running two
   torch threads on two cores lose about a third of their time waiting on each other."""
+  if hasattr(config.option, "loadscopereorder"):
+    config.option.loadscopereorder = False  # keep the order `pytest_collection_modifyitems` gives
   worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
   if not (worker and count and hasattr(os, "sched_setaffinity")):
     return

@@ -1,5 +1,6 @@
 """Tests for `python -m benchmarks.compare`: outputs, traceability, costs, bad input."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -21,6 +22,8 @@ TINY_FLAGS = [
   "--minibatch=64",
   "--hidden=16,16",
   "--steady_worlds=4",
+  "--settle_s=1.0",
+  "--hold_s=1.0",
   "--noprogress",
   "--seed=3",
 ]
@@ -47,6 +50,7 @@ def test_quick_run_writes_a_traceable_table(tmp_path):
   assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
   table = json.loads((out / "compare.json").read_text())
   assert table["complete"] and table["settings"]["trials"] == 2
+  assert (table["settings"]["settle_s"], table["settings"]["hold_s"]) == (1.0, 1.0)
   commit = table["settings"]["commit"]
   assert commit and commit != "unknown"
   tc, tcj = "trot+canter", "trot+canter+jump"
@@ -127,6 +131,8 @@ def test_bad_input_is_a_clear_error(tmp_path):
   settings = compare.Settings(
     strategies=("imitation", "tmt"), schedule=("trot+stand",), out=str(tmp_path)
   )
+  with pytest.raises(ValueError, match=r"hold_s must be"):
+    compare.check_settings(dataclasses.replace(settings, hold_s=0.0))
   with pytest.raises(FileNotFoundError, match="tensor.build --vocab=trot,stand"):
     compare.run(settings)
   assert not (tmp_path / "runs").exists()

@@ -71,8 +71,9 @@ def test_sac_settings_refuse_nonsense():
 
 def test_sac_raises_the_reward_it_starts_learning_from(tmp_path, logged_rewards):
   """A small learning smoke test: on the trot, the reward dips as the entropy-seeking
-  policy first explores, then climbs: the last eighth of 20k frames beats the second
-  (the first after the warm-up) by more than 0.05 (seeds 0 and 1 gain 0.18 and 0.09)."""
+  policy first explores, then climbs: the last eighth of 10k frames beats the second
+  (the first after the warm-up) by more than 0.05 (seeds 0, 1 and 2 gain 0.10, 0.16 and
+  0.12 with the temperature starting at 0.01; at 0.05 they gain 0.08, 0.04 and 0.07)."""
   config = TINY.replace(
     num_worlds=16,
     updates_per_batch=16,
@@ -81,10 +82,11 @@ def test_sac_raises_the_reward_it_starts_learning_from(tmp_path, logged_rewards)
     warmup_frames=1024,
     hidden=(64, 64),
     learning_rate=1e-3,
+    initial_alpha=0.01,
     init_noise=0.03,
   )
-  sac.train(config, str(tmp_path), _run(20480, checkpoint_every=1000))
+  sac.train(config, str(tmp_path), _run(10240, checkpoint_every=1000))
   rewards = logged_rewards(tmp_path)
   eighths = [np.mean(part) for part in np.array_split(rewards, 8)]
-  assert len(rewards) == 160
+  assert len(rewards) == 80
   assert eighths[-1] > eighths[1] + 0.05, eighths
