@@ -230,3 +230,26 @@ def test_measure_runs_the_batched_engine():
   assert set(result["worst_over_range"]["passes"]) == set(fidelity.BARS)
   with pytest.raises(ValueError, match="worlds >= 1"):
     fidelity.measure(controller.load("trot"), worlds=0)
+
+
+def test_a_foot_a_step_late_reads_as_a_lag_not_a_bad_stance():
+  """The forefeet landing and lifting 2 steps (50 ms) late lose a third of their IoU; at
+  the lag they agree fully, and the hind feet, on time, read no lag."""
+  reference = trot_schedule(cycles=4, worlds=2)
+  contacts = reference.copy()
+  contacts[:, :, :2] = np.roll(reference[:, :, :2], 2, axis=0)
+  got = fidelity.metrics(contacts, reference, still(reference), 8, PAIRS, timestep=0.025)
+  assert got["contact_iou"][0] == round(10 / 14, 4)
+  assert got["contact_lag_ms"] == [50.0, 50.0, 0.0, 0.0]
+  assert got["contact_iou_at_lag"] == [1.0] * 4
+  early = np.roll(reference, -1, axis=0)
+  lag, iou = fidelity.contact_lag(early, reference)
+  assert lag.tolist() == [-1] * 4 and iou.tolist() == [1.0] * 4
+  # A stance too long at both ends reads no lag: no shift mends it (over 20 cycles, where
+  # the window's ends move the IoU by less than the tolerance).
+  reference = trot_schedule(cycles=20, worlds=2)
+  longer = reference | np.roll(reference, 1, axis=0) | np.roll(reference, -1, axis=0)
+  lag, iou = fidelity.contact_lag(longer, reference)
+  assert lag.tolist() == [0] * 4 and np.all(iou < 0.9)
+  with pytest.raises(ValueError, match="max_steps must be in"):
+    fidelity.contact_lag(reference[:6], reference[:6], max_steps=3)

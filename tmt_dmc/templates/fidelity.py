@@ -18,6 +18,12 @@ motion's character:
   lowest point, followed as a point of the foot from one control step to the next) while
   the foot stays in contact, cm per stance. The sphere's centre would also count its
   rolling (2.3 cm radius: about 1 cm over a stance), which leaves no mark on the ground.
+- `contact_lag_ms`, `contact_iou_at_lag` (no bars): per foot, the time shift of the
+  reference's schedule, in whole control steps up to `MAX_LAG_STEPS`, at which the
+  contacts agree with it best (positive: the template's foot touches down and lifts off
+  later than the reference's), and the IoU there. A lag says a foot keeps the reference's
+  rhythm a step off; a low IoU at the best lag says the stance itself is too long or too
+  short, or broken.
 - `asymmetry`: per metric, the largest left-right difference over the character's
   mirrored feet (`Character.mirror_feet`), less the reference's own difference for duty;
   slip's difference is taken as a fraction of the larger of the bar and the pair's mean.
@@ -50,6 +56,8 @@ BARS = {
   "asymmetry": MAX_ASYMMETRY,
 }
 ASYMMETRIC_METRICS = ("contact_iou", "duty", "stance_breaks", "slip_cm")
+MAX_LAG_STEPS = 4  # 0.1 s at the 40 Hz control rate
+LAG_TOLERANCE = 0.01  # of IoU: what a lag must gain to count
 
 
 def _flat(flags):
@@ -64,6 +72,28 @@ def contact_iou(contacts, reference):
   both = (contacts & reference).sum(axis=(0, 1))
   either = (contacts | reference).sum(axis=(0, 1))
   return np.where(either > 0, both / np.maximum(either, 1), 1.0)
+
+
+def contact_lag(contacts, reference, max_steps=MAX_LAG_STEPS):
+  """Per foot of (T, N, F) contacts and reference: the lag in steps (-max_steps to
+  max_steps; positive: the contacts come later) that maximises the contact IoU (the
+  smallest within `LAG_TOLERANCE` of the best), and the IoU at it."""
+  contacts, reference = np.asarray(contacts, bool), np.asarray(reference, bool)
+  steps = int(max_steps)
+  if not 0 <= 2 * steps < len(contacts):
+    raise ValueError(f"max_steps must be in [0, {(len(contacts) - 1) // 2}]; got {max_steps}")
+  lags = sorted(range(-steps, steps + 1), key=abs)
+  # Every lag compares the same reference steps (a window `steps` in from each end), with
+  # the contacts `lag` steps later: equal agreement ties exactly.
+  window = reference[steps : len(reference) - steps]
+  scores = []
+  for lag in lags:
+    scores.append(contact_iou(contacts[steps + lag : len(contacts) - steps + lag], window))
+  scores = np.stack(scores)  # (lags, F)
+  # The smallest |lag| within LAG_TOLERANCE of the best: the window's ends cut a shifted
+  # stance differently, so a lag that mends nothing can still score a little higher.
+  best = (scores >= scores.max(axis=0) - LAG_TOLERANCE).argmax(axis=0)
+  return np.asarray(lags)[best], scores[best, np.arange(scores.shape[1])]
 
 
 def duty(contacts):
@@ -179,12 +209,15 @@ def asymmetry(values, pairs, reference=None, scale=None):
   return worst
 
 
-def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
+def metrics(
+  contacts, reference, displacements, cycles, pairs, heights=None, timestep=sim_env.CONTROL_TIMESTEP
+):
   """Every fidelity figure of one set of (T, N, F) contacts against the reference's
   schedule, with (T, N, F, 2) contact-point displacements over `cycles` whole cycles.
   With (T, N, F) heights of the feet's lowest points, a stance break is a gap in which the
   foot rose, and `touch_gaps` and `break_lift_mm` (no bars) say what the other gaps are;
-  without, every gap in the reference's stance is a break."""
+  without, every gap in the reference's stance is a break. `timestep`: seconds between
+  two of the T steps (for `contact_lag_ms`)."""
   reference = np.asarray(reference, bool)
   per_foot = {
     "contact_iou": contact_iou(contacts, reference),
@@ -195,6 +228,9 @@ def metrics(contacts, reference, displacements, cycles, pairs, heights=None):
   }
   per_foot["duty_error"] = np.abs(per_foot["duty"] - per_foot["reference_duty"])
   result = {name: values.round(4).tolist() for name, values in per_foot.items()}
+  lag, iou_at_lag = contact_lag(contacts, reference, min(MAX_LAG_STEPS, (len(reference) - 1) // 2))
+  result["contact_lag_ms"] = [round(1000.0 * float(timestep) * int(k), 1) for k in lag]
+  result["contact_iou_at_lag"] = iou_at_lag.round(4).tolist()
   result["flight"] = round(flight(contacts), 4)
   result["reference_flight"] = round(flight(reference), 4)
   result["flight_error"] = round(abs(result["flight"] - result["reference_flight"]), 4)
