@@ -14,6 +14,7 @@ from dm_control.locomotion.arenas import floors
 
 from tmt_dmc import motions
 from tmt_dmc.motions import clip, export, gait, kinematics, library
+from tmt_dmc.sim import env as batched_env
 from tmt_dmc.templates import fidelity
 from tmt_dmc.walkers import quadruped
 from tmt_dmc.walkers.quadruped import FOOT_RADIUS, LEGS, Quadruped
@@ -547,6 +548,22 @@ def test_shipped_clips_match_the_generator(name):
     np.testing.assert_allclose(shipped.samples[key], generated.samples[key], atol=1e-9, err_msg=key)
 
 
+def test_a_motion_s_own_speed_range_is_its_directive_range_and_survives_its_clip(tmp_path):
+  trot = motions.get("trot")
+  np.testing.assert_allclose(trot.speed_range, [0.75, 1.25])
+  np.testing.assert_allclose(batched_env.directive_range(trot)[0], [0.75, -0.5])
+  narrow = motions.Motion("trot", trot.period, trot.samples, speed_range=(0.9, 1.1))
+  low, high = batched_env.directive_range(narrow)
+  np.testing.assert_allclose([low[0], high[0]], [0.9, 1.1])
+  clip.save_clip(narrow, tmp_path / "narrow.npz")
+  np.testing.assert_allclose(clip.load_clip(tmp_path / "narrow.npz").speed_range, [0.9, 1.1])
+  # The default range is not written, so the shipped clips stay as they were.
+  assert "speed_range" not in clip.clip_arrays(trot)
+  with pytest.raises(ValueError, match=r"in place has the speed range \(0, 0\)"):
+    stand = motions.get("stand")
+    motions.Motion("stand", stand.period, stand.samples, speed_range=(0.0, 0.5))
+
+
 def test_export_writes_loadable_clips(tmp_path):
   (path,) = export.export(str(tmp_path / "clips"), names=("stand",), num_samples=16)
   loaded = clip.load_clip(path)
@@ -598,6 +615,9 @@ def with_nan(key):
     ({"name": np.array("")}, "name"),
     ({"root_orientation": np.zeros((240, 4))}, "unit quaternions"),
     ({"foot_contacts": np.full((240, 4), 2)}, "foot_contacts.*booleans"),
+    ({"speed_range": np.array([0.8, 0.9])}, r"speed_range must hold the mean speed 1\.000"),
+    ({"speed_range": np.array([0.8, 1.2, 1.3])}, "speed_range must be two finite speeds"),
+    ({"speed_range": np.array(["slow", "fast"])}, "speed_range.*two speeds"),
   ],
 )
 def test_malformed_clips_are_refused_naming_the_file(tmp_path, changes, message):

@@ -31,9 +31,11 @@ from tmt_dmc.motions.clip import (
 from tmt_dmc.motions.gait import Gait, GaitParameters, ballistic_knots
 from tmt_dmc.motions.library import (
   MOTIONS,
+  SPEED_RANGE_FACTORS,
   STRIDE_SPEED_FACTORS,
   num_samples,
   parameters,
+  speed_range,
   stride_speeds,
 )
 from tmt_dmc.motions.motion import Motion, StrideScaledMotion, check_phase
@@ -53,7 +55,7 @@ def builtin(name):
   """The named built-in motion of `MOTIONS`, from the generator.
 
   A motion of `STRIDE_SPEED_FACTORS` is a `StrideScaledMotion`, its strides tabulated
-  across its directive range. The shipped `clips/<name>.npz` hold the nominal cycle's
+  across its directive range; one of `SPEED_RANGE_FACTORS` has that speed range. The shipped `clips/<name>.npz` hold the nominal cycle's
   samples (a test keeps them in step).
 
   Raises:
@@ -62,11 +64,16 @@ def builtin(name):
   params = parameters(name)
   speeds = stride_speeds(name)
   if not speeds:
-    return Gait(params).motion(num_samples(name))
+    motion = Gait(params).motion(num_samples(name))
+    if speed_range(name) is None:
+      return motion
+    return Motion(
+      name, motion.period, motion.samples, character=motion.character, speed_range=speed_range(name)
+    )
   cycles = [
     Gait(dataclasses.replace(params, speed=speed)).motion(num_samples(name)) for speed in speeds
   ]
-  return StrideScaledMotion(cycles, params.speed)
+  return StrideScaledMotion(cycles, params.speed, speed_range=speed_range(name))
 
 
 for _name in MOTIONS:
@@ -80,6 +87,7 @@ __all__ = [
   "Gait",
   "GaitParameters",
   "Motion",
+  "SPEED_RANGE_FACTORS",
   "STRIDE_SPEED_FACTORS",
   "StrideScaledMotion",
   "ballistic_knots",
@@ -101,6 +109,7 @@ __all__ = [
   "registry",
   "resolve",
   "save_clip",
+  "speed_range",
   "stride_speeds",
   "unregister",
 ]

@@ -27,6 +27,11 @@ Scalars (0-d arrays):
                           character, load as the quadruped's).
   character       str     the registered character's name (`tmt_dmc.characters`).
 
+Optional:
+
+  speed_range     (2,)    the speed directive's (low, high), m/s, holding the mean speed
+                          (default: 0.75 and 1.25 times the mean speed; `Motion.speed_range`).
+
 The heading frame is the world translated with the root's ground point and turned with
 its yaw. Every array must be finite. Other keys are ignored. The root's travel is not
 stored: `Motion.root_position` integrates `root_velocity`.
@@ -40,7 +45,7 @@ import os
 import numpy as np
 
 from tmt_dmc import characters, utils
-from tmt_dmc.motions.motion import FIELDS, Motion
+from tmt_dmc.motions.motion import FIELDS, Motion, check_speed_range
 
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
@@ -63,6 +68,8 @@ def clip_arrays(motion):
   arrays["period"] = np.array(motion.period, dtype=np.float64)
   arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
   arrays["character"] = np.array(motion.character)
+  if not np.allclose(motion.speed_range, check_speed_range(None, motion.speed, motion.name)):
+    arrays["speed_range"] = np.array(motion.speed_range)
   return arrays
 
 
@@ -133,4 +140,9 @@ def motion_from_arrays(arrays, path):
   ):
     raise ValueError(f"{path}: 'period' must be a number of seconds; got {period!r}")
   samples = {key: arrays[key] for key in ARRAY_KEYS}
-  return Motion(name, float(period), samples, where=path, character=character)
+  speed_range = arrays.get("speed_range")
+  if speed_range is not None and not np.issubdtype(np.asarray(speed_range).dtype, np.number):
+    raise ValueError(f"{path}: 'speed_range' must be two speeds in m/s; got {speed_range!r}")
+  return Motion(
+    name, float(period), samples, where=path, character=character, speed_range=speed_range
+  )

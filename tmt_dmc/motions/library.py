@@ -267,6 +267,20 @@ _SAMPLES = {"jump": 480}
 STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25), "jump": (0.75, 1.0, 1.25)}
 
 
+# Motions whose speed directive spans other factors of their mean speed than the default
+# (`motion.DEFAULT_SPEED_FACTORS`, 0.75-1.25): a range the walker's joints can supply.
+SPEED_RANGE_FACTORS = {}
+
+
+def speed_range(name):
+  """The (low, high) speed directive range, m/s, of the named motion, or None for the
+  default."""
+  factors = SPEED_RANGE_FACTORS.get(name)
+  if factors is None:
+    return None
+  return tuple(factor * parameters(name).speed for factor in factors)
+
+
 def stride_speeds(name):
   """The speeds (m/s) of the named motion's tabulated strides, or () for one cycle."""
   params = parameters(name)

@@ -112,6 +112,32 @@ def validate_samples(samples, where, character=characters.DEFAULT):
   return clean
 
 
+# The speed directive's range, as factors of a motion's mean speed, unless it says its own.
+DEFAULT_SPEED_FACTORS = (0.75, 1.25)
+
+
+def check_speed_range(speed_range, speed, where):
+  """The read-only (2,) speed directive range of a motion of mean `speed` m/s: the default
+  (`DEFAULT_SPEED_FACTORS` times the speed) for None, else `speed_range` checked."""
+  if speed_range is None:
+    values = np.asarray(DEFAULT_SPEED_FACTORS, dtype=np.float64) * max(speed, 0.0)
+  else:
+    values = np.asarray(speed_range, dtype=np.float64)
+    tolerance = 1e-6 * max(1.0, abs(speed))
+    if values.shape != (2,) or not np.all(np.isfinite(values)):
+      raise ValueError(f"{where}: speed_range must be two finite speeds (low, high) in m/s")
+    low, high = values
+    if not (0.0 <= low <= speed + tolerance and speed - tolerance <= high):
+      raise ValueError(
+        f"{where}: speed_range must hold the mean speed {speed:.3f} m/s with 0 <= low <= "
+        f"high; got ({low}, {high})"
+      )
+    if speed <= 0.0 and high > 0.0:
+      raise ValueError(f"{where}: a motion in place has the speed range (0, 0); got {values}")
+  values.setflags(write=False)
+  return values
+
+
 class Motion:
   """One cycle of a reference motion; every query takes phases of any shape.
 
@@ -125,9 +151,13 @@ class Motion:
     speed: mean forward speed, m/s (the root's x advances `speed * period` per cycle).
     samples: the read-only tabulated arrays (the clip format's), keyed by field name.
     character: the name of the registered `Character` the motion is for.
+    speed_range: (low, high) m/s, read-only: the forward speeds a template of this motion
+      is trained and evaluated to follow (the speed directive's range).
   """
 
-  def __init__(self, name, period, samples, where=None, character=characters.DEFAULT):
+  def __init__(
+    self, name, period, samples, where=None, character=characters.DEFAULT, speed_range=None
+  ):
     """A motion from tabulated samples (see `tmt_dmc.motions.clip` for the layout).
 
     Args:
@@ -136,6 +166,8 @@ class Motion:
       samples: a mapping with "phase" (K,) and every array of `FIELDS`.
       where: where the samples came from, for error messages (default: the name).
       character: the name of the registered `Character` the motion is for.
+      speed_range: (low, high) m/s of the speed directive, with low <= speed <= high;
+        default `DEFAULT_SPEED_FACTORS` times the speed ((0, 0) for a motion in place).
     """
     where = where or f"motion {name!r}"
     period = float(period)
@@ -166,6 +198,7 @@ class Motion:
     steps = 0.5 * (velocity[:-1] + velocity[1:]) * widths
     self._travel = np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
     self.speed = float(self._travel[-1, 0] / self.period)
+    self.speed_range = check_speed_range(speed_range, self.speed, where)
 
   def __repr__(self):
     return f"Motion({self.name!r}, period={self.period:.3f} s, speed={self.speed:.3f} m/s)"
@@ -271,7 +304,7 @@ class StrideScaledMotion(Motion):
     speeds: their mean speeds, (C,).
   """
 
-  def __init__(self, cycles, nominal_speed):
+  def __init__(self, cycles, nominal_speed, speed_range=None):
     cycles = sorted(cycles, key=lambda cycle: cycle.speed)
     if len(cycles) < 2:
       raise ValueError(f"a stride-scaled motion needs at least two cycles; got {len(cycles)}")
@@ -293,7 +326,14 @@ class StrideScaledMotion(Motion):
         cycle.samples["foot_contacts"], base.samples["foot_contacts"]
       ):
         raise ValueError(f"{where}: every cycle needs the same phases and footfalls")
-    super().__init__(base.name, base.period, base.samples, where, character=base.character)
+    super().__init__(
+      base.name,
+      base.period,
+      base.samples,
+      where,
+      character=base.character,
+      speed_range=speed_range,
+    )
     self.cycles = tuple(cycles)
     self.speeds = speeds
     self.speeds.setflags(write=False)

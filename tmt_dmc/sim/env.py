@@ -47,11 +47,17 @@ def batched_specs(num_worlds, observation_shapes, num_actions):
   return observation, action, reward, done
 
 
+# Turning rates a moving motion's templates follow, rad/s.
+TURN_RATE_RANGE = (-0.5, 0.5)
+
+
 def directive_range(motion):
-  """(low, high) of (forward speed m/s, turning rate rad/s) for a motion."""
+  """(low, high) of (forward speed m/s, turning rate rad/s) for a motion: its own speed
+  range (`Motion.speed_range`) and `TURN_RATE_RANGE`; zeros for a motion in place."""
   if motion.speed <= 0.0:
     return np.zeros(2), np.zeros(2)
-  return np.array([0.75 * motion.speed, -0.5]), np.array([1.25 * motion.speed, 0.5])
+  low, high = motion.speed_range
+  return np.array([low, TURN_RATE_RANGE[0]]), np.array([high, TURN_RATE_RANGE[1]])
 
 
 @dataclasses.dataclass(frozen=True)
