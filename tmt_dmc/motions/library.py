@@ -8,6 +8,8 @@ has a foot on the ground (all four for the trot, pace, jump's stance, stand and 
 that a reference state at phase 0 is a sensible episode start.
 """
 
+import dataclasses
+
 import numpy as np
 
 from tmt_dmc import characters
@@ -197,7 +199,10 @@ PRONK_PERIOD = PRONK_STANCE_TIME + 2.0 * PRONK_TAKEOFF_SPEED / GRAVITY
 
 
 def _pronk():
-  return _bounce_gait(
+  # Balanced: in the air the whole body's centre of mass flies the ballistic arc and its
+  # angular momentum stays constant (unbalanced, the flight asked the air for 0.23 of the
+  # weight: `motions.feasibility`).
+  bounce = _bounce_gait(
     "pronk",
     PRONK_PERIOD,
     PRONK_SPEED,
@@ -206,6 +211,7 @@ def _pronk():
     PRONK_HEIGHT,
     0.04,
   )
+  return dataclasses.replace(bounce, balance_com=True, balance_pitch=True)
 
 
 def _stand():
