@@ -5,6 +5,7 @@ code uses are checked against the issue's bars (stance slip under 1 cm per cycle
 feet within 5 mm of the ground, IK within 1 mm, also against MuJoCo).
 """
 
+import dataclasses
 import os
 
 import numpy as np
@@ -15,7 +16,7 @@ from dm_control.locomotion.arenas import floors
 from tmt_dmc import motions
 from tmt_dmc.motions import clip, export, gait, kinematics, library
 from tmt_dmc.sim import env as batched_env
-from tmt_dmc.templates import fidelity
+from tmt_dmc.templates import checkpoint, fidelity
 from tmt_dmc.walkers import quadruped
 from tmt_dmc.walkers.quadruped import FOOT_RADIUS, LEGS, Quadruped
 
@@ -555,12 +556,24 @@ def test_save_load_round_trip_is_exact(tmp_path):
 
 @pytest.mark.parametrize("name", ALL)
 def test_shipped_clips_match_the_generator(name):
-  path = clip.clip_path(name)
-  assert os.path.getsize(path) <= 200 * 1024
-  shipped, generated = clip.load_clip(path), motions.get(name)
-  assert shipped.period == generated.period and shipped.name == name
-  for key in clip.ARRAY_KEYS:
-    np.testing.assert_allclose(shipped.samples[key], generated.samples[key], atol=1e-9, err_msg=key)
+  """`motions.get` reads the built-ins from the shipped clips: they must be the generator's
+  cycles (up to the last bits of finite differences, which differ between CPUs)."""
+  params = motions.parameters(name)
+  for speed in library.stride_speeds(name) or (params.speed,):
+    nominal = abs(speed - params.speed) < 1e-9
+    path = clip.clip_path(name, None if nominal else speed)
+    assert os.path.getsize(path) <= 200 * 1024
+    cycle = params if nominal else dataclasses.replace(params, speed=speed)
+    shipped = clip.load_clip(path)
+    generated = gait.Gait(cycle).motion(library.num_samples(name))
+    assert shipped.period == generated.period and shipped.name == name
+    for key in clip.ARRAY_KEYS:
+      np.testing.assert_allclose(
+        shipped.samples[key], generated.samples[key], atol=1e-7, err_msg=f"{path}: {key}"
+      )
+  read, built = motions.get(name), motions.builtin(name, generate=True)
+  assert checkpoint.motion_hash(read) == checkpoint.motion_hash(built)
+  np.testing.assert_array_equal(read.speed_range, built.speed_range)
 
 
 def test_a_motion_s_own_speed_range_is_its_directive_range_and_survives_its_clip(tmp_path):

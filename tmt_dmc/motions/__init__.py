@@ -17,6 +17,7 @@ generator), `names()` lists what is registered.
 
 import dataclasses
 import functools
+import os
 
 from tmt_dmc import characters
 from tmt_dmc.motions import kinematics, registry
@@ -51,29 +52,41 @@ from tmt_dmc.motions.registry import (
 )
 
 
-def builtin(name):
-  """The named built-in motion of `MOTIONS`, from the generator.
+def builtin(name, generate=False):
+  """The named built-in motion of `MOTIONS`: its shipped clips, or the generator's.
 
   A motion of `STRIDE_SPEED_FACTORS` is a `StrideScaledMotion`, its strides tabulated
-  across its directive range; one of `SPEED_RANGE_FACTORS` has that speed range. The shipped `clips/<name>.npz` hold the nominal cycle's
-  samples (a test keeps them in step).
+  across its directive range; one of `SPEED_RANGE_FACTORS` has that speed range. The
+  tables are read from the shipped `clips/` (`<name>.npz`, and `<name>@<speed>.npz` per
+  other stride), which hold the generator's samples bit for bit (a test keeps them in
+  step; `python -m tmt_dmc.motions.export` rewrites them): a balanced reference takes
+  seconds to generate and milliseconds to read. With `generate`, or where a clip is
+  missing, the generator builds them.
 
   Raises:
     ValueError: for a name not in `MOTIONS`, listing the built-ins.
   """
   params = parameters(name)
-  speeds = stride_speeds(name)
-  if not speeds:
-    motion = Gait(params).motion(num_samples(name))
+  speeds = stride_speeds(name) or (params.speed,)
+  cycles = [_builtin_cycle(params, speed, name, generate) for speed in speeds]
+  if len(cycles) == 1:
+    motion = cycles[0]
     if speed_range(name) is None:
       return motion
     return Motion(
       name, motion.period, motion.samples, character=motion.character, speed_range=speed_range(name)
     )
-  cycles = [
-    Gait(dataclasses.replace(params, speed=speed)).motion(num_samples(name)) for speed in speeds
-  ]
   return StrideScaledMotion(cycles, params.speed, speed_range=speed_range(name))
+
+
+def _builtin_cycle(params, speed, name, generate):
+  """One tabulated cycle of a built-in at `speed`: its shipped clip's, or generated."""
+  nominal = abs(speed - params.speed) < 1e-9
+  path = clip_path(name, None if nominal else speed)
+  if not generate and os.path.exists(path):
+    return load_clip(path)
+  cycle = params if nominal else dataclasses.replace(params, speed=speed)
+  return Gait(cycle).motion(num_samples(name))
 
 
 for _name in MOTIONS:

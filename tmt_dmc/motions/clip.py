@@ -54,9 +54,12 @@ ARRAY_KEYS = ("phase",) + tuple(FIELDS)
 SCALAR_KEYS = ("name", "period", "format_version")
 
 
-def clip_path(name):
-  """Path of the shipped clip of the named motion."""
-  return os.path.join(CLIPS_DIR, f"{name}.npz")
+def clip_path(name, stride_speed=None):
+  """Path of the shipped clip of the named motion: its nominal cycle's, or with
+  `stride_speed` (m/s) the stride tabulated at that speed (`<name>@<speed>.npz`)."""
+  if stride_speed is None:
+    return os.path.join(CLIPS_DIR, f"{name}.npz")
+  return os.path.join(CLIPS_DIR, f"{name}@{stride_speed:.3f}.npz")
 
 
 def clip_arrays(motion):

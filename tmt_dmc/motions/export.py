@@ -1,9 +1,12 @@
 """Regenerates the shipped motion clips: `python -m tmt_dmc.motions.export --out_dir=DIR`.
 
 Writes `<name>.npz` (see `tmt_dmc.motions.clip`) for every motion of `MOTIONS`, from the
-procedural generator. The default directory is the package's own `clips/`.
+procedural generator, and `<name>@<speed>.npz` for each other stride of a stride-scaled
+one. The default directory is the package's own `clips/`, which `motions.get` reads the
+built-ins from (a test keeps it in step with the generator).
 """
 
+import dataclasses
 import os
 
 from absl import app, flags
@@ -28,10 +31,13 @@ def export(out_dir, names=library.MOTIONS, num_samples=None):
   paths = []
   for name in names:
     samples = num_samples or library.num_samples(name)
-    motion = gait.Gait(library.parameters(name)).motion(samples)
-    path = os.path.join(out_dir, f"{name}.npz")
-    clip.save_clip(motion, path)
-    paths.append(path)
+    params = library.parameters(name)
+    strides = [None] + [s for s in library.stride_speeds(name) if abs(s - params.speed) > 1e-9]
+    for speed in strides:
+      cycle = params if speed is None else dataclasses.replace(params, speed=speed)
+      path = os.path.join(out_dir, os.path.basename(clip.clip_path(name, speed)))
+      clip.save_clip(gait.Gait(cycle).motion(samples), path)
+      paths.append(path)
   return paths
 
 
