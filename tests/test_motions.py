@@ -5,7 +5,6 @@ code uses are checked against the issue's bars (stance slip under 1 cm per cycle
 feet within 5 mm of the ground, IK within 1 mm, also against MuJoCo).
 """
 
-import dataclasses
 import os
 
 import numpy as np
@@ -558,20 +557,18 @@ def test_save_load_round_trip_is_exact(tmp_path):
 def test_shipped_clips_match_the_generator(name):
   """`motions.get` reads the built-ins from the shipped clips: they must be the generator's
   cycles (up to the last bits of finite differences, which differ between CPUs)."""
-  params = motions.parameters(name)
-  for speed in library.stride_speeds(name) or (params.speed,):
-    nominal = abs(speed - params.speed) < 1e-9
-    path = clip.clip_path(name, None if nominal else speed)
+  read, built = motions.get(name), motions.builtin(name, generate=True)
+  nominal_speed = motions.parameters(name).speed
+  for generated in getattr(built, "cycles", (built,)):
+    nominal = abs(generated.speed - nominal_speed) < 1e-6
+    path = clip.clip_path(name, None if nominal else generated.speed)
     assert os.path.getsize(path) <= 200 * 1024
-    cycle = params if nominal else dataclasses.replace(params, speed=speed)
     shipped = clip.load_clip(path)
-    generated = gait.Gait(cycle).motion(library.num_samples(name))
     assert shipped.period == generated.period and shipped.name == name
     for key in clip.ARRAY_KEYS:
       np.testing.assert_allclose(
         shipped.samples[key], generated.samples[key], atol=1e-7, err_msg=f"{path}: {key}"
       )
-  read, built = motions.get(name), motions.builtin(name, generate=True)
   assert checkpoint.motion_hash(read) == checkpoint.motion_hash(built)
   np.testing.assert_array_equal(read.speed_range, built.speed_range)
 
