@@ -24,6 +24,9 @@ def test_standing_is_held_by_the_four_feet_within_the_friction_cone(stand):
   assert (tangential <= 1.0 * stand.ground_force[..., 2] + 1e-9).all()
   assert (stand.torque_ratio < 1.0).all()
   assert stand.summary()["infeasible_fraction"] == 0.0
+  by_support = stand.summary()["by_support"]
+  assert list(by_support) == [4] and by_support[4]["fraction"] == 1.0
+  assert by_support[4]["residual_force_per_weight"] < 1e-3
 
 
 def test_a_stance_with_no_foot_down_leaves_the_weight_unsupported():
@@ -38,6 +41,8 @@ def test_a_stance_with_no_foot_down_leaves_the_weight_unsupported():
   assert summary["infeasible_phases"] == [[0.0, 1.0]]
   assert summary["stance_residual_force_per_weight"] is None
   assert summary["flight_residual_force_per_weight"]["mean"] == pytest.approx(1.0, rel=1e-2)
+  assert list(summary["by_support"]) == [0]
+  assert summary["by_support"][0]["residual_force_per_weight"] == pytest.approx(1.0, rel=1e-2)
 
 
 def test_runs_name_the_phase_intervals():
@@ -61,6 +66,10 @@ def test_samples_next_to_a_contact_change_are_left_out_of_the_summary():
   left_out = result.at_contact_change
   assert left_out[changes].all() and left_out.sum() <= 3 * changes.sum()
   assert not result.infeasible()[left_out].any()
+  by_support = result.summary()["by_support"]
+  assert list(by_support) == [0, 4]  # the flight and the four-footed stance
+  total = sum(figures["fraction"] for figures in by_support.values())
+  assert total == pytest.approx(1.0 - left_out.mean())
 
 
 def test_a_box_sole_pushes_through_its_corners_on_the_ground():

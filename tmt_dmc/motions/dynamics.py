@@ -134,7 +134,30 @@ class ReferenceDynamics:
       peak_torque_ratio=peaks,
       infeasible_fraction=float(bad.mean()),
       infeasible_phases=_runs(self.phase, bad),
+      by_support=self.by_support(),
     )
+    return out
+
+  def by_support(self):
+    """{feet down: figures} over the phases with that many feet on the ground (0: the
+    flights), `at_contact_change` left out: the share of the cycle, the mean residual
+    force per weight, the mean |residual moment| about each torso axis (N m) and the
+    peak |torque| / limit. Where a reference asks what its feet cannot give tells what to
+    fix: a single support that one foot cannot carry, a flight that turns."""
+    keep = ~self.at_contact_change
+    down = self.stance.sum(axis=-1)
+    out = {}
+    for count in sorted(set(down[keep].tolist())):
+      chosen = keep & (down == count)
+      figures = {
+        "fraction": float(chosen.mean()),
+        "residual_force_per_weight": float((self.residual_force[chosen] / self.weight).mean()),
+        "peak_torque_ratio": float(self.torque_ratio[chosen].max()),
+      }
+      if self.residual_moment_axes is not None:
+        axes = np.abs(self.residual_moment_axes[chosen]).mean(axis=0)
+        figures["residual_moment_by_axis_nm"] = dict(zip(AXES, map(float, axes), strict=True))
+      out[int(count)] = figures
     return out
 
 

@@ -4,7 +4,8 @@
         --plot_out=out/dynamics
 
 Prints, per motion, the torso force and moment the reference's stance feet cannot supply
-and the joint torques it needs against their limits; writes them as JSON and a plot per
+and the joint torques it needs against their limits, then the same by the number of feet
+down (single supports, flights, ...); writes them as JSON and a plot per
 motion (`<motion>_dynamics.png`). Run it on a new reference before training a template.
 """
 
@@ -97,6 +98,14 @@ def main(argv):
       f"{summary['peak_torque_ratio'][worst]:22.2f} ({worst}) {summary['infeasible_fraction']:8.2f}"
     )
     rows.append(summary)
+    for count, figures in summary["by_support"].items():
+      moments = figures.get("residual_moment_by_axis_nm", {})
+      print(
+        f"    {count} feet down: {figures['fraction']:.2f} of the cycle, residual "
+        f"{figures['residual_force_per_weight']:.2f} of the weight, moment "
+        + " ".join(f"{axis} {value:.1f}" for axis, value in moments.items())
+        + f" N m, peak |torque|/limit {figures['peak_torque_ratio']:.2f}"
+      )
     if FLAGS.plot_out:
       plot(result, os.path.join(FLAGS.plot_out, f"{name}_dynamics.png"))
   if FLAGS.json_out:
