@@ -66,17 +66,17 @@ def builtin(name, generate=False):
   Raises:
     ValueError: for a name not in `MOTIONS`, listing the built-ins.
   """
-  params = parameters(name)
+  params, own_range = parameters(name), speed_range(name)
   speeds = stride_speeds(name) or (params.speed,)
   cycles = [_builtin_cycle(params, speed, name, generate) for speed in speeds]
-  if len(cycles) == 1:
-    motion = cycles[0]
-    if speed_range(name) is None:
-      return motion
-    return Motion(
-      name, motion.period, motion.samples, character=motion.character, speed_range=speed_range(name)
-    )
-  return StrideScaledMotion(cycles, params.speed, speed_range=speed_range(name))
+  if len(cycles) > 1:
+    return StrideScaledMotion(cycles, params.speed, speed_range=own_range)
+  (motion,) = cycles
+  if own_range is None:
+    return motion
+  return Motion(
+    name, motion.period, motion.samples, character=motion.character, speed_range=own_range
+  )
 
 
 def _builtin_cycle(params, speed, name, generate):
