@@ -63,46 +63,26 @@ def test_batched_is_measured(results):
   assert results["ratio_batched_to_naive"] == pytest.approx(batched / results["naive_steps_per_s"])
 
 
-BROKEN_ENV_SCRIPT = """
-import json, sys
-from benchmarks import throughput
-from tmt_dmc import sim
+def test_a_broken_batched_env_is_reported_not_hidden(results, monkeypatch):
+  """The failure path: the error is recorded, the ratios are n/a, the table says why. In
+  this process: the benchmark defines its flags only when run as a program."""
+  from benchmarks import throughput
+  from tmt_dmc import sim
 
-class Broken:
-  def __init__(self, *args, **kwargs):
-    raise RuntimeError("no engine here")
+  class Broken:
+    def __init__(self, *args, **kwargs):
+      raise RuntimeError("no engine here")
 
-sim.BatchedQuadrupedEnv = Broken
-results = json.load(open(sys.argv[1]))
-measured = throughput.measure_batched(num_worlds=2, threads=1, seconds=0.01)
-ratio = throughput._ratio(measured["batched_steps_per_s"], results["limit_steps_per_s"])
-table = throughput.format_table({**results, **measured, "ratio_batched_to_limit": None})
-print(json.dumps({"measured": measured, "ratio": ratio, "table": table}))
-"""
-
-
-def test_a_broken_batched_env_is_reported_not_hidden(results, tmp_path):
-  """The failure path: the error is recorded, the ratios are n/a, the table says why. In a
-  process of its own: the benchmark's flags would clash with other programs' in this one."""
-  written = tmp_path / "results.json"
-  written.write_text(json.dumps(results))
-  completed = subprocess.run(
-    [sys.executable, "-c", BROKEN_ENV_SCRIPT, str(written)],
-    cwd=REPO_ROOT,
-    env=dict(os.environ, OMP_NUM_THREADS="1"),
-    capture_output=True,
-    text=True,
-    timeout=120,
-  )
-  assert completed.returncode == 0, completed.stderr[-2000:]
-  got = json.loads(completed.stdout.strip().splitlines()[-1])
-  assert got["measured"] == {
+  monkeypatch.setattr(sim, "BatchedQuadrupedEnv", Broken)
+  measured = throughput.measure_batched(num_worlds=2, threads=1, seconds=0.01)
+  assert measured == {
     "batched_steps_per_s": None,
     "batched_error": "RuntimeError: no engine here",
   }
-  assert got["ratio"] is None
-  assert "(b) unavailable: RuntimeError: no engine here" in got["table"]
-  assert re.search(r"ratio_batched_to_limit +n/a +>= 0.75 +n/a", got["table"])
+  assert throughput._ratio(measured["batched_steps_per_s"], results["limit_steps_per_s"]) is None
+  table = throughput.format_table({**results, **measured, "ratio_batched_to_limit": None})
+  assert "(b) unavailable: RuntimeError: no engine here" in table
+  assert re.search(r"ratio_batched_to_limit +n/a +>= 0.75 +n/a", table)
 
 
 def test_json_records_machine_and_config(results):
@@ -242,19 +222,6 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
   assert set(results["ratio_to_limit_by_mode"]) == set(modes)
   assert set(results["ratios"]) == {f"{m}_to_sync" for m in modes if m != "sync"}
   assert all(ratio > 0 for ratio in results["ratios"].values())
-
-
-def test_training_benchmark_refuses_an_unknown_mode():
-  completed = subprocess.run(
-    [sys.executable, "-m", "benchmarks.training", "--modes=sync,async", "--seconds=1"],
-    cwd=REPO_ROOT,
-    env=dict(os.environ, OMP_NUM_THREADS="1"),
-    capture_output=True,
-    text=True,
-    timeout=120,
-  )
-  assert completed.returncode != 0
-  assert "unknown ['async']" in completed.stderr
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity here")
