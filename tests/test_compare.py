@@ -136,8 +136,7 @@ def test_bad_input_is_a_clear_error(tmp_path):
   with pytest.raises(FileNotFoundError, match="tensor.build --vocab=trot,stand"):
     compare.run(settings)
   assert not (tmp_path / "runs").exists()
-  result = run_cli("--strategies=tmt,dagger", f"--out={tmp_path}")
-  assert result.returncode != 0 and "unknown strategies ['dagger']" in result.stderr
+  # The command line's refusal: test_failure_behaviour's table, in its process.
 
 
 def test_a_held_out_evaluation_seed_keeps_the_training_and_writes_beside_it(tmp_path):

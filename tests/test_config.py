@@ -1,10 +1,6 @@
 """Typed settings: flags derived from dataclasses, and checkpoints' configs read back."""
 
 import dataclasses
-import json
-import os
-import subprocess
-import sys
 import typing
 
 import pytest
@@ -17,7 +13,6 @@ from tmt_dmc.templates.config import PPOConfig, RunConfig
 from tmt_dmc.tensor.population import PopulationConfig
 from tmt_dmc.unified import UnifiedOptions
 
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CLASSES = (PPOConfig, RunConfig, EnvConfig, PopulationConfig, UnifiedOptions)
 
 
@@ -167,107 +162,3 @@ def test_a_resumed_run_started_before_the_settings_were_typed(tmp_path, tiny_ppo
   # Another setting is still refused, named.
   with pytest.raises(ValueError, match=r"other settings: \['lmbda'\]"):
     ppo.train(tiny_ppo.replace(lmbda=0.9), str(tmp_path), tiny_run(768, resume=True))
-
-
-# The command lines' flags, as the README and the docs use them: names, types, defaults.
-PINNED = {
-  "tmt_dmc.templates.train": {
-    "motion": "trot",
-    "num_worlds": 256,
-    "steps_per_batch": 32,
-    "total_frames": 20000000,
-    "max_hours": 0.75,
-    "epochs": 4,
-    "minibatch": 2048,
-    "learning_rate": 3e-4,
-    "gamma": 0.97,
-    "lmbda": 0.95,
-    "clip_epsilon": 0.2,
-    "entropy_coef": 0.0,
-    "push_dv": 0.5,
-    "push_interval": 2.0,
-    "max_episode_steps": 400,
-    "init_other_motions": 0.2,
-    "init_noise": 0.03,
-    "contact_weight": 0.0,
-    "slip_weight": 0.0,
-    "smooth_weight": 0.0,
-    "cycle_speed_weight": 0.0,
-    "cycle_speed_grace": 0.0,
-    "init_other_speeds": False,
-    "init_from_states": 0.0,
-    "init_state_sources": None,
-    "directive_edges": 0.0,
-    "overlap": False,
-    "threads": None,
-    "seed": 0,
-    "checkpoint_every": 10,
-    "resume": False,
-    "backend": "local",
-    "collectors": 2,
-    "address": None,
-    "ray_collectors": 2,
-    "init_from": None,
-    "ship": False,
-    "run_dir": None,
-  },
-  "tmt_dmc.tensor.build": {
-    "vocab": ["trot", "canter", "jump"],
-    "out": None,
-    "cells": 24,
-    "repetitions": 4,
-    "seed": 0,
-    "num_worlds": 256,
-    "threads": None,
-    "workers": None,
-    "steady_speed_bins": 4,
-    "steady_worlds": 64,
-    "source_jitter": False,
-    "resume": True,
-    "backend": "local",
-    "address": None,
-  },
-  "tmt_dmc.tensor.evaluate": {
-    "selection": "quality",
-    "max_wait_s": 2.0,
-    "preferences": None,
-    "route": False,
-    "route_max_s": None,
-    "route_reliability": None,
-    "speed_ramp": None,
-    "delta": None,
-    "nearest_phase": False,
-    "speed_bins": None,
-    "speed_reach": 0,
-    "speed_outside": 0.0,
-    "value_threshold": None,
-    "seed": 0,
-    "trials": 200,
-    "num_worlds": 256,
-  },
-}
-
-
-def test_the_programs_keep_their_flags():
-  # One process for the three: each program's flags are read, then removed before the next
-  # defines its own of the same names.
-  script = (
-    "import importlib, json, sys; from absl import flags\n"
-    "pinned, out = json.loads(sys.argv[1]), {}\n"
-    "for module, names in pinned.items():\n"
-    "  before = set(flags.FLAGS)\n"
-    "  importlib.import_module(module)\n"
-    "  out[module] = {k: flags.FLAGS[k].default for k in names}\n"
-    "  for name in set(flags.FLAGS) - before:\n"
-    "    delattr(flags.FLAGS, name)\n"
-    "print(json.dumps(out))\n"
-  )
-  result = subprocess.run(
-    [sys.executable, "-c", script, json.dumps({m: list(p) for m, p in PINNED.items()})],
-    cwd=REPO_ROOT,
-    capture_output=True,
-    text=True,
-    timeout=120,
-  )
-  assert result.returncode == 0, result.stderr[-2000:]
-  assert json.loads(result.stdout.splitlines()[-1]) == PINNED

@@ -7,7 +7,7 @@ absl's parsing, then the program's `main`), each with tiny sizes, so that even a
 check would end soon. The faults (a kill during population, training or a write; a
 corrupted checkpoint or tensor; a diverging world) check that nothing already computed
 is lost and that a resumed result equals the uninterrupted one. docs/failure_behaviour.md
-summarizes the table.
+summarizes the table. The flags the docs give (names, defaults) are pinned here too.
 """
 
 import importlib
@@ -44,6 +44,8 @@ PAIR = ("trot", "canter")
 # added, and only one program's flags are registered at a time.
 
 DEFINE_LATER = {"benchmarks.compare": "define_flags"}  # flags defined when run as a program
+# Programs whose flags include another program's, defined by importing it: registered first.
+FLAGS_OF = {"benchmarks.training": "tmt_dmc.templates.train"}
 _PROGRAMS = {}  # module name -> {flag name: Flag}
 _BEFORE = {}  # program flags registered before the first run (e.g. the demo's tests')
 
@@ -75,6 +77,8 @@ def program(module_name):
       FLAGS[name] = flag
     return sys.modules[module_name]
   before = set(FLAGS)
+  if module_name in FLAGS_OF:
+    program(FLAGS_OF[module_name])
   if module_name in sys.modules and module_name not in DEFINE_LATER:
     module = importlib.reload(sys.modules[module_name])
   else:
@@ -189,6 +193,7 @@ KE = "tmt_dmc.tasks.evaluate"
 DM = "tmt_dmc.demo"
 CP = "benchmarks.compare"
 PT = "benchmarks.plot_tensor"
+BT = "benchmarks.training"
 # Tiny sizes first, so that a row whose check were missing would still end soon.
 BASE = {
   TE: ["--episodes=2", "--seconds=0.5"],
@@ -209,6 +214,8 @@ BASE = {
   CP: ["--quick", "--trials=1", "--strategies=value_function", "--vocab_schedule=trot+canter"]
   + ["--steady_worlds=4", "--num_worlds=4", "--noprogress", "--out={tmp}/compare"],
   PT: ["--vocab=trot,canter", "--out={tmp}/plots"],
+  BT: ["--num_worlds=4", "--steps_per_batch=4", "--minibatch=16", "--epochs=1", "--threads=1"]
+  + ["--seconds=1", "--limit_seconds=0.1"],
 }
 USAGE = [
   # templates.evaluate: every float flag finite and in range, counts >= 1 (defects 6, 13, 14)
@@ -325,6 +332,11 @@ USAGE = [
   (TV, ["--selection=quality", "--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz"),
   (
     TV,
+    ["--selection=verified", "--tensor={tiny}"],
+    r"no verification at .*tiny_tc_verified\.npz; make it with python -m tmt_dmc\.tensor\.verify",
+  ),
+  (
+    TV,
     ["--selection=quality", "--vocab=trot,canter,stand", "--tensor={tiny}"],
     r"holds \['trot', 'canter'\], not \['stand'\]: add them with .*--extend=.*--add=stand",
   ),
@@ -378,11 +390,14 @@ USAGE = [
   (CP, ["--seed=-1"], r"--seed must be an integer >= 0"),
   (CP, ["--hidden=0,16"], r"--hidden must be an integer >= 1"),
   (CP, ["--out={file}/compare"], r"--out=.*: cannot write there"),
+  (CP, ["--strategies=tmt,dagger"], r"unknown strategies \['dagger'\]"),
   # benchmarks.plot_tensor (defect 14)
   (PT, ["--pair=trot:trot"], r"--pair takes source:destination, two different motions"),
   (PT, ["--pair=trot:gallop"], r"--pair takes source:destination, two different motions"),
   (PT, ["--pair=trot"], r"--pair takes source:destination"),
   (PT, ["--tensor={root}/none.npz"], r"no transition tensor at .*none\.npz"),
+  # benchmarks.training
+  (BT, ["--modes=sync,async"], r"--modes: unknown \['async'\]"),
 ]
 
 
@@ -510,6 +525,94 @@ def test_train_resumed_after_a_kill_logs_each_step_once_and_replays(tmp_path, mo
   assert first["metadata"]["samples"] == 64 and first["iteration"] == 4
   second = _killed_then_resumed(str(tmp_path / "b"), monkeypatch)
   assert checkpoint.content_hash(second) == checkpoint.content_hash(first)
+
+
+# ---- the command lines' flags ---------------------------------------------------------
+
+# The command lines' flags, as the README and the docs use them: names, types, defaults.
+PINNED = {
+  "tmt_dmc.templates.train": {
+    "motion": "trot",
+    "num_worlds": 256,
+    "steps_per_batch": 32,
+    "total_frames": 20000000,
+    "max_hours": 0.75,
+    "epochs": 4,
+    "minibatch": 2048,
+    "learning_rate": 3e-4,
+    "gamma": 0.97,
+    "lmbda": 0.95,
+    "clip_epsilon": 0.2,
+    "entropy_coef": 0.0,
+    "push_dv": 0.5,
+    "push_interval": 2.0,
+    "max_episode_steps": 400,
+    "init_other_motions": 0.2,
+    "init_noise": 0.03,
+    "contact_weight": 0.0,
+    "slip_weight": 0.0,
+    "smooth_weight": 0.0,
+    "cycle_speed_weight": 0.0,
+    "cycle_speed_grace": 0.0,
+    "init_other_speeds": False,
+    "init_from_states": 0.0,
+    "init_state_sources": None,
+    "directive_edges": 0.0,
+    "overlap": False,
+    "threads": None,
+    "seed": 0,
+    "checkpoint_every": 10,
+    "resume": False,
+    "backend": "local",
+    "collectors": 2,
+    "address": None,
+    "ray_collectors": 2,
+    "init_from": None,
+    "ship": False,
+    "run_dir": None,
+  },
+  "tmt_dmc.tensor.build": {
+    "vocab": ["trot", "canter", "jump"],
+    "out": None,
+    "cells": 24,
+    "repetitions": 4,
+    "seed": 0,
+    "num_worlds": 256,
+    "threads": None,
+    "workers": None,
+    "steady_speed_bins": 4,
+    "steady_worlds": 64,
+    "source_jitter": False,
+    "resume": True,
+    "backend": "local",
+    "address": None,
+  },
+  "tmt_dmc.tensor.evaluate": {
+    "selection": "quality",
+    "max_wait_s": 2.0,
+    "preferences": None,
+    "route": False,
+    "route_max_s": None,
+    "route_reliability": None,
+    "speed_ramp": None,
+    "delta": None,
+    "nearest_phase": False,
+    "speed_bins": None,
+    "speed_reach": 0,
+    "speed_outside": 0.0,
+    "value_threshold": None,
+    "seed": 0,
+    "trials": 200,
+    "num_worlds": 256,
+  },
+}
+
+
+def test_the_programs_keep_their_flags():
+  # In this process, as the rows above: each program's flags alone registered in turn.
+  for module, pinned in PINNED.items():
+    program(module)
+    assert {name: FLAGS[name].default for name in pinned} == pinned, module
 
 
 # ---- the API rows: (id, call, error message or None for a correct result) ---------------

@@ -462,12 +462,8 @@ def test_build_command_line_writes_a_complete_tensor(tmp_path):
   assert json.loads(result.stdout[result.stdout.index("{") :])["fill_fraction"] == 1.0
   tensor = storage.load(str(out))
   assert tensor.is_complete()
-  # Asked for the verified selection before any verification exists: what to run.
-  command = [sys.executable, "-m", "tmt_dmc.tensor.evaluate", "--vocab=trot,canter"]
-  command += [f"--tensor={out}", "--selection=verified", "--trials=1"]
-  result = subprocess.run(command, capture_output=True, text=True, timeout=300)
-  assert result.returncode != 0
-  assert "no verification at" in result.stderr and "tmt_dmc.tensor.verify" in result.stderr
+  # (Asked for the verified selection before any verification exists, tensor.evaluate
+  # says what to run: test_failure_behaviour's table, in its process.)
   # Its best cells verified on fresh samples, written next to it.
   command = [
     sys.executable,
