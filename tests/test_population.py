@@ -4,6 +4,7 @@ Tiny untrained templates stand in for trained ones: these tests check the machin
 (determinism, resume, switching at the planned step), not the templates' quality.
 """
 
+import copy
 import dataclasses
 import json
 import os
@@ -41,8 +42,20 @@ def populate(tiny_population):
   return run
 
 
-def test_population_is_deterministic_and_resumable(templates, tmp_path, populate):
-  whole = populate(templates)
+@pytest.fixture(scope="module")
+def populated(templates, populate):
+  return populate(templates)
+
+
+@pytest.fixture
+def tiny_tensor(populated):
+  """The tiny grid populated with the default config, once for the module (population is
+  deterministic: the first test checks it); each test gets its own copy to change."""
+  return copy.deepcopy(populated)
+
+
+def test_population_is_deterministic_and_resumable(templates, tmp_path, populate, tiny_tensor):
+  whole = tiny_tensor
   assert whole.is_complete()
   path = str(tmp_path / "tensor.npz")
   partial = populate(templates, path=path, max_chunks=2)  # "killed" after two of four chunks
@@ -62,7 +75,7 @@ def test_population_is_deterministic_and_resumable(templates, tmp_path, populate
 
 
 def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(
-  templates, tmp_path, populate
+  templates, tmp_path, populate, tiny_tensor
 ):
   path = str(tmp_path / "tensor.npz")
   partial = populate(templates, path=path, max_chunks=1, source_jitter=True)
@@ -71,7 +84,7 @@ def test_source_jitter_population_is_recorded_and_resumes_only_as_itself(
     populate(templates, path=path)
   jittered = populate(templates, path=path, source_jitter=True)
   assert jittered.is_complete()
-  plain = populate(templates)
+  plain = tiny_tensor
   assert plain.metadata["source_jitter"] is False
   assert not np.array_equal(jittered.effort, plain.effort, equal_nan=True)
 
@@ -129,8 +142,8 @@ def test_first_stable_step_finds_the_first_calm_cycle():
   np.testing.assert_array_equal(first, [-1, -1])
 
 
-def test_controller_switches_at_the_planned_step(templates, populate):
-  tensor = populate(templates)
+def test_controller_switches_at_the_planned_step(templates, tiny_tensor):
+  tensor = tiny_tensor
   tables = quality(tensor)
   # Plant a best cell: source phase 0.5 -> destination phase 0.5.
   tables.quality[:] = 0.0
@@ -158,8 +171,8 @@ def test_controller_switches_at_the_planned_step(templates, populate):
   worlds.close()
 
 
-def test_waits_restrict_when_the_controller_switches(templates, populate):
-  tensor = populate(templates)
+def test_waits_restrict_when_the_controller_switches(templates, tiny_tensor):
+  tensor = tiny_tensor
   tables = quality(tensor)
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0  # best at wait 20 (see above), second best elsewhere
@@ -181,12 +194,12 @@ def test_waits_restrict_when_the_controller_switches(templates, populate):
   worlds.close()
 
 
-def test_controller_drives_a_composer_task_the_same_way(templates, populate):
+def test_controller_drives_a_composer_task_the_same_way(templates, tiny_tensor):
   """One controller, two runners: in Composer it switches at the same step and phase."""
   from tmt_dmc.tasks import imitation
   from tmt_dmc.unified import ComposerRunner
 
-  tensor = populate(templates)
+  tensor = tiny_tensor
   tables = quality(tensor)
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
@@ -206,8 +219,8 @@ def test_controller_drives_a_composer_task_the_same_way(templates, populate):
   env.close()
 
 
-def test_cautious_selection_follows_its_own_table(templates, populate):
-  tables = quality(populate(templates))
+def test_cautious_selection_follows_its_own_table(templates, tiny_tensor):
+  tables = quality(tiny_tensor)
   # Q and Q̃ disagree: Q's best is the cell at wait 20 (above), Q̃'s the one at once.
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0
@@ -549,9 +562,9 @@ def _verify(templates, tensor, path=None, **kwargs):
 
 
 def test_verification_is_deterministic_resumable_and_verifies_each_argmax(
-  templates, tmp_path, populate
+  templates, tmp_path, tiny_tensor
 ):
-  tensor = populate(templates)
+  tensor = tiny_tensor
   whole = _verify(templates, tensor)
   tables = quality(tensor, verification=whole)
   for m, n in ((0, 1), (1, 0)):
@@ -577,8 +590,8 @@ def test_verification_is_deterministic_resumable_and_verifies_each_argmax(
     _verify({"stand": templates["sit"], "sit": templates["stand"]}, tensor, path=path)
 
 
-def test_verified_selection_follows_its_own_table(templates, populate):
-  tensor = populate(templates)
+def test_verified_selection_follows_its_own_table(templates, tiny_tensor):
+  tensor = tiny_tensor
   fresh = _verify(templates, tensor)
   tables = quality(tensor, verification=fresh)
   tables.verified_quality[:] = 0.0
@@ -632,8 +645,8 @@ def test_preferences_flag_is_checked():
     success.parse_preferences(["-1", "0", "0"])
 
 
-def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates, populate):
-  tables = quality(populate(templates))
+def test_nearest_phase_waits_for_the_grid_phase_of_the_chosen_cell(templates, tiny_tensor):
+  tables = quality(tiny_tensor)
   tables.quality[:] = 0.0
   tables.quality[0, 1, 1, 1] = 1.0  # stand at phase 1/2 (cell 1 of 2) -> sit at 1/2
   worlds = SwitchingWorlds(VOCABULARY, 1, seed=0)
@@ -669,7 +682,7 @@ def test_simulate_takes_the_destination_directive_asked(templates):
   worlds.close()
 
 
-def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates, populate):
+def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates, tiny_tensor):
   from tmt_dmc import motions
   from tmt_dmc.sim.env import directive_range
   from tmt_dmc.tensor.transition_tensor import TransitionTensor
@@ -707,7 +720,7 @@ def test_speed_bins_plan_each_request_on_the_tables_of_its_speed(templates, popu
       controller.request(worlds, 0, "jump", directive=[speed, 0.0])
       assert controller.status(worlds, 0)["pending"]["destination_phase"] == omega, speed
   worlds.close()
-  plain = populate(templates)
+  plain = tiny_tensor
   assert plain.speed is not None and np.isfinite(plain.speed[plain.filled]).all()  # recorded
   plain.speed = None  # as in a tensor built before speeds were recorded
   with pytest.raises(ValueError, match="records no destination speeds"):
