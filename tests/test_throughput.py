@@ -40,7 +40,7 @@ def _run_benchmark(*args, timeout=120):
 def results(tmp_path_factory):
   json_out = tmp_path_factory.mktemp("throughput") / "throughput.json"
   completed = _run_benchmark(
-    "--workload=env", "--seconds=0.2", "--num_worlds=4", "--threads=2", f"--json_out={json_out}"
+    "--workload=env", "--seconds=0.05", "--num_worlds=4", "--threads=2", f"--json_out={json_out}"
   )
   assert completed.returncode == 0, completed.stderr[-3000:]
   assert "ratio_batched_to_limit" in completed.stdout  # the printed table
@@ -191,8 +191,8 @@ def test_training_benchmark_reports_samples_per_hour(tmp_path):
       "--epochs=1",
       "--minibatch=32",
       "--threads=2",
-      "--seconds=0.5",
-      "--limit_seconds=0.2",
+      "--seconds=0.1",
+      "--limit_seconds=0.05",
       "--modes=one_thread,sync,overlap,torchrl,pipelined",
       f"--json_out={out}",
     ],
