@@ -58,6 +58,13 @@ def test_a_sac_template_loads_acts_and_resumes_as_any_template(tmp_path):
   assert resumed["metadata"]["wall_hours"] > payload["metadata"]["wall_hours"]
   with pytest.raises(ValueError, match=r"other settings: \['hidden'\]"):
     sac.train(TINY.replace(hidden=(16, 16)), str(tmp_path), _run(4096, resume=True))
+  # ... and only on the reference it was trained on.
+  path = str(tmp_path / "checkpoint.pt")
+  saved = checkpoint.load(path)
+  saved["metadata"]["motion_hash"] = "0123456789abcdef"
+  checkpoint.save(path, saved)
+  with pytest.raises(ValueError, match=r"another reference of its motion"):
+    sac.train(TINY, str(tmp_path), _run(4096, resume=True))
 
 
 def test_sac_settings_refuse_nonsense():

@@ -241,6 +241,17 @@ def test_resume_with_other_settings_is_refused(tmp_path, tiny_ppo, tiny_run):
     train.train(tiny_ppo.replace(epochs=3), str(tmp_path), tiny_run(512, resume=True))
 
 
+def test_resume_on_a_changed_reference_is_refused(tmp_path, tiny_ppo, tiny_run):
+  # As if the motion's generator had changed since the run: its checkpoint's hash is another.
+  train.train(tiny_ppo, str(tmp_path), tiny_run())
+  path = str(tmp_path / "checkpoint.pt")
+  saved = checkpoint.load(path)
+  saved["metadata"]["motion_hash"] = "0123456789abcdef"
+  checkpoint.save(path, saved)
+  with pytest.raises(ValueError, match=r"another reference of its motion .*--init_from="):
+    train.train(tiny_ppo, str(tmp_path), tiny_run(512, resume=True))
+
+
 def test_evaluate_reports_the_figures(tmp_path, tiny_ppo, tiny_run):
   payload = train.train(tiny_ppo.replace(motion="stand"), str(tmp_path), tiny_run())
   result = evaluate.evaluate(

@@ -24,6 +24,19 @@ FORMAT = "tmt_dmc.template/1"
 SHIPPED_DIR = os.path.join(os.path.dirname(__file__), "checkpoints")
 
 
+def check_same_reference(saved, expected_hash, path):
+  """Refuses to resume `saved` (a checkpoint payload read from `path`) on a motion whose
+  reference has changed since: its weights would go on learning another cycle under the
+  old run's counters, and the template would carry the new hash for both."""
+  found = saved.get("metadata", {}).get("motion_hash")
+  if found is not None and found != expected_hash:
+    raise ValueError(
+      f"--resume: {path} was trained on another reference of its motion (motion hash "
+      f"{found}; the installed one hashes to {expected_hash}); to train on from its "
+      f"weights, start a new run: --init_from={path} and another --run_dir"
+    )
+
+
 def motion_hash(motion):
   """A content hash of a motion's reference (its densely sampled joint angles and root).
 

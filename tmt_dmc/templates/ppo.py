@@ -530,7 +530,8 @@ def _warm_start(learner, state, given, init_from):
 def _restore(learner, state, given):
   """Continues the run of the checkpoint at `state.checkpoint_path`: its weights, its
   optimizer, its count of frames, iterations and hours, and torch's generator. A
-  checkpoint trained with other settings is refused, naming them."""
+  checkpoint trained with other settings, or on another reference of its motion, is
+  refused, naming them."""
   path = state.checkpoint_path
   if not os.path.exists(path):
     raise FileNotFoundError(f"--resume: no checkpoint at {path}")
@@ -540,6 +541,8 @@ def _restore(learner, state, given):
   if stored != config:
     differing = sorted(k for k in config.keys() | stored.keys() if stored.get(k) != config.get(k))
     raise ValueError(f"--resume: {path} was trained with other settings: {differing}")
+  if "motion_hash" in state.metadata:
+    checkpoint.check_same_reference(saved, state.metadata["motion_hash"], path)
   learner.actor.load_state_dict(saved["actor"])
   learner.critic.load_state_dict(saved["critic"])
   learner.optimizer.load_state_dict(saved["optimizer"])
