@@ -9,9 +9,10 @@ the body dips as on a spring and rocks (nose up over the hind feet, down over th
 forefeet); in flight it follows the ballistic arc and turns at a constant rate, as
 nothing but gravity acts on it. Stance feet stay where they landed, swing feet move to the
 next foothold on a minimum-jerk path, and the joint angles come from the character's leg
-inverse kinematics. Only the public API is used:
-`tmt_dmc.characters` for the leg geometry, `tmt_dmc.motions` for the clip format (see
-`tmt_dmc/motions/clip.py`) and the registry.
+inverse kinematics; `tmt_dmc.motions.balance` moves and turns the torso against the
+swinging legs so that the flights ask nothing of the air. Only the public API is used:
+`tmt_dmc.characters` for the leg geometry, `tmt_dmc.motions` for the balance, the clip
+format (see `tmt_dmc/motions/clip.py`) and the registry.
 """
 
 import numpy as np
@@ -29,8 +30,8 @@ HIND_TOUCHDOWN = 0.9  # phase; the fore pair lands half a cycle later
 TOUCHDOWN = {"hind": HIND_TOUCHDOWN, "front": (HIND_TOUCHDOWN + 0.5) % 1.0}
 SWING_HEIGHT = 0.07  # m
 BODY_HEIGHT = 0.29  # m, at touchdown and takeoff
-PITCH = 0.1  # rad: the largest nose-up (over the hind feet) and nose-down (the forefeet)
-INSET = 0.12  # m: the footholds this much nearer the middle than below the hips
+PITCH = 0.125  # rad: the largest nose-up (over the hind feet) and nose-down (the forefeet)
+INSET = 0.15  # m: the footholds this much nearer the middle than below the hips
 STANCE_S = DUTY * PERIOD
 FLIGHT_S = (0.5 - DUTY) * PERIOD
 TAKEOFF_SPEED = GRAVITY * FLIGHT_S / 2  # vertical, m/s: a flight that lands where it left
@@ -93,42 +94,83 @@ def derivative(values, step):
   return (np.roll(values, -1, axis=0) - np.roll(values, 1, axis=0)) / (2.0 * step)
 
 
-def bound_arrays(samples=SAMPLES):
+class BoundCycle:
+  """The bound at any phase, balanced: the root moves and turns against the swinging legs
+  (`tmt_dmc.motions.balance`) so that the whole body's centre of mass, not the torso,
+  keeps the planned arc in each flight, and the body's angular momentum stays constant
+  through it. Unbalanced, the flights ask the air for a fifth of the weight and a pitch
+  moment (`python -m tmt_dmc.motions.feasibility --motions=bound.npz` measures it)."""
+
+  def __init__(self, balanced=True, samples=600):
+    self.character = characters.get("quadruped")
+    self.period = PERIOD
+    self.com = motions.balance.CentreOfMassBalance()
+    self.pitch = motions.balance.PitchBalance()
+    if balanced:
+      # The corrections depend on each other through the pose: the centre of mass first,
+      # then the pitch, then the centre of mass again at that pitch.
+      self.com.fit(self.character.name, self.joint_angles, self.root_pitch, samples=samples)
+      self.pitch.fit(self, samples=samples)
+      self.com.fit(self.character.name, self.joint_angles, self.root_pitch, samples=samples)
+
+  def foot_contacts(self, phase):
+    return feet(np.atleast_1d(phase), self.character)[1]
+
+  def root_pitch(self, phase):
+    return body(np.asarray(phase))[1] + self.pitch(phase)[..., 0]
+
+  def root_offset(self, phase):
+    """(K, 3) the root from the planned ground point: the correction, and the height."""
+    height = body(np.asarray(phase))[0]
+    return np.stack([np.zeros_like(height), np.zeros_like(height), height], -1) - self.com(phase)
+
+  def joint_angles(self, phase):
+    phase = np.atleast_1d(phase)
+    positions, _ = feet(phase, self.character)
+    # Into the torso frame for the inverse kinematics: about the root, turned by -pitch.
+    relative = positions - self.root_offset(phase)[:, None]
+    pitch = self.root_pitch(phase)
+    cos, sin = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
+    torso = relative.copy()
+    torso[..., 0] = cos * relative[..., 0] - sin * relative[..., 2]
+    torso[..., 2] = sin * relative[..., 0] + cos * relative[..., 2]
+    return self.character.limbs.inverse_kinematics(torso)
+
+
+def bound_arrays(samples=SAMPLES, balanced=True):
   """One bound cycle in the clip format (`tmt_dmc.motions.clip`)."""
-  dog = characters.get("quadruped")
+  cycle = BoundCycle(balanced)
   phase = np.arange(samples) / samples
-  height, pitch = body(phase)
-  positions, contacts = feet(phase, dog)
-  # Into the torso frame for the inverse kinematics: about the root, turned by -pitch.
-  relative = positions - np.stack([np.zeros(samples), np.zeros(samples), height], -1)[:, None]
-  cos, sin = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
-  torso = relative.copy()
-  torso[..., 0] = cos * relative[..., 0] - sin * relative[..., 2]
-  torso[..., 2] = sin * relative[..., 0] + cos * relative[..., 2]
-  angles = dog.limbs.inverse_kinematics(torso)
+  root = cycle.root_offset(phase)
+  pitch = cycle.root_pitch(phase)
+  positions, contacts = feet(phase, cycle.character)
+  # The heading frame follows the root's ground point, which the correction moves.
+  positions[..., :2] -= root[:, None, :2]
+  angles = cycle.joint_angles(phase)
   step = PERIOD / samples
   zeros = np.zeros(samples)
+  velocity = derivative(root, step) + np.array([SPEED, 0.0, 0.0])
   return {
     "phase": phase,
     "joint_angles": angles,
     "joint_velocities": derivative(angles, step),
-    "root_height": height,
+    "root_height": root[:, 2],
     # Pitch about the torso's y axis: the quaternion (cos p/2, 0, sin p/2, 0).
     "root_orientation": np.stack([np.cos(pitch / 2), zeros, np.sin(pitch / 2), zeros], -1),
-    "root_velocity": np.stack([np.full(samples, SPEED), zeros, derivative(height, step)], -1),
+    "root_velocity": velocity,
     "root_angular_velocity": np.stack([zeros, derivative(pitch, step), zeros], -1),
     "foot_positions": positions,
     "foot_contacts": contacts,
     "name": np.array(NAME),
     "period": np.array(PERIOD),
     "format_version": np.array(motions.FORMAT_VERSION),
-    "character": np.array(dog.name),
+    "character": np.array(cycle.character.name),
   }
 
 
-def write_bound_clip(path):
+def write_bound_clip(path, balanced=True):
   """Writes the bound's clip to `path`, validated as `motions.load_clip` will read it."""
-  motion = motions.motion_from_arrays(bound_arrays(), path)
+  motion = motions.motion_from_arrays(bound_arrays(balanced=balanced), path)
   motions.save_clip(motion, path)
   return motion
 

@@ -9,6 +9,8 @@ generator), `names()` lists what is registered.
 
 - `registry`: `register`, `get`, `names`, `resolve` (names or clip paths).
 - `kinematics`: leg forward and inverse kinematics of a character.
+- `balance`: the root's corrections that keep a cycle's centre of mass on its planned path
+  and its angular momentum constant in flight, for any generator's cycles.
 - `gait`: the generator (`GaitParameters` -> `Gait` -> `Motion`).
 - `library`: the built-ins' parameters.
 - `clip`: the `.npz` clip format (`save_clip`, `load_clip`), for bringing your own cycles.
@@ -20,7 +22,7 @@ import functools
 import os
 
 from tmt_dmc import characters
-from tmt_dmc.motions import kinematics, registry
+from tmt_dmc.motions import balance, kinematics, registry
 from tmt_dmc.motions.clip import (
   FORMAT_VERSION,
   clip_arrays,
@@ -103,6 +105,7 @@ __all__ = [
   "SPEED_RANGE_FACTORS",
   "STRIDE_SPEED_FACTORS",
   "StrideScaledMotion",
+  "balance",
   "ballistic_knots",
   "builtin",
   "check_names",
