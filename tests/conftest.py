@@ -142,6 +142,21 @@ def tiny_run():
 
 
 @pytest.fixture(scope="session")
+def rehash_checkpoint():
+  """A function that rewrites a run's checkpoint as if its motion's reference had changed
+  since it was trained (another motion hash)."""
+
+  def rehash(path):
+    from tmt_dmc.templates import checkpoint
+
+    saved = checkpoint.load(str(path))
+    saved["metadata"]["motion_hash"] = "0123456789abcdef"
+    checkpoint.save(str(path), saved)
+
+  return rehash
+
+
+@pytest.fixture(scope="session")
 def make_tiny_templates(tmp_path_factory, tiny_template_ppo, tiny_run):
   """A function of motion names: a {name: TemplateController} of barely trained stand-ins
   (`TINY_TEMPLATE_PPO` for 64 frames each)."""

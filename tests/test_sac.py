@@ -30,7 +30,7 @@ def _run(frames, **changes):
   return RunConfig(total_frames=frames, max_hours=1.0, progress=False, threads=1, **changes)
 
 
-def test_a_sac_template_loads_acts_and_resumes_as_any_template(tmp_path):
+def test_a_sac_template_loads_acts_and_resumes_as_any_template(tmp_path, rehash_checkpoint):
   payload = sac.train(TINY, str(tmp_path), _run(1024, checkpoint_every=2))
   assert payload["config"]["algorithm"] == "sac" and payload["metadata"]["samples"] == 1024
   path = tmp_path / "trot.pt"
@@ -59,10 +59,7 @@ def test_a_sac_template_loads_acts_and_resumes_as_any_template(tmp_path):
   with pytest.raises(ValueError, match=r"other settings: \['hidden'\]"):
     sac.train(TINY.replace(hidden=(16, 16)), str(tmp_path), _run(4096, resume=True))
   # ... and only on the reference it was trained on.
-  path = str(tmp_path / "checkpoint.pt")
-  saved = checkpoint.load(path)
-  saved["metadata"]["motion_hash"] = "0123456789abcdef"
-  checkpoint.save(path, saved)
+  rehash_checkpoint(tmp_path / "checkpoint.pt")
   with pytest.raises(ValueError, match=r"another reference of its motion"):
     sac.train(TINY, str(tmp_path), _run(4096, resume=True))
 

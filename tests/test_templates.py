@@ -241,13 +241,9 @@ def test_resume_with_other_settings_is_refused(tmp_path, tiny_ppo, tiny_run):
     train.train(tiny_ppo.replace(epochs=3), str(tmp_path), tiny_run(512, resume=True))
 
 
-def test_resume_on_a_changed_reference_is_refused(tmp_path, tiny_ppo, tiny_run):
-  # As if the motion's generator had changed since the run: its checkpoint's hash is another.
+def test_resume_on_a_changed_reference_is_refused(tmp_path, tiny_ppo, tiny_run, rehash_checkpoint):
   train.train(tiny_ppo, str(tmp_path), tiny_run())
-  path = str(tmp_path / "checkpoint.pt")
-  saved = checkpoint.load(path)
-  saved["metadata"]["motion_hash"] = "0123456789abcdef"
-  checkpoint.save(path, saved)
+  rehash_checkpoint(tmp_path / "checkpoint.pt")
   with pytest.raises(ValueError, match=r"another reference of its motion .*--init_from="):
     train.train(tiny_ppo, str(tmp_path), tiny_run(512, resume=True))
 
