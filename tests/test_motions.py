@@ -570,7 +570,9 @@ def test_shipped_clips_match_the_generator(name):
         shipped.samples[key], generated.samples[key], atol=1e-7, err_msg=f"{path}: {key}"
       )
   assert checkpoint.motion_hash(read) == checkpoint.motion_hash(built)
-  np.testing.assert_array_equal(read.speed_range, built.speed_range)
+  # The range is factors of the mean speed, a sum over the samples whose last bits depend on
+  # numpy's summation order (1e-12 apart between numpy releases).
+  np.testing.assert_allclose(read.speed_range, built.speed_range, rtol=1e-9)
 
 
 def test_a_motion_s_own_speed_range_is_its_directive_range_and_survives_its_clip(tmp_path):
