@@ -475,8 +475,10 @@ def test_shipped_clips_match_the_generator(name):
   assert os.path.getsize(path) <= 200 * 1024
   shipped, generated = clip.load_clip(path), motions.get(name)
   assert shipped.character == "biped" and shipped.period == generated.period
+  # 1e-7 as the quadruped's: the joint velocities are central differences of the inverse
+  # kinematics, 2e-9 apart between numpy releases.
   for key in clip.ARRAY_KEYS:
-    np.testing.assert_allclose(shipped.samples[key], generated.samples[key], atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(shipped.samples[key], generated.samples[key], atol=1e-7, err_msg=key)
 
 
 def test_gait_parameters_refuse_nonsense():
