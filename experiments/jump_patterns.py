@@ -33,7 +33,7 @@ from scipy.optimize import least_squares
 from tqdm import tqdm
 
 from tmt_dmc import characters
-from tmt_dmc.motions import dynamics, gait, library
+from tmt_dmc.motions import balance, dynamics, gait, library
 
 FLAGS = flags.FLAGS
 flags.DEFINE_string("json_out", None, "Where to write every reference's figures.")
@@ -141,12 +141,11 @@ def leap_parameters(leap, com_offset=(0.0, 0.0), knots=60):
 
 def leap_gait(leap):
   """The leap's `Gait`, its footholds placed against the centre of mass's mean offset."""
-  from tmt_dmc.motions import balance
-
   params, _, _ = leap_parameters(leap)
   first = gait.Gait(params)
-  mean = balance.centre_of_mass_offsets("quadruped", first.joint_angles(np.arange(200) / 200))
-  params, error, share = leap_parameters(leap, com_offset=(mean.mean(0)[0], mean.mean(0)[2]))
+  offsets = balance.centre_of_mass_offsets("quadruped", first.joint_angles(np.arange(200) / 200))
+  mean = offsets.mean(axis=0)
+  params, error, share = leap_parameters(leap, com_offset=(mean[0], mean[2]))
   return gait.Gait(params), {"solve_error": error, "hind_share": float(share)}
 
 

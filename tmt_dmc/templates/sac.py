@@ -266,10 +266,9 @@ def train(config, run_dir, run=None):
   actor, critic, normalizer = make_networks(config, character.num_joints)
   path = os.path.join(run_dir, "checkpoint.pt")
   saved = _check_resumable(config, path) if run.resume else None
-  if saved is not None:
-    checkpoint.check_same_reference(saved, checkpoint.motion_hash(motion), path)
   state = {"frames": 0, "iteration": 0, "wall_seconds": 0.0}
   if saved is not None:
+    checkpoint.check_same_reference(saved, checkpoint.motion_hash(motion), path)
     actor.load_state_dict(saved["actor"])  # the fixed observation statistics included
     state.update(
       frames=saved["metadata"]["samples"],
