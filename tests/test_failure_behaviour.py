@@ -186,6 +186,7 @@ def fill(argv, files, tmp_path):
 
 TE = "tmt_dmc.templates.evaluate"
 TR = "tmt_dmc.templates.train"
+RC = "tmt_dmc.templates.record"
 TB = "tmt_dmc.tensor.build"
 TX = "tmt_dmc.tensor.build --extend"  # the same program, growing a tensor
 TV = "tmt_dmc.tensor.evaluate"
@@ -216,6 +217,7 @@ BASE = {
   PT: ["--vocab=trot,canter", "--out={tmp}/plots"],
   BT: ["--num_worlds=4", "--steps_per_batch=4", "--minibatch=16", "--epochs=1", "--threads=1"]
   + ["--seconds=1", "--limit_seconds=0.1"],
+  RC: ["--worlds=1", "--seconds=0.25", "--warmup=0", "--bins=8"],
 }
 USAGE = [
   # templates.evaluate: every float flag finite and in range, counts >= 1 (defects 6, 13, 14)
@@ -279,6 +281,22 @@ USAGE = [
   (TR, ["--resume", "--overwrite"], r"--resume continues .* --overwrite replaces it: not both"),
   (TR, ["--run_dir={run}"], r"--run_dir=.*run already holds a run .*--resume.*--overwrite"),
   (TR, ["--init_from={garbage}"], r"--init_from: .*garbage\.pt is not a readable"),
+  (
+    TR,
+    ["--motion=pace", "--init_from={run}/checkpoint.pt"],
+    r"--init_from: .*checkpoint\.pt is a 'trot' template, not 'pace'; pass --init_from_other",
+  ),
+  # templates.record: its clip path, an existing clip, a taken name, an unknown template
+  (RC, ["--checkpoint=trot", "--out={tmp}/trot.txt"], r"--out must be a \.npz clip path"),
+  (RC, ["--checkpoint=trot", "--out={tiny}"], r"--out .*tiny_tc\.npz exists; pass --overwrite"),
+  (RC, ["--checkpoint=trot", "--out={tmp}/x.npz", "--name=canter"], r"'canter' is a registered"),
+  (
+    RC,
+    ["--checkpoint=nosuch", "--out={tmp}/x.npz"],
+    r"--checkpoint/--speeds/--speed_range: unknown",
+  ),
+  (RC, ["--checkpoint=trot", "--out={tmp}/x.npz", "--speeds=fast"], r"--checkpoint/--speeds"),
+  (RC, ["--checkpoint=trot", "--out={tmp}/x.npz", "--speed_range=1"], r"speed_range must be two"),
   (TR, ["--init_from={nan}"], r"--init_from: .*nan\.pt: weights that are not finite"),
   (TR, ["--init_from={flipped}"], r"--init_from: .*flipped\.pt: .*the file is corrupt"),
   # tensor.build: counts, vocabulary, where it writes (defects 3, 13)

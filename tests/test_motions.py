@@ -634,7 +634,11 @@ def with_nan(key):
     ({"phase": np.arange(240) / 240 + 0.001}, "phase.*start at 0"),
     ({"root_height": with_nan("root_height")}, "root_height.*non-finite"),
     ({"joint_velocities": with_nan("joint_velocities")}, "joint_velocities.*non-finite"),
-    ({"format_version": np.array(3)}, "format_version must be one of"),
+    ({"format_version": np.array(4)}, "format_version must be one of"),
+    (
+      {"format_version": np.array(3), "character": np.array("quadruped")},
+      "version-3 clip .a stride family. needs 'stride_speeds'",
+    ),
     ({"format_version": np.array(2)}, "version-2 clip needs the scalar .character."),
     ({"format_version": np.array(2), "character": np.array("robot")}, "registered character"),
     ({"period": np.array(-1.0)}, "period"),

@@ -31,6 +31,12 @@ Optional:
 
   speed_range     (2,)    the speed directive's (low, high), m/s, holding the mean speed
                           (default: 0.75 and 1.25 times the mean speed; `Motion.speed_range`).
+  stride_speeds   (C,)    a stride family (format version 3): C >= 2 cycles of one gait at
+                          these increasing mean speeds, one period and one footfall schedule,
+                          blended by the speed directive (`StrideScaledMotion`). Every array
+                          above but `phase` and `foot_contacts` then has a leading axis of C;
+                          `nominal_speed` (scalar, one of `stride_speeds`) names the cycle a
+                          query without a speed gets.
 
 The heading frame is the world translated with the root's ground point and turned with
 its yaw. Every array must be finite. Other keys are ignored. The root's travel is not
@@ -45,12 +51,15 @@ import os
 import numpy as np
 
 from tmt_dmc import characters, utils
-from tmt_dmc.motions.motion import FIELDS, Motion, check_speed_range
+from tmt_dmc.motions.motion import FIELDS, Motion, StrideScaledMotion, check_speed_range
 
 FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+STRIDE_FAMILY_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 CLIPS_DIR = os.path.join(os.path.dirname(__file__), "clips")
 ARRAY_KEYS = ("phase",) + tuple(FIELDS)
+# What every cycle of a stride family shares (stored once).
+_SHARED_BY_STRIDES = ("phase", "foot_contacts")
 SCALAR_KEYS = ("name", "period", "format_version")
 
 
@@ -67,9 +76,17 @@ def clip_arrays(motion):
   if not isinstance(motion, Motion):
     raise TypeError(f"a clip needs a Motion; got {type(motion).__name__}")
   arrays = {key: np.asarray(motion.samples[key]) for key in ARRAY_KEYS}
+  version = FORMAT_VERSION
+  if isinstance(motion, StrideScaledMotion):
+    version = STRIDE_FAMILY_VERSION
+    for key in ARRAY_KEYS:
+      if key not in _SHARED_BY_STRIDES:
+        arrays[key] = np.stack([np.asarray(cycle.samples[key]) for cycle in motion.cycles])
+    arrays["stride_speeds"] = np.array(motion.speeds, dtype=np.float64)
+    arrays["nominal_speed"] = np.array(motion.speed, dtype=np.float64)
   arrays["name"] = np.array(motion.name)
   arrays["period"] = np.array(motion.period, dtype=np.float64)
-  arrays["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+  arrays["format_version"] = np.array(version, dtype=np.int64)
   arrays["character"] = np.array(motion.character)
   if not np.allclose(motion.speed_range, check_speed_range(None, motion.speed, motion.name)):
     arrays["speed_range"] = np.array(motion.speed_range)
@@ -146,6 +163,42 @@ def motion_from_arrays(arrays, path):
   speed_range = arrays.get("speed_range")
   if speed_range is not None and not np.issubdtype(np.asarray(speed_range).dtype, np.number):
     raise ValueError(f"{path}: 'speed_range' must be two speeds in m/s; got {speed_range!r}")
+  if int(version) == STRIDE_FAMILY_VERSION:
+    return _stride_family(arrays, samples, (name, float(period), path, character, speed_range))
   return Motion(
     name, float(period), samples, where=path, character=character, speed_range=speed_range
   )
+
+
+def _stride_family(arrays, samples, about):
+  """The `StrideScaledMotion` of a version-3 clip's arrays (see the module docstring)."""
+  name, period, path, character, speed_range = about
+  for key in ("stride_speeds", "nominal_speed"):
+    if key not in arrays:
+      raise ValueError(f"{path}: a version-3 clip (a stride family) needs {key!r}")
+  speeds = np.asarray(arrays["stride_speeds"], dtype=np.float64)
+  if speeds.ndim != 1 or len(speeds) < 2:
+    raise ValueError(f"{path}: 'stride_speeds' must be (C,) speeds, C >= 2; got {speeds.shape}")
+  cycles = []
+  for k in range(len(speeds)):
+    cycle = {}
+    for key in ARRAY_KEYS:
+      value = np.asarray(samples[key])
+      if key not in _SHARED_BY_STRIDES:
+        if value.ndim < 1 or value.shape[0] != len(speeds):
+          raise ValueError(
+            f"{path}: {key!r} needs a leading axis of {len(speeds)} (one per stride speed); "
+            f"got shape {value.shape}"
+          )
+        value = value[k]
+      cycle[key] = value
+    where = f"{path} (stride {k}, {speeds[k]:.3f} m/s)"
+    cycles.append(Motion(name, period, cycle, where=where, character=character))
+  for cycle, speed in zip(cycles, speeds, strict=True):
+    if abs(cycle.speed - speed) > 1e-6:
+      raise ValueError(
+        f"{path}: stride {speed:.6f} m/s in 'stride_speeds', but its cycle's mean speed "
+        f"is {cycle.speed:.6f} m/s"
+      )
+  nominal = float(_scalar(arrays, "nominal_speed", path))
+  return StrideScaledMotion(cycles, nominal, speed_range=speed_range)

@@ -52,6 +52,13 @@ flags.DEFINE_string(
   "cumulative.",
 )
 flags.DEFINE_bool(
+  "init_from_other_motion",
+  False,
+  "Let --init_from be a template of another motion than --motion (a warm start across "
+  "motions, such as a template fine-tuned on its own recorded reference, "
+  "`templates.record`); the networks must still have this run's shapes.",
+)
+flags.DEFINE_bool(
   "ship", False, "Copy the final weights to tmt_dmc/templates/checkpoints/ (built-in motions)."
 )
 
@@ -63,9 +70,10 @@ def _init_payload():
   if path == "shipped":
     path = checkpoint.shipped_path(FLAGS.motion)
   payload = checkpoint.load(path)
-  if payload["config"].get("motion") != FLAGS.motion:
+  if payload["config"].get("motion") != FLAGS.motion and not FLAGS.init_from_other_motion:
     raise ValueError(
-      f"--init_from={path} is a {payload['config'].get('motion')!r} template, not {FLAGS.motion!r}"
+      f"--init_from={path} is a {payload['config'].get('motion')!r} template, not "
+      f"{FLAGS.motion!r}; pass --init_from_other_motion to start from it anyway"
     )
   return payload
 
