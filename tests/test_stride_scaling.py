@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tmt_dmc import motions
-from tmt_dmc.motions import gait
+from tmt_dmc.motions import clip, gait
 from tmt_dmc.sim import BatchedQuadrupedEnv, EnvConfig, rewards
 from tmt_dmc.sim import env as batched_env
 from tmt_dmc.templates import checkpoint
@@ -117,8 +117,52 @@ def test_bad_families_are_refused():
     motions.StrideScaledMotion(trot, 0.8)
   with pytest.raises(ValueError, match="name and period"):
     motions.StrideScaledMotion([trot[0], _cycle("pace", 1.0)], 1.0)
-  with pytest.raises(ValueError, match="same phases and footfalls"):
+  with pytest.raises(ValueError, match="same phases"):
     motions.StrideScaledMotion([trot[0], _cycle("trot", 1.0, samples=48)], 1.0)
+  # Footfalls of their own, but another count of stances: nothing to blend them by.
+  split = dict(trot[0].samples, foot_contacts=trot[0].samples["foot_contacts"].copy())
+  first = int(np.flatnonzero(split["foot_contacts"][:, 0])[0])
+  split["foot_contacts"][first + 5 : first + 8, 0] = False
+  split = motions.Motion("trot", trot[0].period, split, speed_range=trot[0].speed_range)
+  with pytest.raises(ValueError, match="as many stances per foot as the nominal one; foot 0"):
+    motions.StrideScaledMotion([split, trot[1]], 1.0)
+
+
+def _with_stances_shortened(cycle, samples):
+  """`cycle` with each stance lifting off `samples` earlier (its own footfalls)."""
+  contacts = cycle.samples["foot_contacts"].copy()
+  for _ in range(samples):  # drop the last sample of each stance
+    lifts = contacts & ~np.roll(contacts, -1, axis=0)
+    contacts &= ~lifts
+  arrays = dict(cycle.samples, foot_contacts=contacts)
+  return motions.Motion(cycle.name, cycle.period, arrays, speed_range=cycle.speed_range)
+
+
+def test_cycles_with_their_own_footfalls_blend_touchdown_and_lift_off(small, tmp_path):
+  fast = _with_stances_shortened(small.cycles[2], 8)  # 8 of 96 samples shorter
+  family = motions.StrideScaledMotion([small.cycles[0], small.cycles[1], fast], 1.0)
+  assert small.shared_footfalls and not family.shared_footfalls
+  fine = np.random.default_rng(0).random(5000)
+  for cycle in family.cycles:  # at each tabulated speed, exactly that cycle's
+    np.testing.assert_array_equal(
+      family.foot_contacts(fine, cycle.speed), cycle.foot_contacts(fine)
+    )
+  np.testing.assert_array_equal(family.foot_contacts(fine), small.foot_contacts(fine))
+  grid = np.arange(96000) / 96000  # duty to 1e-5
+  duty = [family.foot_contacts(grid, s).mean() for s in (1.0, 1.25, 1.5)]
+  np.testing.assert_allclose(duty, [duty[0], duty[0] - 4 / 96, duty[0] - 8 / 96], atol=1e-4)
+  np.testing.assert_array_equal(
+    family.state(PHASES, 1.25)["foot_contacts"], family.foot_contacts(PHASES, 1.25)
+  )
+  assert checkpoint.motion_hash(family) != checkpoint.motion_hash(small)
+  motions.save_clip(family, tmp_path / "family.npz")
+  loaded = clip.load_clip(tmp_path / "family.npz")
+  assert not loaded.shared_footfalls
+  assert checkpoint.motion_hash(loaded) == checkpoint.motion_hash(family)
+  # The reward's contact term and the fidelity reference follow the directive's speed.
+  down = family.foot_contacts(np.full(3, 0.3), np.array([1.0, 1.25, 1.5]))
+  match = rewards.contact_match(family, np.full(3, 0.3), down, np.array([1.0, 1.25, 1.5]))
+  np.testing.assert_array_equal(match, 1.0)
 
 
 def test_motion_hash_tells_a_scaled_motion_from_its_nominal_cycle(canter):

@@ -32,11 +32,12 @@ Optional:
   speed_range     (2,)    the speed directive's (low, high), m/s, holding the mean speed
                           (default: 0.75 and 1.25 times the mean speed; `Motion.speed_range`).
   stride_speeds   (C,)    a stride family (format version 3): C >= 2 cycles of one gait at
-                          these increasing mean speeds, one period and one footfall schedule,
-                          blended by the speed directive (`StrideScaledMotion`). Every array
-                          above but `phase` and `foot_contacts` then has a leading axis of C;
-                          `nominal_speed` (scalar, one of `stride_speeds`) names the cycle a
-                          query without a speed gets.
+                          these increasing mean speeds and one period, blended by the speed
+                          directive (`StrideScaledMotion`). Every array above but `phase`
+                          then has a leading axis of C; `foot_contacts` may instead be one
+                          (K, F) schedule that every cycle shares. `nominal_speed` (scalar,
+                          one of `stride_speeds`) names the cycle a query without a speed
+                          gets.
 
 The heading frame is the world translated with the root's ground point and turned with
 its yaw. Every array must be finite. Other keys are ignored. The root's travel is not
@@ -58,8 +59,8 @@ STRIDE_FAMILY_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 CLIPS_DIR = os.path.join(os.path.dirname(__file__), "clips")
 ARRAY_KEYS = ("phase",) + tuple(FIELDS)
-# What every cycle of a stride family shares (stored once).
-_SHARED_BY_STRIDES = ("phase", "foot_contacts")
+# What every cycle of a stride family shares (stored once); its footfalls too, if shared.
+_SHARED_BY_STRIDES = ("phase",)
 SCALAR_KEYS = ("name", "period", "format_version")
 
 
@@ -80,7 +81,8 @@ def clip_arrays(motion):
   if isinstance(motion, StrideScaledMotion):
     version = STRIDE_FAMILY_VERSION
     for key in ARRAY_KEYS:
-      if key not in _SHARED_BY_STRIDES:
+      shared = key == "foot_contacts" and motion.shared_footfalls
+      if key not in _SHARED_BY_STRIDES and not shared:
         arrays[key] = np.stack([np.asarray(cycle.samples[key]) for cycle in motion.cycles])
     arrays["stride_speeds"] = np.array(motion.speeds, dtype=np.float64)
     arrays["nominal_speed"] = np.array(motion.speed, dtype=np.float64)
@@ -184,7 +186,8 @@ def _stride_family(arrays, samples, about):
     cycle = {}
     for key in ARRAY_KEYS:
       value = np.asarray(samples[key])
-      if key not in _SHARED_BY_STRIDES:
+      shared = key == "foot_contacts" and value.ndim == 2
+      if key not in _SHARED_BY_STRIDES and not shared:
         if value.ndim < 1 or value.shape[0] != len(speeds):
           raise ValueError(
             f"{path}: {key!r} needs a leading axis of {len(speeds)} (one per stride speed); "

@@ -289,10 +289,15 @@ class Motion:
 class StrideScaledMotion(Motion):
   """A motion whose stride grows with the commanded speed, at one period.
 
-  It holds cycles of one gait tabulated at several mean speeds (same period, phases and
-  footfalls; only the stride differs) and answers a query at `speed` by blending the two
-  cycles around it linearly, the speed clipped to the tabulated range. Without `speed` it
-  is its nominal cycle, so code that knows no directive sees a plain `Motion`.
+  It holds cycles of one gait tabulated at several mean speeds (same period and phases;
+  the stride differs) and answers a query at `speed` by blending the two cycles around it
+  linearly, the speed clipped to the tabulated range. Without `speed` it is its nominal
+  cycle, so code that knows no directive sees a plain `Motion`.
+
+  The cycles may share one footfall schedule (a generated family) or have each its own,
+  with as many stances per foot in every cycle (a recorded one, `templates.recording`: a
+  gait's stances shorten as it speeds up). Then each stance's touchdown and lift-off
+  phases blend with the speed like the rest (`shared_footfalls` is False).
 
   Why: with one cycle, a template asked to run faster than the cycle's speed must take
   longer strides than its reference's, and the pose and end-effector terms of the
@@ -321,11 +326,8 @@ class StrideScaledMotion(Motion):
         raise ValueError(f"{where}: every cycle needs the character {base.character!r}")
       if cycle.name != base.name or abs(cycle.period - base.period) > 1e-12:
         raise ValueError(f"{where}: every cycle needs its name and period {base.period} s")
-      same_phases = np.array_equal(cycle.samples["phase"], base.samples["phase"])
-      if not same_phases or not np.array_equal(
-        cycle.samples["foot_contacts"], base.samples["foot_contacts"]
-      ):
-        raise ValueError(f"{where}: every cycle needs the same phases and footfalls")
+      if not np.array_equal(cycle.samples["phase"], base.samples["phase"]):
+        raise ValueError(f"{where}: every cycle needs the same phases")
     super().__init__(
       base.name,
       base.period,
@@ -337,6 +339,11 @@ class StrideScaledMotion(Motion):
     self.cycles = tuple(cycles)
     self.speeds = speeds
     self.speeds.setflags(write=False)
+    self.shared_footfalls = all(
+      np.array_equal(cycle.samples["foot_contacts"], base.samples["foot_contacts"])
+      for cycle in cycles
+    )
+    self._stances = None if self.shared_footfalls else _stance_windows(self.cycles, nominal, where)
 
   def __repr__(self):
     return (
@@ -375,6 +382,17 @@ class StrideScaledMotion(Motion):
     values = [cycle._interpolate(key, phase) for cycle in self.cycles]
     return self._blend(values, weights)
 
+  def foot_contacts(self, phase, speed=None):
+    """(..., F) stance flags at `speed`: the nominal cycle's without a speed or where the
+    cycles share their footfalls, else each stance's blended touchdown and lift-off."""
+    if speed is None or self._stances is None:
+      return super().foot_contacts(phase)
+    phase = check_phase(phase)
+    weights = self._weights(phase.shape, speed)
+    windows = np.einsum("c...,cfrk->...frk", weights, self._stances)  # (..., F, R, 2)
+    since = (phase[..., None, None] - windows[..., 0]) % 1.0
+    return np.any(since < windows[..., 1] - windows[..., 0], axis=-1)
+
   def root_position(self, phase, speed=None):
     if speed is None:
       return super().root_position(phase)
@@ -390,9 +408,62 @@ class StrideScaledMotion(Motion):
     states = [cycle.state(phase) for cycle in self.cycles]
     out = {}
     for key in states[0]:
-      if key == "foot_contacts":  # the same in every cycle
-        out[key] = states[0][key]
+      if key == "foot_contacts":
+        out[key] = self.foot_contacts(phase, speed)
         continue
       out[key] = self._blend([state[key] for state in states], weights)
     out["root_orientation"] /= np.linalg.norm(out["root_orientation"], axis=-1, keepdims=True)
     return out
+
+
+def _stance_runs(contacts, phases):
+  """[(touchdown, lift-off)] phases of each circular run of True in `contacts` (K,),
+  sampled at `phases` (K,): the midpoints between samples, where the nearest-sample
+  lookup of `Motion.foot_contacts` changes; unwrapped, lift-off after touchdown."""
+  count = len(contacts)
+  if contacts.all():
+    return [(0.0, 1.0)]
+
+  def at(i):  # the phase of sample i, counted on past the cycle's ends
+    return phases[i % count] + i // count
+
+  runs = []
+  for k in range(count):
+    if contacts[k] and not contacts[k - 1]:
+      end = k
+      while contacts[end % count]:
+        end += 1
+      runs.append((0.5 * (at(k - 1) + at(k)), 0.5 * (at(end - 1) + at(end))))
+  return runs
+
+
+def _stance_windows(cycles, nominal, where):
+  """(C, F, R, 2) touchdown and lift-off phases of each cycle's stances, matched to the
+  nominal cycle's by the nearest middle and unwrapped near them, for blending."""
+  phases = cycles[nominal].samples["phase"]
+  runs = [
+    [_stance_runs(np.asarray(column), phases) for column in c.samples["foot_contacts"].T]
+    for c in cycles
+  ]
+  feet = len(runs[nominal])
+  most = max(len(runs[nominal][f]) for f in range(feet))
+  windows = np.zeros((len(cycles), feet, most, 2))
+  for f in range(feet):
+    reference = runs[nominal][f]
+    for c, cycle_runs in enumerate(runs):
+      if len(cycle_runs[f]) != len(reference):
+        raise ValueError(
+          f"{where}: every cycle needs as many stances per foot as the nominal one; foot "
+          f"{f} has {len(cycle_runs[f])} at {cycles[c].speed:.3f} m/s, {len(reference)} at "
+          "the nominal speed"
+        )
+      for r, (down, lift) in enumerate(reference):
+        middle = 0.5 * (down + lift)
+        middles = np.array([0.5 * (start + end) for start, end in cycle_runs[f]])
+        nearest = int(np.argmin(np.abs((middles - middle + 0.5) % 1.0 - 0.5)))
+        start, end = cycle_runs[f][nearest]
+        shift = np.round(middle - middles[nearest])  # whole cycles, to lie near the nominal's
+        windows[c, f, r] = (start + shift, end + shift)
+    # Feet with fewer stances than the most: empty windows (never down).
+    windows[:, f, len(reference) :] = (0.0, 0.0)
+  return windows

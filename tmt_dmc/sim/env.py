@@ -447,7 +447,7 @@ class BatchedQuadrupedEnv(EnvBase):
     reward = rewards.imitation_reward(self)
     if self.contact_weight > 0.0:
       feet_down = np.any(sensors[:, :, self.index.foot_touch] > 0.0, axis=1)
-      match = rewards.contact_match(self.motion, self.phase, feet_down)
+      match = rewards.contact_match(self.motion, self.phase, feet_down, self.directive[:, 0])
       reward = (1.0 - self.contact_weight) * reward + self.contact_weight * match
     if self.slip_weight > 0.0:
       reward = self._mix_slip(reward, sensors)
@@ -490,7 +490,7 @@ class BatchedQuadrupedEnv(EnvBase):
     if self._previous_feet is None:
       self._previous_feet = feet
     touching = np.any(sensors[:, :, self.index.foot_touch] > 0.0, axis=1)
-    stance = touching & self.motion.foot_contacts(self.phase)
+    stance = touching & self.motion.foot_contacts(self.phase, self.directive[:, 0])
     term = rewards.stance_slip_term(self._previous_feet, feet, stance, self.control_timestep)
     self._previous_feet = feet
     return (1.0 - self.slip_weight) * reward + self.slip_weight * term

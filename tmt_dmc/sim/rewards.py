@@ -140,9 +140,11 @@ def imitation_terms(motion, phase, directive, root_qpos, root_qvel, joint_qpos, 
   return {name: np.exp(-SCALES[name] * error) for name, error in errors.items()}
 
 
-def contact_match(motion, phase, feet_down):
-  """(N,) fraction of the feet whose ground contact agrees with the reference's."""
-  return np.mean(np.asarray(feet_down, dtype=bool) == motion.foot_contacts(phase), axis=-1)
+def contact_match(motion, phase, feet_down, speed=None):
+  """(N,) fraction of the feet whose ground contact agrees with the reference's (at the
+  directive's `speed`, for a stride family whose footfalls change with it)."""
+  reference = motion.foot_contacts(phase, speed)
+  return np.mean(np.asarray(feet_down, dtype=bool) == reference, axis=-1)
 
 
 def imitation_reward(env):

@@ -40,8 +40,9 @@ def check_same_reference(saved, expected_hash, path):
 def motion_hash(motion):
   """A content hash of a motion's reference (its densely sampled joint angles and root).
 
-  A stride-scaled motion's hash covers every tabulated stride, so a template trained on
-  one cycle does not pass for one trained on strides that scale with speed.
+  A stride-scaled motion's hash covers every tabulated stride (and their footfalls, where
+  they differ), so a template trained on one cycle does not pass for one trained on
+  strides that scale with speed.
   """
   phases = np.linspace(0.0, 1.0, 97, endpoint=False)
   digest = hashlib.sha256()
@@ -53,6 +54,8 @@ def motion_hash(motion):
   ]
   for speed in getattr(motion, "speeds", ()):
     arrays += [np.asarray([speed]), motion.joint_angles(phases, speed)]
+    if not motion.shared_footfalls:  # (families that share theirs keep their hashes)
+      arrays.append(motion.foot_contacts(phases, speed).astype(np.float64))
   for array in arrays:
     # + 0.0 turns -0.0 into 0.0: an angle that is zero up to rounding noise (the last
     # bits of sin and cos differ between CPUs) must not change the hash by its sign.

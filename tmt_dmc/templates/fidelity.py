@@ -351,7 +351,7 @@ def _rollout(template, speeds, worlds, seconds, warmup, seed):
       new_pose = poses(sim.physics.state) if step >= skip - 1 else None
       if step >= skip:
         contacts.append(result["contacts"])
-        reference.append(motion.foot_contacts(sim.phase))
+        reference.append(motion.foot_contacts(sim.phase, sim.directive[:, 0]))
         moved.append(poses.contact_point_motion(pose, new_pose))
         heights.append(new_pose[0][..., 2] - poses.radius)
       pose = new_pose

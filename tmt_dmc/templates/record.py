@@ -35,6 +35,9 @@ flags.DEFINE_integer("bins", recording.DEFAULT_BINS, "Phase samples of the recor
 flags.DEFINE_float("smoothing", recording.DEFAULT_SMOOTHING, "Gaussian width over phase, bins.")
 flags.DEFINE_integer("seed", 0, "Seed of the worlds' phases.")
 flags.DEFINE_bool("overwrite", False, "Replace an existing clip at --out.")
+flags.DEFINE_bool(
+  "shared_footfalls", False, "Give every speed's cycle the nominal speed's footfalls."
+)
 flags.mark_flags_as_required(["checkpoint", "out"])
 
 
@@ -87,6 +90,7 @@ def main(argv):
     smoothing=FLAGS.smoothing,
     name=name,
     speed_range=speed_range,
+    shared_footfalls=FLAGS.shared_footfalls,
   )
   os.makedirs(os.path.dirname(os.path.abspath(FLAGS.out)), exist_ok=True)
   motions.save_clip(motion, FLAGS.out)

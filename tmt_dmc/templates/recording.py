@@ -16,8 +16,10 @@ the heading frame, and the feet's centres in the heading frame. A foot is in sta
 bin where its touch sensor read contact in most of the steps there, and through gaps of up
 to `SHORTEST_GAP` of the cycle between two stances (a foot unloading in the ground). Each cycle's forward
 velocity is shifted by a constant so that its mean is the directive's speed (the
-template's speed error, reported), as a stride family asks of its cycles; every cycle takes
-the nominal speed's footfall schedule, which a family shares.
+template's speed error, reported), as a stride family asks of its cycles. Each cycle keeps
+its own footfalls (a gait's stances shorten as it speeds up; the family blends each
+stance's touchdown and lift-off with the speed), or with `shared_footfalls` takes the
+nominal speed's.
 """
 
 import numpy as np
@@ -224,6 +226,7 @@ def record(
   smoothing=DEFAULT_SMOOTHING,
   name=None,
   speed_range=None,
+  shared_footfalls=False,
 ):
   """A reference recorded from `template` (see the module docstring).
 
@@ -238,6 +241,8 @@ def record(
     name: the recorded motion's name (default the template's motion's).
     speed_range: the recorded motion's speed directive range, (low, high) m/s; default
       its template's (a narrower one for speeds the template does not hold).
+    shared_footfalls: give every cycle the nominal speed's footfalls, rather than each
+      its own (whose stances' touchdowns and lift-offs then blend with the speed).
 
   Returns:
     (motion, figures): the recorded `Motion` (a `StrideScaledMotion` for several speeds)
@@ -255,10 +260,12 @@ def record(
     _recorded(template, speed, int(worlds), seconds, warmup, seed, int(bins), smoothing)
     for speed in speeds
   ]
-  contacts = _stance_schedule(recorded[nominal][1], int(SHORTEST_GAP * bins))
+  schedules = [_stance_schedule(share, int(SHORTEST_GAP * bins)) for _, share, _ in recorded]
+  if shared_footfalls:
+    schedules = [schedules[nominal]] * len(schedules)
   cycles = [
     _cycle(template, speed, means, contacts, name)
-    for speed, (means, _, _) in zip(speeds, recorded, strict=True)
+    for speed, (means, _, _), contacts in zip(speeds, recorded, schedules, strict=True)
   ]
   figures = [entry[2] for entry in recorded]
   if len(cycles) == 1:

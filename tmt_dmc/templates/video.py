@@ -82,7 +82,7 @@ def footfall_diagram(path, episode, motion, cycles=4):
   count = min(len(episode["contacts"]), max(1, round(cycles * motion.period / dt)))
   start = len(episode["contacts"]) - count
   time = np.arange(count) * dt
-  reference = motion.foot_contacts(episode["phases"][start:])
+  reference = motion.foot_contacts(episode["phases"][start:], episode["directive"][0])
   feet = characters.get(motion.character).feet
   figure, axes = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True)
   for ax, data, title in (

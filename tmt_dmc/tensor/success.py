@@ -250,7 +250,7 @@ def _watch(worlds, controller, destination, steps):
     speed_by_step[step, arrived] = worlds.directive[arrived, 0]
     contacts[step] = result["contacts"]
     for _, motion, group in worlds.groups():
-      reference[step, group] = motion.foot_contacts(worlds.phase[group])
+      reference[step, group] = motion.foot_contacts(worlds.phase[group], worlds.directive[group, 0])
   return {
     "alive": alive,
     "pose_error": pose_error,

@@ -218,7 +218,7 @@ def _own_cycle(worlds, templates, motion, steps, settle):
     if step >= settle:
       total += result["effort"]
       errors.append(result["pose_error"])
-      reference = motion.foot_contacts(worlds.phase)
+      reference = motion.foot_contacts(worlds.phase, worlds.directive[:, 0])
       agreements.append((result["contacts"] == reference).mean(axis=-1))
   return total, alive, np.stack(errors, axis=1), np.stack(agreements, axis=1)
 
@@ -323,7 +323,9 @@ def _watch_destination(worlds, templates, horizon, diverged):
     pose_error[step] = np.where(alive, result["pose_error"], np.inf)
     contacts[step] = result["contacts"]
     for _, motion, chosen in worlds.groups():
-      reference_contacts[step, chosen] = motion.foot_contacts(worlds.phase[chosen])
+      reference_contacts[step, chosen] = motion.foot_contacts(
+        worlds.phase[chosen], worlds.directive[chosen, 0]
+      )
     effort[step] = result["effort"]
     control_reward[step] = result["control_reward"]
   return {
