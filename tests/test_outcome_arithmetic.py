@@ -23,7 +23,8 @@ class _Motion:
   def __init__(self, name, period):
     self.name, self.period = name, period
 
-  def foot_contacts(self, phase):
+  def foot_contacts(self, phase, speed=None):
+    del speed  # one schedule at every speed, as a `Motion`'s
     return np.ones((len(np.atleast_1d(phase)), 4), dtype=bool)
 
 
