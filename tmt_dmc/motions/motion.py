@@ -464,6 +464,5 @@ def _stance_windows(cycles, nominal, where):
         start, end = cycle_runs[f][nearest]
         shift = np.round(middle - middles[nearest])  # whole cycles, to lie near the nominal's
         windows[c, f, r] = (start + shift, end + shift)
-    # Feet with fewer stances than the most: empty windows (never down).
-    windows[:, f, len(reference) :] = (0.0, 0.0)
+  # Feet with fewer stances than the most keep empty (0, 0) windows: never down.
   return windows

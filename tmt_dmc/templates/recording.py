@@ -27,6 +27,7 @@ import numpy as np
 from tmt_dmc import characters
 from tmt_dmc.motions import Motion, StrideScaledMotion
 from tmt_dmc.motions.motion import check_speed_range
+from tmt_dmc.sim import env as sim_env
 from tmt_dmc.sim import observations
 from tmt_dmc.templates import fidelity
 
@@ -44,21 +45,6 @@ def _heading_quaternion(quat):
   return np.stack([np.cos(yaw / 2), zero, zero, np.sin(yaw / 2)], axis=-1)
 
 
-def _quat_conjugate_multiply(a, b):
-  """conj(a) * b for (N, 4) wxyz quaternions: b in the frame of a."""
-  aw, ax, ay, az = np.moveaxis(a, -1, 0)
-  bw, bx, by, bz = np.moveaxis(b, -1, 0)
-  return np.stack(
-    [
-      aw * bw + ax * bx + ay * by + az * bz,
-      aw * bx - ax * bw - ay * bz + az * by,
-      aw * by + ax * bz - ay * bw - az * bx,
-      aw * bz - ax * by + ay * bx - az * bw,
-    ],
-    axis=-1,
-  )
-
-
 def reference_fields(qpos, qvel, foot_centres, index):
   """The clip fields (heading frame, see `tmt_dmc.motions.clip`) of (N,) physics states:
   {field: (N, ...)} from qpos (N, nq), qvel (N, nv) and foot centres (N, F, 3)."""
@@ -73,7 +59,7 @@ def reference_fields(qpos, qvel, foot_centres, index):
     "joint_angles": qpos[:, index.joint_qpos],
     "joint_velocities": qvel[:, index.joint_qvel],
     "root_height": root[:, 2],
-    "root_orientation": _quat_conjugate_multiply(heading, quat),
+    "root_orientation": sim_env._quat_multiply(heading * [1.0, -1.0, -1.0, -1.0], quat),
     "root_velocity": observations.quat_rotate_inverse(heading, velocity[:, :3]),
     "root_angular_velocity": observations.quat_rotate_inverse(heading, angular_world),
     "foot_positions": observations.quat_rotate_inverse(rotate, feet),
@@ -109,7 +95,7 @@ def phase_bin_means(phase, values, bins, smoothing=DEFAULT_SMOOTHING):
 def _rollout(template, speed, worlds, seconds, warmup, seed):
   """Unpushed worlds at forward `speed` from random reference phases: per measured control
   step the phases, clip fields and touch contacts of the worlds still up at the end, and
-  the mean forward speed they ran at."""
+  the share of worlds that stayed up."""
   from tmt_dmc.sim.switching import SwitchingWorlds
 
   sim = SwitchingWorlds((template.motion,), worlds, seed=seed, action_scale=template.action_scale)
@@ -142,24 +128,15 @@ def _stance_schedule(contact_share, shortest_gap):
   through a gap of up to `shortest_gap` bins between two stances (a foot that unloads for
   a step in the ground; a reference asks for whole stances)."""
   down = contact_share > 0.5
-  bins = len(down)
   for foot in range(down.shape[1]):
     column = down[:, foot]
     if column.all() or not column.any():
       continue
     start = int(np.flatnonzero(column)[0])  # a stance's bin: runs read from there round
     rolled = np.roll(column, -start)
-    k = 0
-    while k < bins:
-      if rolled[k]:
-        k += 1
-        continue
-      end = k
-      while end < bins and not rolled[end]:
-        end += 1
-      if end - k <= shortest_gap:
-        rolled[k:end] = True
-      k = end
+    for gap_start, gap_end in zip(*fidelity._runs(~rolled), strict=True):
+      if gap_end - gap_start <= shortest_gap:
+        rolled[gap_start:gap_end] = True
     down[:, foot] = np.roll(rolled, start)
   return down
 
