@@ -61,16 +61,23 @@ record() {  # record OUT.txt python -m module flags...
 for stage in $STAGES; do
   case $stage in
   templates)
-    for m in ${MOTIONS:-trot canter jump pace stand sit}; do
+    mkdir -p "$R/templates/seed1"
+    for m in ${MOTIONS:-trot canter jump pace stand sit walk pronk}; do
       record "$R/templates/$m.txt" python -m tmt_dmc.templates.evaluate --motion=$m --episodes=100 \
         --seed=0 --push_dv=0.5 --json_out=$R/templates/$m.json --video_out=$R/templates/$m.mp4
+      # A second seed of the same protocol (pushes, starts, fidelity worlds), no video.
+      record "$R/templates/seed1/$m.txt" python -m tmt_dmc.templates.evaluate --motion=$m \
+        --episodes=100 --seed=1 --push_dv=0.5 --json_out=$R/templates/seed1/$m.json
     done
     if [[ " ${MOTIONS:-jump} " == *" jump "* ]]; then
       record "$R/templates/jump_leap.txt" python -m benchmarks.jump_leap \
         --json_out=$R/templates/jump_leap.json
     fi
-    record "$R/templates/summary.txt" python -m benchmarks.templates --from_results=$R/templates \
-      --json_out=$R/templates/summary.json
+    for dir_seed in templates:0 templates/seed1:1; do
+      dir=${dir_seed%%:*}
+      record "$R/$dir/summary.txt" python -m benchmarks.templates --from_results=$R/$dir \
+        --seed=${dir_seed#*:} --json_out=$R/$dir/summary.json --fidelity_md=$R/$dir/fidelity.md
+    done
     ;;
   tensor)
     pairs=""

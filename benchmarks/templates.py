@@ -15,7 +15,7 @@ import torch
 from absl import app, flags
 
 from tmt_dmc import motions
-from tmt_dmc.templates import checkpoint, controller, robustness
+from tmt_dmc.templates import checkpoint, controller, fidelity, robustness
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("templates", list(motions.MOTIONS), "Motions to report.")
@@ -28,6 +28,11 @@ flags.DEFINE_string("json_out", None, "JSON output; a .md table is written besid
 flags.DEFINE_string(
   "from_results", None, "Read each template's evaluation from <dir>/<motion>.json instead."
 )
+flags.DEFINE_string(
+  "fidelity_md",
+  None,
+  "Also write the evaluations' fidelity table (fidelity.summary_markdown) here.",
+)
 
 BARS = {
   "alive_rate": (">=", 0.98),
@@ -38,6 +43,18 @@ BARS = {
 # Samples per hour stay in the JSON without a bar: an absolute rate on this machine moves
 # from day to day; the throughput bars are ratios to the physics limit
 # (`benchmarks.throughput`).
+
+
+FIDELITY_HEAD = """# Template fidelity: do the templates move like their references?
+
+Unpushed worlds (16 per directive, 4 s measured after a 1 s warm-up, seed {seed}), at the
+nominal directive and at the low, nominal and high forward speed of the directive range
+(no turn); metrics and bars from `tmt_dmc/templates/fidelity.py` (issue 31), per foot in
+the `fidelity` entry of each `<motion>.json` beside this table (`templates.evaluate`, written by
+`bash benchmarks/rerun_figures.sh templates`). Per motion the nominal directive's figures
+and the worst over the range; ✗ marks a figure that misses its bar.
+
+"""
 
 
 def meets(name, value):
@@ -82,6 +99,7 @@ def report(
       row["speed_error"] = result["speed_error"] if template.motion.speed > 0 else None
       row["footfalls"] = result["footfalls"]
       row["reference_footfalls"] = result["reference_footfalls"]
+      row["fidelity"] = result.get("fidelity")
     row["bars"] = {k: meets(k, row.get(k)) for k in BARS}
     rows[name] = row
   return rows
@@ -90,12 +108,12 @@ def report(
 def markdown(rows):
   head = (
     "| motion | alive | recovery | recovery, every step | pose err (rad) | speed err (m/s) "
-    "| train min |"
+    "| train min | fidelity bars met |"
   )
-  lines = [head, "|" + "---|" * 7]
+  lines = [head, "|" + "---|" * 8]
   for name, row in rows.items():
     if not row["shipped"]:
-      lines.append(f"| {name} | not trained yet | | | | | |")
+      lines.append(f"| {name} | not trained yet | | | | | | |")
       continue
 
     def cell(key, fmt, row=row):
@@ -109,15 +127,29 @@ def markdown(rows):
       f"| {name} | {cell('alive_rate', '.3f')} | {cell('recovery_rate', '.3f')} | "
       f"{cell('recovery_rate_every_step', '.3f')} | "
       f"{cell('pose_error', '.3f')} | {cell('speed_error', '.3f')} | "
-      f"{cell('train_minutes', '.1f')} |"
+      f"{cell('train_minutes', '.1f')} | {fidelity_cell(row.get('fidelity'))} |"
     )
   bars = ", ".join(f"{k} {op} {b:g}" for k, (op, b) in BARS.items())
   lines.append(
     f"\nBars: {bars}. ✗ marks a figure that misses its bar. Recovery: the RMS joint error "
     "over some whole cycle within two cycles of a push below 0.2 rad; every step: each step "
-    "of that cycle below it (reported, no bar)."
+    "of that cycle below it (reported, no bar). Fidelity: of the six footfall bars "
+    "(`tmt_dmc/templates/fidelity.py`), those met by the worst directive of the range, "
+    "unpushed."
   )
   return "\n".join(lines)
+
+
+def fidelity_cell(measured):
+  """'k of 6' bars met by the worst of the range (with the missed ones), or n/a."""
+  if not measured:
+    return "n/a"
+  over = measured["worst_over_range"]["passes"] or measured["nominal"]
+  if not over:
+    return "fell"
+  missed = [name for name, met in over.items() if not met]
+  text = f"{len(over) - len(missed)} of {len(over)}"
+  return text + (f" ✗ ({', '.join(missed)})" if missed else "")
 
 
 def main(argv):
@@ -152,6 +184,10 @@ def main(argv):
       )
     with open(os.path.splitext(FLAGS.json_out)[0] + ".md", "w") as handle:
       handle.write(table + "\n")
+  if FLAGS.fidelity_md:
+    measured = {name: row["fidelity"] for name, row in rows.items() if row.get("fidelity")}
+    with open(FLAGS.fidelity_md, "w") as handle:
+      handle.write(FIDELITY_HEAD.format(seed=FLAGS.seed) + fidelity.summary_markdown(measured))
 
 
 if __name__ == "__main__":

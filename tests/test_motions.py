@@ -20,6 +20,8 @@ from tmt_dmc.walkers import quadruped
 from tmt_dmc.walkers.quadruped import FOOT_RADIUS, LEGS, Quadruped
 
 ALL = motions.MOTIONS
+# The built-ins whose tables are the generator's (the recorded ones are a template's cycles).
+GENERATED = tuple(m for m in ALL if m not in motions.RECORDED_MOTIONS)
 LOWER = np.tile([-0.863, -1.0, -2.818], 4)
 UPPER = np.tile([0.863, 2.6, -0.888], 4)
 # Phases for dense checks: fine enough to see every contact event of every motion.
@@ -188,7 +190,7 @@ def test_cycle_closes(name):
   np.testing.assert_allclose(motion.joint_angles(almost_one), motion.joint_angles(0.0), atol=1e-6)
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", GENERATED)
 def test_table_interpolates_the_generator(name):
   motion, cycle = motions.get(name), generator(name)
   phases = (np.arange(500) + 0.37) / 500
@@ -553,7 +555,7 @@ def test_save_load_round_trip_is_exact(tmp_path):
   assert os.listdir(tmp_path) == ["canter.npz"]
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", GENERATED)
 def test_shipped_clips_match_the_generator(name):
   """`motions.get` reads the built-ins from the shipped clips: they must be the generator's
   cycles (up to the last bits of finite differences, which differ between CPUs)."""

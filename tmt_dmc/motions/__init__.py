@@ -34,6 +34,7 @@ from tmt_dmc.motions.clip import (
 from tmt_dmc.motions.gait import Gait, GaitParameters, ballistic_knots
 from tmt_dmc.motions.library import (
   MOTIONS,
+  RECORDED_MOTIONS,
   SPEED_RANGE_FACTORS,
   STRIDE_SPEED_FACTORS,
   num_samples,
@@ -63,12 +64,18 @@ def builtin(name, generate=False):
   other stride), which hold the generator's samples bit for bit (a test keeps them in
   step; `python -m tmt_dmc.motions.export` rewrites them): a balanced reference takes
   seconds to generate and milliseconds to read. With `generate`, or where a clip is
-  missing, the generator builds them.
+  missing, the generator builds them. A motion of `RECORDED_MOTIONS` reads its recorded
+  stride family (`clips/<name>.npz`); with `generate`, the generator's cycles it was
+  recorded from.
 
   Raises:
-    ValueError: for a name not in `MOTIONS`, listing the built-ins.
+    ValueError: for a name not in `MOTIONS`, listing the built-ins; for a recorded clip
+      that is not the motion's stride family.
+    FileNotFoundError: for a recorded motion whose clip is missing.
   """
   params, own_range = parameters(name), speed_range(name)
+  if name in RECORDED_MOTIONS and not generate:
+    return _recorded(name)
   speeds = stride_speeds(name) or (params.speed,)
   cycles = [_builtin_cycle(params, speed, name, generate) for speed in speeds]
   if len(cycles) > 1:
@@ -79,6 +86,31 @@ def builtin(name, generate=False):
   return Motion(
     name, motion.period, motion.samples, character=motion.character, speed_range=own_range
   )
+
+
+def _recorded(name):
+  """The recorded stride family of a built-in of `RECORDED_MOTIONS`, checked against the
+  library's strides and range."""
+  path = clip_path(name)
+  if not os.path.exists(path):
+    raise FileNotFoundError(
+      f"no recorded reference of the built-in {name!r} at {path}; reinstall the package "
+      f"(its generator's cycles are motions.builtin({name!r}, generate=True))"
+    )
+  motion = load_clip(path)
+  expected = stride_speeds(name)
+  speeds = tuple(getattr(motion, "speeds", ()))
+  if (
+    motion.name != name
+    or len(speeds) != len(expected)
+    or any(abs(a - b) > 1e-6 for a, b in zip(speeds, expected, strict=False))
+  ):
+    raise ValueError(
+      f"{path}: expected the recorded stride family of {name!r} at "
+      f"{', '.join(f'{s:.3f}' for s in expected)} m/s; found {motion.name!r} at "
+      f"{', '.join(f'{s:.3f}' for s in speeds) or 'one cycle'}"
+    )
+  return motion
 
 
 def _builtin_cycle(params, speed, name, generate):
@@ -99,6 +131,7 @@ from tmt_dmc.motions import biped_gait  # noqa: E402, F401 - registers the biped
 __all__ = [
   "FORMAT_VERSION",
   "MOTIONS",
+  "RECORDED_MOTIONS",
   "Gait",
   "GaitParameters",
   "Motion",

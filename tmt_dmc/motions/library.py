@@ -273,6 +273,15 @@ _SAMPLES = {"jump": 480}
 STRIDE_SPEED_FACTORS = {"canter": (0.75, 1.0, 1.25), "jump": (0.75, 1.0, 1.25)}
 
 
+# Built-ins whose shipped reference is recorded from a trained template of the generator's
+# cycles (`python -m tmt_dmc.templates.record`), not generated: the generator's canter asks a
+# single foot for forces it cannot give, and every template trained on it flew half its
+# flight (docs/templates.md#a-reference-recorded-from-the-walker). The shipped clip
+# (`clips/<name>.npz`) is a stride family at `stride_speeds(name)`; the generator's cycles,
+# the ones its recording started from, stay as `builtin(name, generate=True)`.
+RECORDED_MOTIONS = ("canter",)
+
+
 # Motions whose speed directive spans other factors of their mean speed than the default
 # (`motion.DEFAULT_SPEED_FACTORS`, 0.75-1.25): a range the walker's joints can supply.
 SPEED_RANGE_FACTORS = {}
