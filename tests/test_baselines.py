@@ -115,13 +115,14 @@ def test_gate_weights_sum_to_one_and_a_one_hot_gate_plays_that_template(loaded):
   worlds.close()
 
 
-def _play_transition(fade_s):
-  """Trot worlds asked for canter; the stitched reference and labels step by step."""
+def _play_transition(fade_s, speed=1.8):
+  """Trot worlds asked for canter at `speed`; the stitched reference and labels step by
+  step."""
   worlds = SwitchingWorlds(VOCABULARY, 2, seed=0)
   core = motion_imitation.StitchedReference(VOCABULARY, fade_s=fade_s)
   worlds.reset_to_reference([0, 1], 0, [0.3, 0.7])
   core.reset(worlds, [0, 1])
-  core.request(worlds, [0, 1], 1, np.array([[1.8, 0.0], [1.8, 0.0]]))
+  core.request(worlds, [0, 1], 1, np.array([[speed, 0.0], [speed, 0.0]]))
   rows = []
   for _ in range(60):
     reference = core.reference()
@@ -175,6 +176,23 @@ def test_stitched_reference_cross_fades_and_matches_each_motion_away_from_seams(
   # by all of it.
   assert unexplained_jump(rows) < unexplained_jump(_play_transition(1e-9)) / 3
   assert unexplained_jump(_play_transition(1e-9)) > 0.5
+
+
+def test_stitched_reference_follows_the_stride_of_the_directive_s_speed():
+  # The canter's strides are recorded at each speed, not scaled copies of one: at the top
+  # of its range the reference (and so the reward) is that speed's stride, as the
+  # templates' is.
+  canter = motions.get("canter")
+  rows = _play_transition(motion_imitation.FADE_S, speed=2.25)
+  fading = np.stack([r["fading"] for r in rows])
+  for world in range(2):
+    last = np.flatnonzero(fading[:, world])[-1]
+    for row in rows[last + 1 :]:
+      phase = np.array([row["phase"][world]])
+      np.testing.assert_allclose(row["joints"][world], canter.joint_angles(phase, 2.25)[0])
+      if not row["fading_after"][world]:
+        np.testing.assert_allclose(row["reward"][world], row["world_reward"][world], atol=1e-9)
+  assert np.abs(canter.joint_angles(phase, 2.25) - canter.joint_angles(phase)).max() > 0.01
 
 
 def unexplained_jump(rows):

@@ -187,6 +187,7 @@ def fill(argv, files, tmp_path):
 TE = "tmt_dmc.templates.evaluate"
 TR = "tmt_dmc.templates.train"
 RC = "tmt_dmc.templates.record"
+SH = "tmt_dmc.templates.ship"
 TB = "tmt_dmc.tensor.build"
 TX = "tmt_dmc.tensor.build --extend"  # the same program, growing a tensor
 TV = "tmt_dmc.tensor.evaluate"
@@ -198,6 +199,7 @@ BT = "benchmarks.training"
 # Tiny sizes first, so that a row whose check were missing would still end soon.
 BASE = {
   TE: ["--episodes=2", "--seconds=0.5"],
+  SH: [],
   TR: ["--num_worlds=4", "--steps_per_batch=4", "--minibatch=16", "--total_frames=16"]
   + ["--epochs=1", "--threads=1", "--run_dir={tmp}/run"],
   TB: [
@@ -290,6 +292,13 @@ USAGE = [
   (RC, ["--checkpoint=trot", "--out={tmp}/trot.txt"], r"--out must be a \.npz clip path"),
   (RC, ["--checkpoint=trot", "--out={tiny}"], r"--out .*tiny_tc\.npz exists; pass --overwrite"),
   (RC, ["--checkpoint=trot", "--out={tmp}/x.npz", "--name=canter"], r"'canter' is a registered"),
+  # templates.ship: never a run of another reference, never over the package's by default
+  (SH, [], r"--checkpoint and --motion are required"),
+  (SH, ["--checkpoint={garbage}", "--motion=trot"], r"garbage\.pt is not a readable template"),
+  (SH, ["--checkpoint={nan}", "--motion=trot"], r"nan\.pt: weights that are not finite"),
+  (SH, ["--checkpoint={run}/checkpoint.pt", "--motion=gallop"], r"'gallop' is not a built-in"),
+  (SH, ["--checkpoint={run}/checkpoint.pt", "--motion=canter"], r"hashing to 7115.*'canter'"),
+  (SH, ["--checkpoint={run}/checkpoint.pt", "--motion=trot"], r"shipped 'trot' .*--overwrite"),
   (
     RC,
     ["--checkpoint=nosuch", "--out={tmp}/x.npz"],
@@ -320,7 +329,7 @@ USAGE = [
   (TX, ["--drop=canter"], r"the grown vocabulary takes two or more distinct motions"),
   (TX, ["--add=trot"], r"--add: \['trot'\] are in .*tiny_tc\.npz already; --drop them too"),
   (TX, ["--add=gallop"], r"--add: unknown template 'gallop'"),
-  (TX, ["--add=walk"], r"--add: no shipped template for 'walk'.*templates\.train --motion=walk"),
+  (TX, ["--add=walk", "--templates_dir={root}"], r"--add: no template 'walk' in .*walk\.pt"),
   (TX, ["--add=stand", "--cells=3"], r"--cells=3: .*tiny_tc\.npz was built with 2, .*leave"),
   (TX, ["--add=stand", "--seed=5"], r"--seed=5: .*tiny_tc\.npz was built with 0"),
   (TX, ["--add=stand", "--out={tiny}"], r"--out: .*tiny_tc\.npz is the --extend file"),
@@ -590,6 +599,7 @@ PINNED = {
     "ship": False,
     "run_dir": None,
   },
+  "tmt_dmc.templates.ship": {"checkpoint": None, "motion": None, "overwrite": False},
   "tmt_dmc.templates.record": {
     "checkpoint": None,
     "out": None,
@@ -1352,12 +1362,17 @@ def all_templates():
 
 
 @pytest.mark.parametrize("motion", SHIPPED_MOTIONS)
-def test_shipped_checkpoint_loads_without_a_stored_hash(motion, all_templates):
-  # Written before hashes were stored: checked for finite weights, and here against the
-  # hash the shipped tensors recorded for them.
-  assert "content_hash" not in checkpoint.load(checkpoint.shipped_path(motion))
+def test_shipped_checkpoint_is_the_shipped_tensor_s_and_loads_without_a_stored_hash(
+  motion, all_templates, tmp_path
+):
+  # The shipped tensors recorded the weights they were built with.
   recorded = storage.load(storage.default_path(SHIPPED_MOTIONS)).metadata["templates"]
   assert all_templates[motion].content_hash == recorded[motion]
+  # A checkpoint written before hashes were stored loads on the finiteness check alone.
+  payload = checkpoint.load(checkpoint.shipped_path(motion))
+  older = tmp_path / f"{motion}.pt"
+  torch.save({k: v for k, v in payload.items() if k != "content_hash"}, older)
+  assert checkpoint.content_hash(checkpoint.load(older)) == recorded[motion]
 
 
 @pytest.mark.parametrize(

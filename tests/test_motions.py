@@ -33,6 +33,15 @@ def generator(name):
   return gait.Gait(motions.parameters(name))
 
 
+def table(name):
+  """The built-in's tabulated cycles as the generator makes them: what `motions.get`
+  serves, but for the recorded built-ins (a template's own averaged cycles, checked in
+  `test_the_recorded_canter_*`), which hold none of the generator's exact geometry."""
+  if name in motions.RECORDED_MOTIONS:
+    return motions.builtin(name, generate=True)
+  return motions.get(name)
+
+
 @pytest.fixture(scope="module")
 def mujoco_scene():
   """The walker on a floor, with dm_control's free joint: qpos = 7 root + 12 joints."""
@@ -216,7 +225,7 @@ def test_velocities_are_the_derivatives(name):
     2 * step * cycle.period
   )
   np.testing.assert_allclose(cycle.joint_velocities(phases)[smooth], numeric[smooth], atol=2e-3)
-  motion = motions.get(name)
+  motion = table(name)
   assert np.mean(motion.samples["root_velocity"][:, 0]) == pytest.approx(
     motion.speed, rel=1e-3, abs=1e-9
   )
@@ -234,7 +243,7 @@ def test_velocities_are_the_derivatives(name):
 def test_stance_feet_do_not_slide(name):
   # The generator is exact; the interpolated table is held to the issue's 1 cm.
   assert max_stance_slip(generator(name), DENSE) < 1e-9
-  assert max_stance_slip(motions.get(name), DENSE) < 0.01
+  assert max_stance_slip(table(name), DENSE) < 0.01
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -244,7 +253,7 @@ def test_stance_feet_stand_on_the_ground_and_swing_feet_clear_it(name):
   height = cycle.foot_positions(DENSE)[..., 2]
   np.testing.assert_allclose(height[contacts], FOOT_RADIUS, atol=1e-12)
   assert np.all(height[~contacts] >= FOOT_RADIUS - 1e-9)
-  motion = motions.get(name)
+  motion = table(name)
   table_contacts = motion.foot_contacts(DENSE)
   table_height = motion.foot_positions(DENSE)[..., 2]
   assert np.all(np.abs(table_height[table_contacts] - FOOT_RADIUS) < 0.005)
@@ -268,7 +277,7 @@ def test_pace_moves_lateral_pairs_together():
 
 
 def test_canter_has_three_beats_and_a_suspension():
-  contacts = motions.get("canter").foot_contacts(DENSE)
+  contacts = table("canter").foot_contacts(DENSE)
   downs = touchdowns(contacts, DENSE)
   assert all(len(d) == 1 for d in downs), downs
   times = {leg: float(downs[LEG[leg]][0]) for leg in LEGS}
@@ -418,7 +427,7 @@ def test_only_the_feet_touch_the_ground(mujoco_scene, name, speed):
   # Posed kinematically along the reference, no torso, head, thigh or knee may touch the
   # ground (the walker counts that as a fall); knees and the torso keep a margin.
   physics, walker = mujoco_scene
-  motion = motions.get(name)
+  motion = table(name)
   phases = np.arange(120) / 120
   touch = physics.bind(walker.fall_touch_sensors)
   torso_site = walker.mjcf_model.find("site", "torso_touch")
@@ -488,7 +497,7 @@ def test_motion_ik_round_trips_within_a_millimetre(mujoco_scene, name):
   assert np.max(np.abs(own - targets)) < 1e-9
   # Against MuJoCo, on the interpolated table that training code reads.
   physics, walker = mujoco_scene
-  motion = motions.get(name)
+  motion = table(name)
   feet = physics.bind(walker.foot_geoms)
   worst = 0.0
   for phase in (np.arange(48) + 0.29) / 48:
@@ -597,6 +606,52 @@ def test_export_writes_loadable_clips(tmp_path):
   (path,) = export.export(str(tmp_path / "clips"), names=("stand",), num_samples=16)
   loaded = clip.load_clip(path)
   assert loaded.name == "stand" and loaded.num_samples == 16
+
+  assert "canter" not in export.GENERATED_MOTIONS
+  with pytest.raises(ValueError, match="canter: the package's clip is a recorded reference"):
+    export.export(clip.CLIPS_DIR, names=("stand", "canter"))
+
+
+# ---- the recorded built-ins ----------------------------------------------------------
+
+
+def test_the_recorded_canter_is_what_the_shipped_template_was_trained_on():
+  recorded, generated = motions.get("canter"), motions.builtin("canter", generate=True)
+  assert isinstance(recorded, motions.StrideScaledMotion) and recorded.name == "canter"
+  assert not recorded.shared_footfalls  # each speed's own touchdowns and lift-offs
+  np.testing.assert_allclose(recorded.speeds, motions.stride_speeds("canter"), atol=1e-9)
+  np.testing.assert_allclose(recorded.speed_range, generated.speed_range, rtol=1e-9)
+  assert recorded.period == generated.period
+  shipped = checkpoint.load(checkpoint.shipped_path("canter"))["metadata"]["motion_hash"]
+  assert checkpoint.motion_hash(recorded) == shipped
+  assert checkpoint.motion_hash(generated) != shipped
+
+
+@pytest.mark.parametrize("speed", motions.stride_speeds("canter"))
+def test_the_recorded_canter_holds_its_speed_flies_once_a_cycle_and_stands_on_the_ground(speed):
+  motion = motions.get("canter")
+  forward = motion.root_velocity(DENSE, speed)[:, 0]
+  assert np.mean(forward) == pytest.approx(speed, rel=1e-6)
+  contacts = motion.foot_contacts(DENSE, speed)
+  airborne = ~contacts.any(axis=1)
+  # One suspension a cycle, as the walker ran it: 0.14-0.16 of the cycle at these speeds.
+  assert 0.1 < airborne.mean() < 0.25
+  assert np.count_nonzero(airborne & ~np.roll(airborne, 1)) == 1
+  assert np.all((contacts.mean(axis=0) > 0.3) & (contacts.mean(axis=0) < 0.45))
+  # Averaged over worlds, a stance foot stays within the ground's sinking and the
+  # touchdowns' spread of it; swing feet clear it but for the same spread.
+  height = motion.foot_positions(DENSE, speed)[..., 2] - FOOT_RADIUS
+  assert np.all(np.abs(height[contacts]) < 0.025)
+  assert np.all(height[~contacts] > -0.015)
+
+
+def test_a_recorded_built_in_reads_only_its_own_stride_family(monkeypatch, tmp_path):
+  monkeypatch.setattr(motions, "clip_path", lambda name, speed=None: str(tmp_path / "c.npz"))
+  with pytest.raises(FileNotFoundError, match="no recorded reference of the built-in 'canter'"):
+    motions.builtin("canter")
+  clip.save_clip(motions.get("trot"), tmp_path / "c.npz")
+  with pytest.raises(ValueError, match=r"expected the recorded stride family of 'canter' at "):
+    motions.builtin("canter")
 
 
 def write_clip(path, **changes):

@@ -45,7 +45,9 @@ def test_stance_schedule_closes_short_gaps_and_keeps_flights():
 
 
 def test_reference_fields_invert_the_reference_state():
-  motion = motions.get("canter")
+  # The generator's canter: its torso pitches but never rolls or turns, so the heading
+  # frame is the yaw given exactly (the recorded canter's own roll and yaw move it by 1e-5 rad).
+  motion = motions.builtin("canter", generate=True)
   sim = SwitchingWorlds((motion,), 6, seed=1)
   try:
     phase = np.linspace(0.05, 0.95, 6)

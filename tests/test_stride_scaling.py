@@ -180,7 +180,9 @@ def test_reward_and_reset_follow_the_directive_stride(canter):
     joints = env.physics.qpos[:, env.index.joint_qpos]
     np.testing.assert_allclose(joints, canter.joint_angles(np.full(3, 0.3), speeds), atol=1e-9)
     # In its reference state at the top speed, the pose term is exact against the top
-    # stride and not against the nominal one.
+    # stride and not against the nominal one (on the generator's family: the recorded
+    # canter turns a little within its cycle, which a no-turn directive does not ask for).
+    canter = motions.builtin("canter", generate=True)
     directive = np.array([[2.25, 0.0]])
     qpos, qvel = batched_env.reference_qpos_qvel(
       canter, 0.3, 0.0, env.index, env.model.qpos0, env.model.nv, 2.25

@@ -112,20 +112,28 @@ class _Reference:
     }
 
 
-def speed_profile(motion, phase):
-  """Target forward speed per unit of directive speed at `phase` (the reward's)."""
+def speed_profile(motion, phase, speed):
+  """Target forward speed per unit of directive speed at `phase`, on the stride the
+  directive's `speed` selects (the reward's: a stride family's strides need not scale
+  with the speed, a recorded one's do not)."""
   phase = np.asarray(phase)
-  unit = np.ones((len(phase), 2))
-  return rewards.target_forward_speed(motion, phase, unit)
+  speed = np.broadcast_to(np.asarray(speed, float), phase.shape)
+  if motion.speed <= 0.0:
+    return np.ones(len(phase))  # in place: the target is the directive's speed, 0
+  positive = np.maximum(speed, 1e-6)
+  directive = np.stack([positive, np.zeros_like(positive)], axis=-1)
+  return rewards.target_forward_speed(motion, phase, directive) / positive
 
 
 class StitchedReference:
   """Per-world stitched reference over a vocabulary, and the imitation policy's core.
 
   State per world: `motion` (the reference motion, the destination as soon as a seam is
-  reached), its `phase`; during a cross-fade, `fade_from` and `fade_phase` (the source,
-  still running) and `fade_elapsed` (s since the source's cycle ended; inf when none).
-  `pending` maps a world to its requested (destination, directive), until the seam.
+  reached), its `phase` and `speed` (its directive's forward speed, which picks a stride
+  family's stride, as the templates' reward does); during a cross-fade, `fade_from`,
+  `fade_phase` and `fade_speed` (the source, still running) and `fade_elapsed` (s since the
+  source's cycle ended; inf when none). `pending` maps a world to its requested
+  (destination, directive), until the seam.
   """
 
   def __init__(self, vocabulary, num_worlds=None, fade_s=FADE_S, action_scale=0.4):
@@ -146,6 +154,8 @@ class StitchedReference:
     self.num_worlds = num_worlds
     self.motion = np.zeros(num_worlds, dtype=np.int64)
     self.phase = np.zeros(num_worlds)
+    self.speed = np.zeros(num_worlds)
+    self.fade_speed = np.zeros(num_worlds)
     self.fade_from = np.zeros(num_worlds, dtype=np.int64)
     self.fade_phase = np.zeros(num_worlds)
     self.fade_elapsed = np.full(num_worlds, np.inf)
@@ -178,6 +188,7 @@ class StitchedReference:
     index = np.asarray(index, dtype=np.int64)
     self.motion[index] = worlds.active[index]
     self.phase[index] = worlds.phase[index]
+    self.speed[index] = worlds.directive[index, 0]
     self.fade_elapsed[index] = np.inf
     self.label_moved[index] = True
     for world in index:
@@ -192,6 +203,7 @@ class StitchedReference:
           worlds.directive[world] = directive
         else:
           self.fade_directive[world] = directive
+        self.speed[world] = directive[0]
         self.pending.pop(world, None)
       else:
         self.pending[world] = (int(destination), np.asarray(directive, dtype=np.float64))
@@ -214,6 +226,7 @@ class StitchedReference:
     # same arithmetic; copied so that the two never drift apart by rounding).
     labelled = index[worlds.active[index] == self.motion[index]]
     self.phase[labelled] = worlds.phase[labelled]
+    self.speed[labelled] = worlds.directive[labelled, 0]
     for world in wrapped:
       world = int(world)
       if world not in self.pending or np.isfinite(self.fade_elapsed[world]):
@@ -227,6 +240,8 @@ class StitchedReference:
       self.fade_phase[world] = self.phase[world]
       self.fade_elapsed[world] = since_boundary
       self.fade_directive[world] = directive
+      self.fade_speed[world] = self.speed[world]
+      self.speed[world] = directive[0]
       self.motion[world] = destination
       self.phase[world] = (
         self.entry[source, destination] + since_boundary / self.periods[destination]
@@ -264,8 +279,9 @@ class StitchedReference:
     for k, motion in enumerate(self.motions):
       chosen = np.flatnonzero(self.motion[index] == k)
       if len(chosen):
-        state = motion.state(self.phase[index[chosen]])
-        state["speed_profile"] = speed_profile(motion, self.phase[index[chosen]])
+        phase, speed = self.phase[index[chosen]], self.speed[index[chosen]]
+        state = motion.state(phase, speed)
+        state["speed_profile"] = speed_profile(motion, phase, speed)
         state["vertical_velocity"] = state["root_velocity"][:, 2]
         for key in out:
           out[key][chosen] = state[key]
@@ -274,8 +290,9 @@ class StitchedReference:
       chosen = fading[self.fade_from[index[fading]] == k]
       if not len(chosen):
         continue
-      source = motion.state(self.fade_phase[index[chosen]])
-      source["speed_profile"] = speed_profile(motion, self.fade_phase[index[chosen]])
+      phase, speed = self.fade_phase[index[chosen]], self.fade_speed[index[chosen]]
+      source = motion.state(phase, speed)
+      source["speed_profile"] = speed_profile(motion, phase, speed)
       source["vertical_velocity"] = source["root_velocity"][:, 2]
       weight = beta[chosen]
       blended = ("joint_angles", "joint_velocities", "foot_positions", "root_height")
