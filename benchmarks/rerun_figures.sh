@@ -2,12 +2,13 @@
 # Reruns every shipped figure that depends on the templates, after a new checkpoint in
 # tmt_dmc/templates/checkpoints/: the four shipped tensors (T+C, T+C+J, all six, and
 # trot+canter+stand+sit for goal_reach; written with tensor.build --ship), the template,
-# tensor, task and Table 1 figures (benchmarks.compare --out=benchmarks/results/compare).
-# About 100 minutes on 2 cores (the tasks stage alone about 17); Table 1 reads wall-clock
-# training hours, so leave the machine otherwise idle while it runs.
+# tensor, task and Table 1 figures (benchmarks.compare --out=benchmarks/results/compare),
+# and the all-six tensor's reliable options (the options stage: routes and the speed ramp).
+# About 2.5 hours on 2 cores (the tasks stage alone about 25 minutes, options about 40);
+# Table 1 reads wall-clock training hours, so leave the machine otherwise idle while it runs.
 #
 #   bash benchmarks/rerun_figures.sh            # everything
-#   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor tasks compare
+#   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor options tasks compare
 #   MOTIONS=canter bash benchmarks/rerun_figures.sh  # re-evaluate only the changed templates
 #   MOTIONS=jump TENSORS="tcj all" GOAL=0 bash benchmarks/rerun_figures.sh  # a new jump only:
 #       the T+C and goal tensors (tc, goal) and the goal_reach figure have no jump in them
@@ -21,7 +22,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-osmesa}"
 R=benchmarks/results
-STAGES="${*:-templates tensor tasks compare}"
+STAGES="${*:-templates tensor options tasks compare}"
 HEAD="# $(date -u +%F) commit $(git rev-parse --short HEAD)"
 
 wants() {  # wants TENSOR: is it among $TENSORS (default: all four)?
@@ -118,6 +119,29 @@ for stage in $STAGES; do
         --json_out=$R/tensor_goal/evaluate_quality.json
     fi
     ;;
+  options)
+    # The all-six tensor's documented reliable options (docs/tensor.md#choosing-the-
+    # controllers-options): success rates measured on seed 1 rate the routes' edges, then
+    # the direct picks, the ramp and routes with the ramp on seed 0 and the held-out seed 2.
+    all=trot,canter,jump,pace,stand,sit
+    rr=$R/tensor_all/route_reliability
+    mkdir -p "$rr"
+    record "$rr/evaluate_quality_seed1.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
+      --trials=200 --seed=1 --selection=quality --json_out=$rr/evaluate_quality_seed1.json
+    for seed in 0 2; do
+      if [[ $seed == 2 ]]; then
+        record "$rr/evaluate_quality_seed2.txt" python -m tmt_dmc.tensor.evaluate --vocab=$all \
+          --trials=200 --seed=2 --selection=quality --json_out=$rr/evaluate_quality_seed2.json
+        record "$rr/evaluate_quality_ramp_seed2.txt" python -m tmt_dmc.tensor.evaluate \
+          --vocab=$all --trials=200 --seed=2 --selection=quality --speed_ramp=1.0 \
+          --json_out=$rr/evaluate_quality_ramp_seed2.json
+      fi
+      record "$rr/evaluate_quality_route_ramp_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$all --trials=200 --seed=$seed --selection=quality --route --route_max_s=3 \
+        --route_reliability=$rr/evaluate_quality_seed1.json --speed_ramp=1.0 \
+        --json_out=$rr/evaluate_quality_route_ramp_seed$seed.json
+    done
+    ;;
   tasks)
     tasks_on 0 ""
     record "$R/tasks/jump_plans.txt" python -m benchmarks.jump_plans \
@@ -153,7 +177,7 @@ for stage in $STAGES; do
     done
     ;;
   *)
-    echo "unknown stage $stage; expected some of: templates tensor tasks compare heldout" >&2
+    echo "unknown stage $stage; expected some of: templates tensor options tasks compare heldout" >&2
     exit 2
     ;;
   esac

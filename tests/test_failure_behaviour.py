@@ -329,7 +329,7 @@ USAGE = [
   (TX, ["--drop=canter"], r"the grown vocabulary takes two or more distinct motions"),
   (TX, ["--add=trot"], r"--add: \['trot'\] are in .*tiny_tc\.npz already; --drop them too"),
   (TX, ["--add=gallop"], r"--add: unknown template 'gallop'"),
-  (TX, ["--add=walk", "--templates_dir={root}"], r"--add: no template 'walk' in .*walk\.pt"),
+  (TX, ["--add=biped_walk"], r"--add: unknown template 'biped_walk': give a built-in motion"),
   (TX, ["--add=stand", "--cells=3"], r"--cells=3: .*tiny_tc\.npz was built with 2, .*leave"),
   (TX, ["--add=stand", "--seed=5"], r"--seed=5: .*tiny_tc\.npz was built with 0"),
   (TX, ["--add=stand", "--out={tiny}"], r"--out: .*tiny_tc\.npz is the --extend file"),
@@ -1288,9 +1288,14 @@ refuse(
 )
 refuse(
   "resume steady_worlds 64 -> 8",
+  r"steady_worlds \(--steady_worlds\): the file's 64, asked 8",
+  lambda c: _resume(c, steady_worlds=8),
+)
+refuse(
+  "resume steady_worlds 64 -> 8, from a file that predates recording it",
   r"steady_worlds \(--steady_worlds\): the file's 64 \(not recorded: the default when it "
   r"was built\), asked 8",
-  lambda c: _resume(c, steady_worlds=8),
+  lambda c: _resume(c, drop=("steady_worlds",), steady_worlds=8),
 )
 refuse(
   "resume horizon_s", r"horizon_s: the file's 5\.0, asked 2\.0", lambda c: _resume(c, horizon_s=2.0)

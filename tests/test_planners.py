@@ -321,3 +321,20 @@ def test_goal_reach_puts_the_vocabularys_character_on_the_floor():
   assert env.task.resting == ("biped_stand",)
   env.reset()
   env.close()
+
+
+def test_a_flight_that_lands_behind_its_take_off_is_a_failed_trial():
+  from tmt_dmc.tasks.planners import jump_footprint
+
+  # Two worlds, four feet: all down, then 6 steps in the air, then all down again.
+  contacts = np.ones((16, 2, 4), dtype=bool)
+  contacts[5:11] = False
+  feet_x = np.zeros((16, 2, 4))
+  feet_x[:5] = 0.3  # where the feet leave the ground
+  feet_x[11:, 0] = 0.9  # world 0 lands ahead: a leap
+  feet_x[11:, 1] = 0.1  # world 1 comes down behind where it left: a stumble
+  ok = np.ones(2, dtype=bool)
+  takeoff, landing = jump_footprint._flight_edges_per_world(contacts, feet_x, ok, 1)
+  assert ok.tolist() == [True, False]
+  np.testing.assert_allclose([takeoff[0], landing[0]], [0.3, 0.9])
+  assert np.isnan(takeoff[1]) and np.isnan(landing[1])

@@ -39,3 +39,11 @@ def test_a_run_on_another_reference_or_character_does_not_ship(run_payload):
     ship.as_builtin(biped, "trot", "run.pt")
   with pytest.raises(ValueError, match=r"'bound' is not a built-in"):
     ship.as_builtin(run_payload, "bound", "run.pt")
+
+
+def test_a_built_in_without_a_shipped_template_names_the_command_that_trains_one(
+  monkeypatch, tmp_path
+):
+  monkeypatch.setattr(checkpoint, "SHIPPED_DIR", str(tmp_path))
+  with pytest.raises(FileNotFoundError, match=r"no shipped template for 'walk' at .*walk\.pt"):
+    template_controller.load("walk")

@@ -219,8 +219,8 @@ def _switch_and_follow(
 
 
 def _flight_edges_per_world(contacts, feet_x, ok, flight):
-  """(take-off, landing) x of each world's `flight`-th flight (NaN where there is none;
-  `ok` is cleared there)."""
+  """(take-off, landing) x of each world's `flight`-th flight (NaN where there is none,
+  or where it lands behind its take-off; `ok` is cleared there)."""
   worlds = contacts.shape[1]
   takeoff = np.full(worlds, np.nan)
   landing = np.full(worlds, np.nan)
@@ -234,7 +234,9 @@ def _flight_edges_per_world(contacts, feet_x, ok, flight):
       continue
     begin = int(begins[flight - 1])
     edges = flight_edges(contacts[:, world], feet_x[:, world], begin)
-    if edges is None:
+    # A flight whose first foot down lands behind the last to leave is a stumble the fall
+    # test did not catch (a foot thrown back under the body), not a leap: a failed trial.
+    if edges is None or edges[1] <= edges[0]:
       ok[world] = False
     else:
       takeoff[world], landing[world] = edges
