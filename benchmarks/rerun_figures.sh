@@ -93,6 +93,10 @@ for stage in $STAGES; do
       done
     done
     if wants tcj; then
+      # α as the paper's sum, beside the default mean (docs/tensor.md's departures).
+      record "$R/tensor/evaluate_quality_sum.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=trot,canter,jump --trials=200 --seed=0 --selection=quality --alpha=sum \
+        --json_out=$R/tensor/evaluate_quality_sum.json
       # Beyond the paper: the speed directive raised after a switch (UnifiedController).
       record "$R/tensor/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=trot,canter,jump --trials=200 --seed=0 --selection=quality --speed_ramp=1.0 \
