@@ -70,6 +70,16 @@ def define_flags():
   )
   flags.DEFINE_float("budget_hours", 0.12, "Wall-clock training per trained strategy per step.")
   flags.DEFINE_integer("budget_frames", None, "Optional cap on training samples per step.")
+  flags.DEFINE_bool(
+    "budget_of_templates",
+    False,
+    "Train each trained strategy at each step on as many samples as the templates of that "
+    "step's vocabulary took together (their checkpoints' metadata); pair it with a "
+    "--budget_hours that does not bind first.",
+  )
+  flags.DEFINE_string(
+    "runs_dir", None, "Folder of the trained strategies' checkpoints (default: <out>/runs)."
+  )
   flags.DEFINE_string(
     "out",
     "out/compare",
@@ -143,7 +153,11 @@ class Settings:
   eval_seed: int | None = None  # the evaluation's seed; None: `seed`
   budget_hours: float = 0.12
   budget_frames: int | None = None
+  # Each step's samples: the templates of its vocabulary together (`step_budget_frames`).
+  budget_of_templates: bool = False
   out: str = "out/compare"
+  runs_dir: str | None = None  # the trained strategies' checkpoints; None: <out>/runs
+  snapshots: tuple = ()  # samples at which training keeps a copy (`benchmarks.budget_curve`)
   num_worlds: int = 256
   train_worlds: int = 256
   steps_per_batch: int = 32
@@ -226,7 +240,15 @@ def check_settings(settings, prefix="", error=ValueError):
     utils.check_count(prefix + "hidden", int(size), error=error)
   for name in ("settle_s", "hold_s"):
     utils.check_finite(prefix + name, getattr(settings, name), 0.0, low_open=True, error=error)
+  if settings.budget_of_templates and settings.budget_frames is not None:
+    raise error(
+      f"{prefix}budget_of_templates sets each step's samples; leave {prefix}budget_frames out"
+    )
+  for samples in settings.snapshots:
+    utils.check_count(prefix + "snapshots", samples, error=error)
   utils.check_writable(settings.out, prefix + "out", folder=True, error=error)
+  if settings.runs_dir is not None:
+    utils.check_writable(settings.runs_dir, prefix + "runs_dir", folder=True, error=error)
 
 
 def evaluation_seed(settings):
@@ -278,14 +300,32 @@ def vocabulary_label(vocabulary):
   return "+".join(ABBREVIATIONS.get(m, m) for m in vocabulary)
 
 
+def runs_folder(settings):
+  """Where the trained strategies' checkpoints are: `runs_dir`, else <out>/runs."""
+  return settings.runs_dir or os.path.join(settings.out, "runs")
+
+
+def run_folder(settings, strategy, vocabulary):
+  return os.path.join(runs_folder(settings), strategy, step_key(vocabulary))
+
+
+def step_budget_frames(settings, loaded, vocabulary):
+  """A trained strategy's samples at one step: the templates of `vocabulary` together
+  (`budget_of_templates`), else `budget_frames` (None: the hours bind)."""
+  if settings.budget_of_templates:
+    return int(common.templates_cost(loaded, vocabulary)["samples"])
+  return settings.budget_frames
+
+
 def _train(strategy, vocabulary, loaded, settings, stage=None):
-  run_dir = os.path.join(settings.out, "runs", strategy, step_key(vocabulary))
+  run_dir = run_folder(settings, strategy, vocabulary)
   overrides = _training_overrides(settings)
   common_args = {
     "budget_hours": settings.budget_hours,
-    "budget_frames": settings.budget_frames,
+    "budget_frames": step_budget_frames(settings, loaded, vocabulary),
     "progress": settings.progress,
     "label": f"{stage or strategy}, training",
+    "snapshots": settings.snapshots,
   }
   if strategy == "imitation":
     payload = motion_imitation.train(vocabulary, run_dir, **common_args, **overrides)
@@ -345,8 +385,9 @@ def run(settings):
       )
       setup_s = time.time() - started
       started = time.time()
+      budget = step_budget_frames(settings, loaded, vocabulary)
       cells = _evaluate_step(
-        controller, vocabulary, settings, steady, threads, strategy, run_dir, stage
+        controller, vocabulary, settings, steady, threads, strategy, run_dir, stage, budget
       )
       result["results"][strategy][key] = {
         **_cost(strategy, breakdown, tally),
@@ -434,9 +475,10 @@ def _cost(strategy, breakdown, tally):
 
 
 def _evaluate_step(
-  controller, vocabulary, settings, steady, threads, strategy, run_dir, stage=None
+  controller, vocabulary, settings, steady, threads, strategy, run_dir, stage=None, budget=None
 ):
-  """The success of every ordered pair of `vocabulary`, with the cell's provenance."""
+  """The success of every ordered pair of `vocabulary`, with the cell's provenance
+  (budget: the trained strategies' samples at this step, `step_budget_frames`)."""
   pairs = success.evaluate_pairs(
     controller,
     vocabulary,
@@ -461,7 +503,7 @@ def _evaluate_step(
       "training_seed": settings.seed,
       "commit": commit,
       "budget_hours": settings.budget_hours if strategy in TRAINED else None,
-      "budget_frames": settings.budget_frames if strategy in TRAINED else None,
+      "budget_frames": budget if strategy in TRAINED else None,
       "trials_requested": settings.trials,
       "run": run_dir,
     }
@@ -517,6 +559,8 @@ def _seed_text(settings):
 
 
 def _budget_text(settings):
+  if settings.budget_of_templates:
+    return f"the templates' samples of the step's vocabulary (at most {settings.budget_hours} h)"
   if settings.budget_frames is None:
     return f"{settings.budget_hours} h"
   return f"{settings.budget_frames:.2g} samples (at most {settings.budget_hours} h)"
@@ -706,7 +750,9 @@ def settings_from_flags():
     seed=FLAGS.seed,
     eval_seed=FLAGS.eval_seed,
     budget_frames=FLAGS.budget_frames,
+    budget_of_templates=FLAGS.budget_of_templates,
     out=FLAGS.out,
+    runs_dir=FLAGS.runs_dir,
     threads=FLAGS.threads,
     progress=FLAGS.progress,
     trials=values["trials"],

@@ -580,6 +580,7 @@ PINNED = {
     "slip_weight": 0.0,
     "smooth_weight": 0.0,
     "cycle_speed_weight": 0.0,
+    "cycle_turn_weight": 0.0,
     "cycle_speed_grace": 0.0,
     "init_other_speeds": False,
     "init_from_states": 0.0,

@@ -319,6 +319,41 @@ def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_speed_weight=-0.1))
 
 
+def test_cycle_turn_weight_rewards_the_turning_rate_averaged_over_the_last_cycle():
+  config = EnvConfig(cycle_turn_weight=0.5)
+  environment = BatchedQuadrupedEnv(num_worlds=4, motion="trot", config=config, num_threads=1)
+  plain = BatchedQuadrupedEnv(num_worlds=4, motion="trot", num_threads=1, seed=0)
+  environment._set_seed(0)
+  cycle = environment._cycle_steps
+  td, plain_td = environment.reset(), plain.reset()
+  # Worlds asked to turn either way, and not at all.
+  environment.directive[:, 1] = plain.directive[:, 1] = [0.5, -0.5, 0.0, 0.25]
+  offsets = []
+  for step in range(cycle + 5):
+    action = 0.3 * torch.ones((4, 12)) * np.sin(step)
+    td["action"], plain_td["action"] = action, action.clone()
+    td, plain_td = environment.step(td)["next"], plain.step(plain_td)["next"]
+    index = environment.index
+    qpos, qvel = environment.physics.qpos, environment.physics.qvel
+    rate = rewards.yaw_rate(qpos[:, index.root_qpos][:, 3:7], qvel[:, index.root_qvel])
+    offsets.append(rate - environment.directive[:, 1])
+    mean = np.mean(offsets[-cycle:], axis=0)
+    term = np.exp(-rewards.SCALES["cycle_turn"] * mean**2)
+    alive = ~td["terminated"].squeeze(-1).numpy()
+    expected = 0.5 * plain_td["reward"].squeeze(-1).numpy() + 0.5 * term
+    np.testing.assert_allclose(td["reward"].squeeze(-1).numpy()[alive], expected[alive], atol=1e-5)
+  # A dog going straight when asked 0.5 rad/s keeps little of the term; the per-step
+  # directive term keeps 0.88 of its value for it.
+  assert np.exp(-rewards.SCALES["cycle_turn"] * 0.25) < 0.01
+  assert np.exp(-rewards.SCALES["directive"] * 0.25 * 0.25) > 0.88
+  environment.reset_worlds([0])
+  assert not environment._turn_offsets[0].any() and environment._turn_offsets[1].any()
+  environment.close()
+  plain.close()
+  with pytest.raises(ValueError, match="cycle_turn_weight"):
+    BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_turn_weight=1.5))
+
+
 def test_stance_slip_term_scores_the_stance_feet_horizontal_speed():
   previous = np.zeros((3, 4, 3))
   feet = previous.copy()

@@ -275,12 +275,14 @@ def train_policy(
   checkpoint_every=10,
   metadata=None,
   label=None,
+  snapshots=(),
 ):
   """PPO on `RequestEnv(make_core())` until `budget_hours` (or `budget_frames`) are spent.
 
   A checkpoint in `run_dir` trained with the same config continues (resume) or, if it
   already spent the budget, is returned as it is. Returns the checkpoint payload. label:
-  the progress bar's stage (default: `train <strategy>`).
+  the progress bar's stage (default: `train <strategy>`). snapshots: sample counts at which
+  copies of the checkpoint are kept (`RunConfig.snapshots`, a budget curve's points).
   """
   path = os.path.join(run_dir, "checkpoint.pt")
   # Without a frame budget, a cap far above this machine's throughput (1.3-2e7 samples
@@ -326,6 +328,7 @@ def train_policy(
     checkpoint_every=checkpoint_every,
     progress=progress,
     label=label,
+    snapshots=tuple(int(p) for p in snapshots),
   )
   return ppo.optimize(
     config,

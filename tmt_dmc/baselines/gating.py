@@ -240,6 +240,7 @@ def train(
   budget_frames=None,
   progress=True,
   label=None,
+  snapshots=(),
   **overrides,
 ):
   """Trains (or resumes, or reuses) the gate over the frozen `templates` of `vocabulary`."""
@@ -254,6 +255,7 @@ def train(
     budget_frames=budget_frames,
     progress=progress,
     label=label,
+    snapshots=snapshots,
   )
 
 

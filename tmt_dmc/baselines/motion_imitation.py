@@ -389,7 +389,14 @@ def make_core(config):
 
 
 def train(
-  vocabulary, run_dir, budget_hours, budget_frames=None, progress=True, label=None, **overrides
+  vocabulary,
+  run_dir,
+  budget_hours,
+  budget_frames=None,
+  progress=True,
+  label=None,
+  snapshots=(),
+  **overrides,
 ):
   """Trains (or resumes, or reuses) the imitation policy of `vocabulary` from scratch."""
   vocabulary = common.check_vocabulary(vocabulary)
@@ -403,6 +410,7 @@ def train(
     budget_frames=budget_frames,
     progress=progress,
     label=label,
+    snapshots=snapshots,
   )
 
 

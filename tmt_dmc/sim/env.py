@@ -86,6 +86,8 @@ class EnvConfig:
   """Share of the reward for feet down when the reference's are, in [0, 1]."""
   cycle_speed_weight: float = 0.0
   """Share of the reward for the forward speed averaged over the last cycle, in [0, 1]."""
+  cycle_turn_weight: float = 0.0
+  """Share of the reward for the turning rate averaged over the last cycle, in [0, 1]."""
   slip_weight: float = 0.0
   """Share of the reward for stance feet that stay put, in [0, 1]: feet touching the ground
   where the reference's are down, scored by their horizontal speed."""
@@ -93,7 +95,7 @@ class EnvConfig:
   """Share of the reward for actions that change little from one control step to the next,
   in [0, 1]: against chatter (a foot vibrating in place on the ground)."""
   cycle_speed_grace: float = 0.0
-  """Cycles after a reset that the cycle-mean speed term leaves unscored."""
+  """Cycles after a reset that the cycle-mean speed and turning terms leave unscored."""
   init_other_speeds: bool = False
   """Start other motions' episodes at random speeds of their range."""
   init_from_states: float = 0.0
@@ -116,6 +118,7 @@ class EnvConfig:
       "init_other_motions",
       "contact_weight",
       "cycle_speed_weight",
+      "cycle_turn_weight",
       "slip_weight",
       "smooth_weight",
       "init_from_states",
@@ -211,6 +214,12 @@ class BatchedQuadrupedEnv(EnvBase):
     self.cycle_speed_weight = float(config.cycle_speed_weight)
     self._cycle_steps = max(1, round(self.motion.period / CONTROL_TIMESTEP))
     self._speed_offsets = np.zeros((self.num_worlds, self._cycle_steps))
+    # The same for the turning rate: its per-step share of the directive term is
+    # (0.25 of its squared error) too small for the imitation terms' pull towards the
+    # reference's straight line (a trot asked 0.5 rad/s turned at 0.24), and a gait's yaw
+    # swings within the cycle.
+    self.cycle_turn_weight = float(config.cycle_turn_weight)
+    self._turn_offsets = np.zeros((self.num_worlds, self._cycle_steps))
     # Cycles after a reset that the term leaves unscored: entering from another motion's
     # state, a template pressed to be at speed at once falls more often than one given a
     # cycle to come up to it.
@@ -329,6 +338,7 @@ class BatchedQuadrupedEnv(EnvBase):
     self.episode_steps[worlds] = 0
     self._push_steps_left[worlds] = 0
     self._speed_offsets[worlds] = 0.0
+    self._turn_offsets[worlds] = 0.0
     states = self._reference_state(phase, yaw, speed=self.directive[worlds, 0])
     # One draw splits the worlds: the first init_other_motions of [0, 1) start in other
     # motions' references, the last init_from_states in given states (no draw when neither).
@@ -454,11 +464,7 @@ class BatchedQuadrupedEnv(EnvBase):
     if self.smooth_weight > 0.0:
       term = rewards.action_smoothness_term(self._action_change)
       reward = (1.0 - self.smooth_weight) * reward + self.smooth_weight * term
-    if self.cycle_speed_weight > 0.0:
-      term = self._cycle_speed_term()
-      scored = self.episode_steps > self._cycle_speed_grace_steps
-      mixed = (1.0 - self.cycle_speed_weight) * reward + self.cycle_speed_weight * term
-      reward = np.where(scored, mixed, reward)
+    reward = self._mix_cycle_terms(reward)
     reward[diverged | fell] = 0.0
     truncated = (self.episode_steps >= self.max_episode_steps) | diverged
     self.divergence_count += int(diverged.sum())
@@ -495,19 +501,34 @@ class BatchedQuadrupedEnv(EnvBase):
     self._previous_feet = feet
     return (1.0 - self.slip_weight) * reward + self.slip_weight * term
 
-  def _cycle_speed_term(self):
-    """(N,) exp(-k e^2), e the mean forward speed offset from the target over the last
-    cycle (or the steps since the reset, when fewer): both the speed and the reference's
-    target are averaged over the same steps, so a partial cycle is not biased."""
+  def _mix_cycle_terms(self, reward):
+    """The reward with the cycle-mean speed and turning terms mixed in at their weights,
+    once the grace cycles after a reset are over."""
+    scored = self.episode_steps > self._cycle_speed_grace_steps
     root_qpos = self.physics.qpos[:, self.index.root_qpos]
     root_qvel = self.physics.qvel[:, self.index.root_qvel]
-    offset = observations.forward_speed(root_qpos[:, 3:7], root_qvel) - (
-      rewards.target_forward_speed(self.motion, self.phase, self.directive)
-    )
-    self._speed_offsets[np.arange(self.num_worlds), self.episode_steps % self._cycle_steps] = offset
+    if self.cycle_speed_weight > 0.0:
+      offset = observations.forward_speed(root_qpos[:, 3:7], root_qvel) - (
+        rewards.target_forward_speed(self.motion, self.phase, self.directive)
+      )
+      term = self._cycle_mean_term(self._speed_offsets, offset, "cycle_speed")
+      mixed = (1.0 - self.cycle_speed_weight) * reward + self.cycle_speed_weight * term
+      reward = np.where(scored, mixed, reward)
+    if self.cycle_turn_weight > 0.0:
+      offset = rewards.yaw_rate(root_qpos[:, 3:7], root_qvel) - self.directive[:, 1]
+      term = self._cycle_mean_term(self._turn_offsets, offset, "cycle_turn")
+      mixed = (1.0 - self.cycle_turn_weight) * reward + self.cycle_turn_weight * term
+      reward = np.where(scored, mixed, reward)
+    return reward
+
+  def _cycle_mean_term(self, offsets, offset, scale):
+    """(N,) exp(-k e^2), e the mean of `offset` (N,) over the last cycle (or the steps
+    since the reset, when fewer), kept in `offsets` (N, cycle steps): a speed's target and
+    the speed are averaged over the same steps, so a partial cycle is not biased."""
+    offsets[np.arange(self.num_worlds), self.episode_steps % self._cycle_steps] = offset
     count = np.minimum(self.episode_steps, self._cycle_steps)
-    mean = self._speed_offsets.sum(axis=1) / np.maximum(count, 1)
-    return np.exp(-rewards.SCALES["cycle_speed"] * mean**2)
+    mean = offsets.sum(axis=1) / np.maximum(count, 1)
+    return np.exp(-rewards.SCALES[scale] * mean**2)
 
   def close(self, *, raise_if_closed=True):
     self.physics.close()

@@ -16,6 +16,9 @@ SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 10.0, "dir
 # The optional cycle-mean speed term (`EnvConfig(cycle_speed_weight=...)`): a
 # steady 0.1 m/s off the directive keeps 0.78 of it, against 0.98 of the directive term.
 SCALES["cycle_speed"] = 25.0
+# The optional cycle-mean turning term (`EnvConfig(cycle_turn_weight=...)`): a steady
+# 0.1 rad/s off the turning directive keeps 0.78 of it, 0.25 rad/s 0.21.
+SCALES["cycle_turn"] = 25.0
 # The optional stance-slip term (`EnvConfig(slip_weight=...)`): a stance foot sliding at
 # 0.06 m/s (1.5 cm over a 0.25 s stance, the fidelity bar) keeps 0.84 of it, 0.1 m/s 0.61.
 SCALES["slip"] = 50.0
@@ -87,12 +90,16 @@ def _target_speed(motion, reference_velocity, directive):
   return reference_velocity[:, 0] * (directive[:, 0] / motion.mean_speed(directive[:, 0]))
 
 
+def yaw_rate(quat, root_qvel):
+  """(N,) turning rate about world z, rad/s, of roots with orientation `quat` (N, 4)."""
+  return observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
+
+
 def _directive_error(motion, reference_velocity, directive, quat, root_qvel):
   # Forward speed along the heading and turning rate about world z.
   forward_speed = observations.forward_speed(quat, root_qvel)
-  yaw_rate = observations.quat_rotate(quat, root_qvel[:, 3:6])[:, 2]
   target = _target_speed(motion, reference_velocity, directive)
-  return (forward_speed - target) ** 2 + 0.25 * (yaw_rate - directive[:, 1]) ** 2
+  return (forward_speed - target) ** 2 + 0.25 * (yaw_rate(quat, root_qvel) - directive[:, 1]) ** 2
 
 
 def directive_term(motion, phase, directive, root_qpos, root_qvel):

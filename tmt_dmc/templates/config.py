@@ -146,3 +146,7 @@ class RunConfig:
   """Show a progress bar."""
   label: str | None = dataclasses.field(default=None, metadata={"flag": None})
   """The progress bar's stage, e.g. `imitation T+C+J: 2 of 8` (default: `train <name>`)."""
+  snapshots: tuple = dataclasses.field(default=(), metadata={"flag": None})
+  """Sample counts at which the run also keeps a copy of its checkpoint,
+  `<run_dir>/snapshot_<samples>.pt` (the first iteration at or past each): the points of a
+  budget curve, read from one run whose learning rate anneals over the whole budget."""

@@ -649,6 +649,7 @@ def _iterate(learner, state, run, collector, buffer, loggers, collect_policy, la
     bar.update(batch.numel(), postfix)
     if state.iteration % run.checkpoint_every == 0:
       checkpoint.save(state.checkpoint_path, _payload(learner, state))
+    _save_snapshots(learner, state, run.snapshots, batch.numel())
     # Stop before an iteration that would end past the budget, so a run never overruns it:
     # the slowest of the last ten, since one iteration can run longer than the one before.
     recent_iterations.append(time.time() - iteration_end)
@@ -660,6 +661,21 @@ def _iterate(learner, state, run, collector, buffer, loggers, collect_policy, la
   bar.close()
   batches.shutdown()
   torch.set_num_threads(collect_threads)
+
+
+def snapshot_path(run_dir, samples):
+  """Where a run keeps its checkpoint as it was on passing `samples` (`RunConfig.snapshots`)."""
+  return os.path.join(run_dir, f"snapshot_{int(samples)}.pt")
+
+
+def _save_snapshots(learner, state, snapshots, batch_frames):
+  """Saves the snapshot of every point in `snapshots` that this iteration's batch passed."""
+  passed = [p for p in snapshots if state.frames - batch_frames < p <= state.frames]
+  run_dir = os.path.dirname(state.checkpoint_path)
+  for samples in passed:
+    path = snapshot_path(run_dir, samples)
+    if not os.path.exists(path):
+      checkpoint.save(path, _payload(learner, state))
 
 
 def _update(learner, buffer, batch, fraction):

@@ -98,6 +98,7 @@ RANGES = {
   "slip_weight": FRACTION,
   "smooth_weight": FRACTION,
   "cycle_speed_weight": FRACTION,
+  "cycle_turn_weight": FRACTION,
   "init_from_states": FRACTION,
   "directive_edges": FRACTION,
 }
