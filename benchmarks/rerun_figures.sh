@@ -4,11 +4,13 @@
 # trot+canter+stand+sit for goal_reach; written with tensor.build --ship), the template,
 # tensor, task and Table 1 figures (benchmarks.compare --out=benchmarks/results/compare),
 # and the all-six tensor's reliable options (the options stage: routes and the speed ramp).
-# About 2.5 hours on 2 cores (the tasks stage alone about 25 minutes, options about 40);
-# Table 1 reads wall-clock training hours, so leave the machine otherwise idle while it runs.
+# About 2.5 hours on 2 cores (the tasks stage alone about 25 minutes, options about 40),
+# and the curve stage's training about 18 core-hours more (resumable); Table 1 reads
+# wall-clock training hours, so leave the machine otherwise idle while it runs.
 #
 #   bash benchmarks/rerun_figures.sh            # everything
-#   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor options tasks compare
+#   bash benchmarks/rerun_figures.sh templates  # one stage: templates tensor options tasks
+#                                               # curve compare
 #   MOTIONS=canter bash benchmarks/rerun_figures.sh  # re-evaluate only the changed templates
 #   MOTIONS=jump TENSORS="tcj all" GOAL=0 bash benchmarks/rerun_figures.sh  # a new jump only:
 #       the T+C and goal tensors (tc, goal) and the goal_reach figure have no jump in them
@@ -22,7 +24,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1 MUJOCO_GL="${MUJOCO_GL:-osmesa}"
 R=benchmarks/results
-STAGES="${*:-templates tensor options tasks compare}"
+STAGES="${*:-templates tensor options tasks curve compare}"
 HEAD="# $(date -u +%F) commit $(git rev-parse --short HEAD)"
 
 wants() {  # wants TENSOR: is it among $TENSORS (default: all four)?
@@ -151,12 +153,18 @@ for stage in $STAGES; do
     record "$R/tasks/jump_plans.txt" python -m benchmarks.jump_plans \
       --json_out=$R/tasks/jump_plans.json --plot_out=$R/tasks/jump_plans.png
     ;;
+  curve)
+    # Motion Imitation and the Gating Network on the templates' samples of each step, one
+    # run each (hours: 1.4e8 samples a strategy, about 9 h a core), their snapshots on the
+    # way evaluated; resumed where it stopped. The gate's runs carry the hashes of the
+    # templates they gate: after a new template, remove runs/compare/gating first.
+    record "$R/compare/budget_curve.txt" python -m benchmarks.budget_curve \
+      --runs_dir=runs/compare --out=$R/compare --trials=200 --seed=0
+    ;;
   compare)
-    # The baselines' runs carry the hashes of the templates they were trained with; a
-    # stale run would be refused, so every one is retrained against the current templates.
-    rm -rf "$R/compare/runs/gating" "$R/compare/runs/imitation"
+    # The curve stage's final checkpoints (trained there if missing).
     record "$R/compare/compare.txt" python -m benchmarks.compare --out=$R/compare --trials=200 \
-      --seed=0 --budget_frames=1500000 --budget_hours=0.25
+      --seed=0 --budget_of_templates --budget_hours=48 --runs_dir=runs/compare
     ;;
   heldout)
     # Fixed before their results were seen; nothing is tuned on them.
@@ -177,11 +185,12 @@ for stage in $STAGES; do
         --json_out=$R/tensor_all/evaluate_quality_seed$seed.json
       tasks_on "$seed" "_seed$seed"
       record "$R/compare/compare_seed$seed.txt" python -m benchmarks.compare --out=$R/compare \
-        --trials=200 --seed=0 --eval_seed=$seed --budget_frames=1500000 --budget_hours=0.25
+        --trials=200 --seed=0 --eval_seed=$seed --budget_of_templates --budget_hours=48 \
+        --runs_dir=runs/compare
     done
     ;;
   *)
-    echo "unknown stage $stage; expected some of: templates tensor options tasks compare heldout" >&2
+    echo "unknown stage $stage; expected some of: templates tensor options tasks curve compare heldout" >&2
     exit 2
     ;;
   esac

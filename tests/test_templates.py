@@ -399,6 +399,24 @@ def test_entry_states_come_from_the_shipped_templates_rollouts():
     entry_states.template_states(["gallop"], per_motion=1)
 
 
+def test_entry_states_take_a_folder_s_template_over_the_shipped_one(tmp_path):
+  from tmt_dmc.templates import entry_states
+
+  # Another trot in the folder (the shipped one's actor scaled); the stand only shipped.
+  payload = checkpoint.load(checkpoint.shipped_path("trot"))
+  payload["actor"] = {k: 0.5 * v for k, v in payload["actor"].items()}
+  payload.pop("content_hash", None)  # other weights: save() hashes them anew
+  checkpoint.save(str(tmp_path / "trot.pt"), payload)
+  _, hashes = entry_states.template_states(
+    ["stand", "trot"], per_motion=4, num_worlds=8, num_threads=1, templates_dir=str(tmp_path)
+  )
+  folder_trot = TemplateController(checkpoint.load(str(tmp_path / "trot.pt"))).content_hash
+  shipped = TemplateController(checkpoint.load(checkpoint.shipped_path("trot"))).content_hash
+  assert hashes["trot"] == folder_trot != shipped
+  stand = TemplateController(checkpoint.load(checkpoint.shipped_path("stand"))).content_hash
+  assert hashes["stand"] == stand
+
+
 def test_training_from_entry_states_records_the_templates_used(tmp_path, tiny_ppo, tiny_run):
   config = tiny_ppo.replace(
     motion="jump", init_from_states=0.5, init_state_sources=("trot", "canter"), init_state_rows=8

@@ -146,6 +146,9 @@ class RunConfig:
   """Show a progress bar."""
   label: str | None = dataclasses.field(default=None, metadata={"flag": None})
   """The progress bar's stage, e.g. `imitation T+C+J: 2 of 8` (default: `train <name>`)."""
+  init_state_templates_dir: str | None = None
+  """--init_from_states: take each --init_state_sources template from this folder of
+  <motion>.pt where it holds one (templates not shipped yet, your own), else the shipped one."""
   snapshots: tuple = dataclasses.field(default=(), metadata={"flag": None})
   """Sample counts at which the run also keeps a copy of its checkpoint,
   `<run_dir>/snapshot_<samples>.pt` (the first iteration at or past each): the points of a

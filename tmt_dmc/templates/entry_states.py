@@ -27,8 +27,10 @@ def template_states(
   noise=0.02,
   num_threads=None,
   progress=False,
+  templates_dir=None,
 ):
-  """(K, nq + nv) qpos|qvel rows from rollouts of the shipped templates of `sources`.
+  """(K, nq + nv) qpos|qvel rows from rollouts of the templates of `sources`: the shipped
+  ones, or those `templates_dir` holds (`templates.load_all`).
 
   Each world starts at its motion's reference (random phase and directive, joint noise
   `noise`), runs its template deterministically for `warmup_cycles` cycles, and then gives
@@ -43,7 +45,8 @@ def template_states(
   if not counts:
     raise ValueError("template_states needs at least one source motion")
   names = tuple(counts)
-  templates = [template_controller.load(name) for name in names]
+  loaded = template_controller.load_all(names, templates_dir)
+  templates = [loaded[name] for name in names]
   wanted = np.array([counts[name] * int(per_motion) for name in names])
   worlds = SwitchingWorlds(names, num_worlds, num_threads=num_threads, seed=seed)
   # Worlds shared in proportion to the rows wanted from each motion.
@@ -70,7 +73,7 @@ def template_states(
       steps = warmup + spacing * int(np.ceil(wanted / np.maximum(per_world, 1)).max())
       for step in range(steps):
         observation = worlds.observe()
-        action = np.zeros((num_worlds, 12))
+        action = np.zeros((num_worlds, worlds.character.num_joints))
         for k, _, group in worlds.groups():
           action[group] = templates[k].act(observation[group])
         result = worlds.step(action, measure="none")

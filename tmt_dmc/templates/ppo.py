@@ -213,6 +213,7 @@ def _entry_states(config, run):
     seed=config.seed,
     num_worlds=config.num_worlds,
     num_threads=run.threads,
+    templates_dir=run.init_state_templates_dir,
   )
 
 
