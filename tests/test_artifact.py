@@ -120,3 +120,24 @@ def test_options_saved_before_the_value_timing_keep_switching_at_once():
   assert old.value_ratio == 0.0 and old.alpha == "mean" and old.alive_threshold is None
   saved = artifact._options_from_json(artifact._options_json(UnifiedOptions()), "new.zip")
   assert saved == UnifiedOptions() and saved.value_ratio == 1.0
+
+
+def test_a_run_s_checkpoint_as_a_template_saves_without_its_resume_state(tmp_path):
+  import torch
+
+  from tmt_dmc.templates import checkpoint
+  from tmt_dmc.templates.controller import TemplateController
+
+  controller = make_controller(("trot", "canter"))
+  # The trot as a training run's checkpoint holds it: optimizer and random state besides.
+  payload = checkpoint.load(checkpoint.shipped_path("trot"))
+  payload.update(optimizer={"state": {0: {"exp_avg": torch.ones(3)}}}, torch_rng=torch.ones(5))
+  payload["iteration"] = 12
+  controller.templates["trot"] = TemplateController(payload)
+  path = tmp_path / "from_a_run.tmtc"
+  controller.save(path)
+  loaded = UnifiedController.load(path)
+  assert loaded.templates["trot"].content_hash == controller.templates["trot"].content_hash
+  with zipfile.ZipFile(path) as archive:
+    header = json.loads(archive.read("header.json"))
+  assert not {"optimizer", "torch_rng", "iteration"} & set(header["templates"]["trot"]["extra"])

@@ -71,6 +71,9 @@ def _options_from_json(fields, where):
   return UnifiedOptions(**fields)
 
 
+RESUME_STATE = ("optimizer", "torch_rng", "iteration")
+
+
 def _template_member(template):
   """(npz bytes of the weights and clip, the header record) of a template."""
   payload = template.payload
@@ -82,8 +85,9 @@ def _template_member(template):
   buffer = io.BytesIO()
   np.savez_compressed(buffer, **arrays)
   data = buffer.getvalue()
-  extra = {k: v for k, v in payload.items() if k not in (*PARTS, "config", "metadata")}
-  extra.pop("content_hash", None)
+  # A run's checkpoint used as a template also holds its resume state, which does not act.
+  skipped = (*PARTS, "config", "metadata", "content_hash", *RESUME_STATE)
+  extra = {k: v for k, v in payload.items() if k not in skipped}
   record = {
     "config": payload["config"],
     "metadata": payload["metadata"],
