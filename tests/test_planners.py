@@ -251,6 +251,35 @@ def test_goal_reach_walks_back_on_after_resting_off_the_target():
   assert planner.state == "move" and requests == ["trot"] and planner.retries == 1
 
 
+def test_goal_reach_lets_the_start_motion_settle_before_the_far_one():
+  requests = []
+  controller = types.SimpleNamespace(
+    pending={}, steps=0, request=lambda runner, world, motion, directive: requests.append(motion)
+  )
+  task = types.SimpleNamespace(motion=types.SimpleNamespace(name="trot"))
+  task.distance = lambda physics: 8.0  # far, and (below) facing it: the canter's case
+  runner = types.SimpleNamespace(task=task, control_timestep=0.025, directive=np.zeros((1, 2)))
+  planner = planners.GoalReachPlanner(controller, runner, start_settle_s=1.0)
+  planner._error = lambda physics: 0.2
+  planner._steer = lambda physics, motion: np.array([1.0 if motion == "trot" else 2.0, 0.3])
+  physics = types.SimpleNamespace(data=types.SimpleNamespace(time=0.0))
+  for step in range(40):  # the first second: steered on the start motion, no switch
+    physics.data.time = step * 0.025
+    planner.step(physics)
+  assert not requests and planner.state == "start"
+  np.testing.assert_allclose(runner.directive[0], [1.0, 0.3])
+  physics.data.time = 1.0
+  planner.step(physics)
+  assert requests == ["canter"] and planner.state == "move"
+  # Near the target it asks for the near motion at once: no switch to wait for.
+  near = planners.GoalReachPlanner(controller, runner, start_settle_s=1.0)
+  near._error, near._steer = planner._error, planner._steer
+  task.distance = lambda physics: 3.0
+  physics.data.time = 0.0
+  near.step(physics)
+  assert requests == ["canter", "trot"] and near.state == "move"
+
+
 def test_a_turn_onto_a_target_behind_is_not_taken_for_circling():
   planner = planners.GoalReachPlanner.__new__(planners.GoalReachPlanner)
   planner.runner = types.SimpleNamespace(control_timestep=0.025)

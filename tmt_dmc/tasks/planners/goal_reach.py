@@ -20,8 +20,13 @@ class GoalReachPlanner(Planner):
     far_distance=4.0,
     turn_gain=1.5,
     then_sit=False,
+    start_settle_s=1.0,
   ):
     self.far_motion, self.near_motion, self.rest_motion = far_motion, near_motion, rest_motion
+    # An episode starts on the start motion's reference state, not in its template's own
+    # cycle, which the tensor's timings were measured from (after `evaluate_pairs`' 1 s
+    # warm-up): a trot switched to a turning canter 0.2-0.4 s in fell in 12 of 100 episodes.
+    self.start_settle_s = start_settle_s
     self.far_distance = far_distance
     self.turn_gain = turn_gain
     self.then_sit = then_sit
@@ -98,7 +103,11 @@ class GoalReachPlanner(Planner):
     distance = task.distance(physics)
     if self.state == "start":
       facing = abs(self._error(physics)) <= 1.0
-      motion = self.far_motion if distance > self.far_distance and facing else self.near_motion
+      far = distance > self.far_distance and facing
+      if far and float(physics.data.time) < self.start_settle_s:
+        self.runner.directive[0] = self._steer(physics, task.motion.name)
+        return
+      motion = self.far_motion if far else self.near_motion
       self._request(motion, self._steer(physics, motion))
       self.state = "move"
       return
