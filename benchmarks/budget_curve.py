@@ -206,7 +206,7 @@ def markdown(curve, settings, references):
     "pair. Each trained strategy's run at each step spends the samples the templates of "
     "that step's vocabulary took together, its learning rate annealed over all of them; a "
     "row is that run as it was on passing the samples shown. Success: the mean over the "
-    "step's ordered pairs (every pair in brackets). Hours: the run's own wall-clock hours.",
+    "step's ordered pairs (each pair's in the last column). Hours: the run's own wall-clock hours.",
     "",
     "| strategy | motions | samples | hours | mean success | pairs |",
     "| --- | --- | --- | --- | --- | --- |",
@@ -238,6 +238,7 @@ def plot(curve, settings, references, path):
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  import matplotlib.ticker
 
   steps = [compare.step_key(v) for v in settings.schedule]
   figure, axes = plt.subplots(1, len(steps), figsize=(4.5 * len(steps), 4), squeeze=False)
@@ -263,6 +264,8 @@ def plot(curve, settings, references, path):
           zorder=3,
         )
     axis.set_xscale("log")
+    axis.set_xlim(1e6, 2e8)  # one scale for every step: 1.5e6 samples to the full budgets
+    axis.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     axis.set_ylim(0, 1.05)
     axis.set_xlabel("training samples")
     axis.set_ylabel("mean transition success")
