@@ -282,66 +282,67 @@ def test_contact_weight_blends_the_contact_match_into_the_reward():
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(contact_weight=1.5))
 
 
-def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
+def mixes_a_cycle_mean_term(field, scale, motion, offset_of, turns=None):
+  """Steps an env with `field`=0.5 beside a plain one, on the same actions: each reward is
+  half the plain one and half exp(-k e^2), e the mean over the last cycle (the steps since
+  the reset, when fewer) of `offset_of(env)`. turns: the worlds' asked turning rates.
+  Returns the env, still open."""
   environment = BatchedQuadrupedEnv(
-    num_worlds=4, motion="canter", config=EnvConfig(cycle_speed_weight=0.5), num_threads=1, seed=0
+    num_worlds=4, motion=motion, config=EnvConfig(**{field: 0.5}), num_threads=1, seed=0
   )
-  plain = BatchedQuadrupedEnv(num_worlds=4, motion="canter", num_threads=1, seed=0)
+  plain = BatchedQuadrupedEnv(num_worlds=4, motion=motion, num_threads=1, seed=0)
   cycle = environment._cycle_steps
   assert cycle == round(environment.motion.period / environment.control_timestep)
   td, plain_td = environment.reset(), plain.reset()
+  if turns is not None:
+    environment.directive[:, 1] = plain.directive[:, 1] = turns
   offsets = []
   for step in range(cycle + 5):
     action = 0.3 * torch.ones((4, 12)) * np.sin(step)
     td["action"], plain_td["action"] = action, action.clone()
     td, plain_td = environment.step(td)["next"], plain.step(plain_td)["next"]
-    index = environment.index
-    qpos, qvel = environment.physics.qpos, environment.physics.qvel
-    speed = observations.forward_speed(qpos[:, index.root_qpos][:, 3:7], qvel[:, index.root_qvel])
-    target = rewards.target_forward_speed(
-      environment.motion, environment.phase, environment.directive
-    )
-    offsets.append(speed - target)
-    # A partial cycle averages the steps since the reset; then a sliding cycle.
+    offsets.append(offset_of(environment))
     mean = np.mean(offsets[-cycle:], axis=0)
-    term = np.exp(-rewards.SCALES["cycle_speed"] * mean**2)
+    term = np.exp(-rewards.SCALES[scale] * mean**2)
     alive = ~td["terminated"].squeeze(-1).numpy()
     expected = 0.5 * plain_td["reward"].squeeze(-1).numpy() + 0.5 * term
     np.testing.assert_allclose(td["reward"].squeeze(-1).numpy()[alive], expected[alive], atol=1e-5)
+  plain.close()
+  return environment
+
+
+def root_of(environment):
+  index = environment.index
+  qpos, qvel = environment.physics.qpos, environment.physics.qvel
+  return qpos[:, index.root_qpos][:, 3:7], qvel[:, index.root_qvel]
+
+
+def test_cycle_speed_weight_rewards_the_speed_averaged_over_the_last_cycle():
+  def speed_offset(environment):
+    target = rewards.target_forward_speed(
+      environment.motion, environment.phase, environment.directive
+    )
+    return observations.forward_speed(*root_of(environment)) - target
+
+  environment = mixes_a_cycle_mean_term("cycle_speed_weight", "cycle_speed", "canter", speed_offset)
   # A steady 0.1 m/s shortfall costs a fifth of the term; the per-step directive term
   # keeps 0.98 of its value for it.
   assert np.exp(-rewards.SCALES["cycle_speed"] * 0.01) < 0.8
   environment.reset_worlds([0])
   assert not environment._speed_offsets[0].any() and environment._speed_offsets[1].any()
   environment.close()
-  plain.close()
   with pytest.raises(ValueError, match="cycle_speed_weight"):
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_speed_weight=-0.1))
 
 
 def test_cycle_turn_weight_rewards_the_turning_rate_averaged_over_the_last_cycle():
-  config = EnvConfig(cycle_turn_weight=0.5)
-  environment = BatchedQuadrupedEnv(num_worlds=4, motion="trot", config=config, num_threads=1)
-  plain = BatchedQuadrupedEnv(num_worlds=4, motion="trot", num_threads=1, seed=0)
-  environment._set_seed(0)
-  cycle = environment._cycle_steps
-  td, plain_td = environment.reset(), plain.reset()
+  def turn_offset(environment):
+    return rewards.yaw_rate(*root_of(environment)) - environment.directive[:, 1]
+
   # Worlds asked to turn either way, and not at all.
-  environment.directive[:, 1] = plain.directive[:, 1] = [0.5, -0.5, 0.0, 0.25]
-  offsets = []
-  for step in range(cycle + 5):
-    action = 0.3 * torch.ones((4, 12)) * np.sin(step)
-    td["action"], plain_td["action"] = action, action.clone()
-    td, plain_td = environment.step(td)["next"], plain.step(plain_td)["next"]
-    index = environment.index
-    qpos, qvel = environment.physics.qpos, environment.physics.qvel
-    rate = rewards.yaw_rate(qpos[:, index.root_qpos][:, 3:7], qvel[:, index.root_qvel])
-    offsets.append(rate - environment.directive[:, 1])
-    mean = np.mean(offsets[-cycle:], axis=0)
-    term = np.exp(-rewards.SCALES["cycle_turn"] * mean**2)
-    alive = ~td["terminated"].squeeze(-1).numpy()
-    expected = 0.5 * plain_td["reward"].squeeze(-1).numpy() + 0.5 * term
-    np.testing.assert_allclose(td["reward"].squeeze(-1).numpy()[alive], expected[alive], atol=1e-5)
+  environment = mixes_a_cycle_mean_term(
+    "cycle_turn_weight", "cycle_turn", "trot", turn_offset, turns=[0.5, -0.5, 0.0, 0.25]
+  )
   # A dog going straight when asked 0.5 rad/s keeps little of the term; the per-step
   # directive term keeps 0.88 of its value for it.
   assert np.exp(-rewards.SCALES["cycle_turn"] * 0.25) < 0.01
@@ -349,7 +350,6 @@ def test_cycle_turn_weight_rewards_the_turning_rate_averaged_over_the_last_cycle
   environment.reset_worlds([0])
   assert not environment._turn_offsets[0].any() and environment._turn_offsets[1].any()
   environment.close()
-  plain.close()
   with pytest.raises(ValueError, match="cycle_turn_weight"):
     BatchedQuadrupedEnv(num_worlds=1, config=EnvConfig(cycle_turn_weight=1.5))
 
