@@ -30,7 +30,7 @@ from benchmarks import compare
 from tmt_dmc import templates, utils
 from tmt_dmc.baselines import gating, motion_imitation
 from tmt_dmc.templates import checkpoint
-from tmt_dmc.tensor import transitions
+from tmt_dmc.tensor import storage, transitions
 
 FLAGS = flags.FLAGS
 TRAINED = ("imitation", "gating")
@@ -127,16 +127,17 @@ def evaluate_point(settings, loaded, steady, strategy, vocabulary, path):
   }
 
 
-def _load_curve(path, settings):
-  """The curve so far (budget_curve.json), or a new one; rows of another seed or trial
-  count are not this curve's and are dropped."""
+def _load_curve(path, settings, template_hashes):
+  """The curve so far (budget_curve.json), or a new one; rows of another seed, trial count
+  or templates (whose steady states the success test reads, and which the gate runs) are
+  not this curve's and are dropped."""
+  identity = {"seed": settings.seed, "trials": settings.trials, "templates": template_hashes}
   if os.path.exists(path):
     with open(path) as file:
       curve = json.load(file)
-    same = curve.get("seed") == settings.seed and curve.get("trials") == settings.trials
-    if same:
+    if all(curve.get(key) == value for key, value in identity.items()):
       return curve
-  return {"seed": settings.seed, "trials": settings.trials, "points": {}}
+  return {**identity, "points": {}}
 
 
 def run(settings, train=True):
@@ -151,7 +152,7 @@ def run(settings, train=True):
         compare._train(strategy, vocabulary, loaded, settings, stage)
   os.makedirs(settings.out, exist_ok=True)
   path = os.path.join(settings.out, "budget_curve.json")
-  curve = _load_curve(path, settings)
+  curve = _load_curve(path, settings, storage.template_hashes(loaded))
   curve["commit"] = utils.code_version()
   steady = None
   for vocabulary in settings.schedule:

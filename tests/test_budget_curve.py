@@ -96,3 +96,28 @@ def test_a_budget_given_twice_is_refused(tmp_path):
     compare.check_settings(tiny_settings(tmp_path, budget_frames=1000))
   with pytest.raises(ValueError, match="snapshots"):
     compare.check_settings(tiny_settings(tmp_path, snapshots=(0,)))
+
+
+def test_rows_of_other_templates_are_dropped(tmp_path):
+  settings = tiny_settings(tmp_path)
+  path = tmp_path / "budget_curve.json"
+  hashes = {"trot": "a", "canter": "b"}
+  kept = {"seed": 3, "trials": 2, "templates": hashes, "points": {"imitation": {"x": {}}}}
+  path.write_text(json.dumps(kept))
+  assert budget_curve._load_curve(str(path), settings, hashes) == kept
+  # A retrained canter: its steady state, and so every row's success test, changed.
+  fresh = budget_curve._load_curve(str(path), settings, {**hashes, "canter": "c"})
+  assert fresh["points"] == {} and fresh["templates"]["canter"] == "c"
+
+
+def test_a_run_trained_towards_another_budget_is_refused(tmp_path, monkeypatch):
+  settings = tiny_settings(tmp_path, strategies=("imitation",))
+  loaded = {m: None for m in ("trot", "canter")}
+  monkeypatch.setattr(common, "templates_cost", lambda loaded, vocabulary: {"samples": 64})
+  compare._train("imitation", ("trot", "canter"), loaded, settings)
+  run_dir = compare.run_folder(settings, "imitation", ("trot", "canter"))
+  assert checkpoint.load(f"{run_dir}/checkpoint.pt")["metadata"]["budget_samples"] == 64
+  # The templates retrained: the step's budget grows, and the run's annealing was another's.
+  monkeypatch.setattr(common, "templates_cost", lambda loaded, vocabulary: {"samples": 128})
+  with pytest.raises(ValueError, match="trained towards 64 samples.*budget is 128"):
+    compare._train("imitation", ("trot", "canter"), loaded, settings)

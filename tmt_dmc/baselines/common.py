@@ -55,6 +55,18 @@ def nominal_directive(motion):
   return 0.5 * (low + high)
 
 
+def _check_same_budget(spent, total_frames, path):
+  """Refuses a run trained towards another sample budget (the templates' samples changed,
+  or other --budget_* flags); runs from before the budget was recorded pass."""
+  recorded = spent.get("budget_samples")
+  if recorded is not None and int(recorded) != int(total_frames):
+    raise ValueError(
+      f"{path} was trained towards {int(recorded)} samples, but this step's budget is "
+      f"{int(total_frames)} (after a retrained template, the templates' samples change): "
+      "remove its folder to train it afresh, or give the budget it was trained with"
+    )
+
+
 def templates_cost(templates, vocabulary):
   """Samples and wall-clock hours of training the templates of `vocabulary` (checkpoints)."""
   return {
@@ -302,10 +314,14 @@ def train_policy(
         f"{path} was trained with other settings {differing}; remove it or pick another --out"
       )
     spent = state["metadata"]
+    _check_same_budget(spent, total_frames, path)
     if spent["wall_hours"] >= budget_hours or spent["samples"] >= total_frames:
       return state
   else:
     resume = False
+  # Recorded so that a resume towards another budget (its learning rate annealed over
+  # another total) is refused rather than continued.
+  metadata = {**(metadata or {}), "budget_samples": total_frames}
   torch.manual_seed(config["seed"])
   np.random.seed(config["seed"])
   actor, critic, normalizer = make_networks(config)
