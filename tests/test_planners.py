@@ -320,6 +320,26 @@ def test_the_leap_after_a_landing_slows_only_when_a_hole_follows(controller, mon
   env.close()
 
 
+def test_hole_jump_lets_the_start_motion_settle_before_the_run(controller, monkeypatch):
+  env = tasks.load("hole_jump", random_state=0, hole_width=0.4)
+  env.reset()
+  runner = ComposerRunner(env)
+  planner = planners.HoleJumpPlanner(controller, runner, footprint=_footprint())
+  requests = []
+  monkeypatch.setattr(planner, "_request", lambda motion, *args, **kwargs: requests.append(motion))
+  physics = env.physics
+  start = env.task.motion.name
+  for _ in range(39):  # the first second: on the start motion, kept on the lane, no switch
+    planner.step(physics)
+    env.step(controller.act(runner)[0])
+  assert not requests and planner.state == "start" and env.task.motion.name == start
+  while physics.data.time < 1.0:
+    env.step(controller.act(runner)[0])
+  planner.step(physics)
+  assert requests == ["canter"] and planner.state == "run"
+  env.close()
+
+
 def test_make_controller_passes_options_and_refuses_a_missing_tensor(tmp_path):
   reliable = make_controller(("trot", "canter"), route=True, speed_ramp=1.0)
   assert reliable.route and reliable.speed_ramp == 1.0

@@ -133,13 +133,16 @@ class HoleJumpPlanner(Planner):
     footprints=None,
     use_speed_profile=True,
     settle_speed=None,
+    start_settle_s=1.0,
   ):
     """footprint: a `JumpFootprint` or a list of them, for a single plan; footprints: a
     {JumpPlan: footprint or list} mapping, for several (both for tests and studies: by
     default the footprints are measured per plan). jump_speed: overrides every plan's.
     use_speed_profile: False predicts with the speed of the moment (the planner before
     the swing was measured; for studies). settle_speed: the jump's speed directive for the
-    leap after landing when another hole follows (default: its slowest)."""
+    leap after landing when another hole follows (default: its slowest). start_settle_s:
+    seconds the start motion runs before the first switch (from a reset its state is not
+    the steady one the tensor's transitions start from)."""
     from tmt_dmc.sim.env import directive_range
 
     self.controller = controller
@@ -161,6 +164,7 @@ class HoleJumpPlanner(Planner):
     self.min_alive = min_alive
     self.land_motion = land_motion
     self.settle_cycles = float(settle_cycles)
+    self.start_settle_s = float(start_settle_s)
 
     jump_low, jump_high = directive_range(jump)
     # The leap after a landing with a hole still ahead: at the jump's slowest directive by
@@ -396,6 +400,9 @@ class HoleJumpPlanner(Planner):
     task = self.runner.task
     holes = task.arena.holes
     if self.state == "start":
+      if float(physics.data.time) < self.start_settle_s:
+        self.runner.directive[0, 1] = self.lane_turn(physics)
+        return
       self.plan = self.plan_for(holes[0])
       self.chosen_plans.append(self.plan)
       self._request(self.run_motion, self.preferred_run_speed)
