@@ -5,7 +5,7 @@
 # tensor, task and Table 1 figures (benchmarks.compare --out=benchmarks/results/compare),
 # and the all-six tensor's reliable options (the options stage: routes and the speed ramp).
 # About 2.5 hours on 2 cores (the tasks stage alone about 25 minutes, options about 40),
-# and the curve stage's training about 18 core-hours more (resumable); Table 1 reads
+# and the curve stage's training about 22 core-hours more (resumable); Table 1 reads
 # wall-clock training hours, so leave the machine otherwise idle while it runs.
 #
 #   bash benchmarks/rerun_figures.sh            # everything
@@ -115,6 +115,9 @@ for stage in $STAGES; do
       record "$R/tensor_all/evaluate_quality_ramp.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=$all --trials=200 --seed=0 --selection=quality --speed_ramp=1.0 \
         --json_out=$R/tensor_all/evaluate_quality_ramp.json
+      record "$R/tensor_all/evaluate_quality_sum.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$all --trials=200 --seed=0 --selection=quality --alpha=sum \
+        --json_out=$R/tensor_all/evaluate_quality_sum.json
     fi
     if wants goal; then
       goal=trot,canter,stand,sit
@@ -142,6 +145,10 @@ for stage in $STAGES; do
           --vocab=$all --trials=200 --seed=2 --selection=quality --speed_ramp=1.0 \
           --json_out=$rr/evaluate_quality_ramp_seed2.json
       fi
+      record "$rr/evaluate_quality_route_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
+        --vocab=$all --trials=200 --seed=$seed --selection=quality --route --route_max_s=3 \
+        --route_reliability=$rr/evaluate_quality_seed1.json \
+        --json_out=$rr/evaluate_quality_route_seed$seed.json
       record "$rr/evaluate_quality_route_ramp_seed$seed.txt" python -m tmt_dmc.tensor.evaluate \
         --vocab=$all --trials=200 --seed=$seed --selection=quality --route --route_max_s=3 \
         --route_reliability=$rr/evaluate_quality_seed1.json --speed_ramp=1.0 \
@@ -155,9 +162,10 @@ for stage in $STAGES; do
     ;;
   curve)
     # Motion Imitation and the Gating Network on the templates' samples of each step, one
-    # run each (hours: 1.4e8 samples a strategy, about 9 h a core), their snapshots on the
-    # way evaluated; resumed where it stopped. The gate's runs carry the hashes of the
-    # templates they gate: after a new template, remove runs/compare/gating first.
+    # run each (hours: 1.9e8 samples a strategy, about 11 h a core), their snapshots on the
+    # way evaluated; resumed where it stopped. After a retrained template, remove
+    # runs/compare first: its runs are refused (their budget, the templates' samples, and
+    # the gate's templates changed), and the curve's points are evaluated afresh.
     record "$R/compare/budget_curve.txt" python -m benchmarks.budget_curve \
       --runs_dir=runs/compare --out=$R/compare --trials=200 --seed=0
     ;;
