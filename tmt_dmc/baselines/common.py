@@ -55,6 +55,17 @@ def nominal_directive(motion):
   return 0.5 * (low + high)
 
 
+def _total_frames(config, budget_hours, budget_frames):
+  """The samples a run anneals over: `budget_frames`, or without it a cap far above this
+  machine's throughput (1.3-2e7 samples an hour on 2 cores) so that the hour budget
+  binds; the progress bar and the learning rate's annealing count towards it."""
+  if budget_frames:
+    return int(budget_frames)
+  frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
+  batches = max(1, int(np.ceil(budget_hours * FRAMES_PER_HOUR_CAP / frames_per_batch)))
+  return batches * frames_per_batch
+
+
 def _check_same_budget(spent, total_frames, path):
   """Refuses a run trained towards another sample budget (the templates' samples changed,
   or other --budget_* flags); runs from before the budget was recorded pass."""
@@ -297,15 +308,7 @@ def train_policy(
   copies of the checkpoint are kept (`RunConfig.snapshots`, a budget curve's points).
   """
   path = os.path.join(run_dir, "checkpoint.pt")
-  # Without a frame budget, a cap far above this machine's throughput (1.3-2e7 samples
-  # an hour on 2 cores) so that the hour budget binds; the progress bar and the learning
-  # rate's annealing count towards it.
-  frames_per_batch = config["num_worlds"] * config["steps_per_batch"]
-  if budget_frames:
-    total_frames = int(budget_frames)
-  else:
-    batches = max(1, int(np.ceil(budget_hours * FRAMES_PER_HOUR_CAP / frames_per_batch)))
-    total_frames = batches * frames_per_batch
+  total_frames = _total_frames(config, budget_hours, budget_frames)
   if resume and os.path.exists(path):
     state = checkpoint.load(path)
     if state["config"] != config:

@@ -166,18 +166,7 @@ class HoleJumpPlanner(Planner):
     self.settle_cycles = float(settle_cycles)
     self.start_settle_s = float(start_settle_s)
 
-    jump_low, jump_high = directive_range(jump)
-    # The leap after a landing with a hole still ahead: at the jump's slowest directive by
-    # default, so that the canter run-up to the next hole starts slow enough to be timed
-    # (from the plan's 3.0 m/s the canter came in at 2.7 m/s, and the best switch left no
-    # room at the take-off edge: two 0.645 m holes 0.50, against 0.75 slowed; seeds
-    # 1040-1079).
-    self.settle_speed = round(float(jump_low[0] if settle_speed is None else settle_speed), 6)
-    if not jump_low[0] - 1e-6 <= self.settle_speed <= jump_high[0] + 1e-6:
-      raise ValueError(
-        f"settle_speed {self.settle_speed} m/s is outside the {jump_motion} template's "
-        f"directive range [{jump_low[0]:.2f}, {jump_high[0]:.2f}] m/s"
-      )
+    self.settle_speed = _settle_speed(jump, settle_speed)
 
     self._footprints = {}
     if footprint is not None:
@@ -452,6 +441,23 @@ class HoleJumpPlanner(Planner):
         speed = self.preferred_run_speed if after == self.run_motion else motions.get(after).speed
         self._request(after, speed)
         self.state = "run"
+
+
+def _settle_speed(jump, settle_speed):
+  """The leap after a landing with a hole still ahead: at the jump's slowest directive by
+  default, so that the canter run-up to the next hole starts slow enough to be timed (from
+  the plan's 3.0 m/s the canter came in at 2.7 m/s, and the best switch left no room at the
+  take-off edge: two 0.645 m holes 0.50, against 0.75 slowed; seeds 1040-1079)."""
+  from tmt_dmc.sim.env import directive_range
+
+  low, high = directive_range(jump)
+  speed = round(float(low[0] if settle_speed is None else settle_speed), 6)
+  if not low[0] - 1e-6 <= speed <= high[0] + 1e-6:
+    raise ValueError(
+      f"settle_speed {speed} m/s is outside the {jump.name} template's "
+      f"directive range [{low[0]:.2f}, {high[0]:.2f}] m/s"
+    )
+  return speed
 
 
 def _feet(task, physics):
